@@ -1,0 +1,69 @@
+"""The ``cropweed`` command line. Each subcommand lives in the module that owns its concept.
+
+A subcommand module defines ``add_arguments(parser)`` and ``run(args) -> int``; it is imported
+only when its subcommand runs, so ``cropweed --help`` stays fast and ROS-free.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import CropweedError
+
+__all__ = ["main", "COMMANDS"]
+
+#: subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("cropweed_ros.demo", "run the shipped model on shipped samples and report (README's main command)"),
+    "info": ("cropweed_ros.model.commands_info", "print a model artifact's metadata"),
+    "export": ("cropweed_ros.model.commands_export", "export a (random or checkpointed) network to a TorchScript artifact"),
+    "bench": ("cropweed_ros.model.bench", "benchmark naive vs cached inference latency"),
+    "simulate": ("cropweed_ros.sim.commands", "generate a synthetic field drive (dataset or bag)"),
+    "train": ("cropweed_ros.train.commands", "train a model from a YAML config"),
+    "evaluate": ("cropweed_ros.eval.commands", "object-wise evaluation of a model on a dataset"),
+    "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
+    "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),
+    "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),
+}
+
+
+def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    parser = argparse.ArgumentParser(prog="cropweed", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"cropweed_ros {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, helptext) in COMMANDS.items():
+        sub.add_parser(name, help=helptext, add_help=False)
+    return parser, sub
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser, _ = _parser()
+    if not argv or argv[0] not in COMMANDS:
+        parser.parse_args(argv or ["--help"])
+        return 2
+    name, rest = argv[0], argv[1:]
+    modname, helptext = COMMANDS[name]
+    try:
+        module = importlib.import_module(modname)
+    except ImportError as err:
+        print(f"cropweed {name}: not available ({err})", file=sys.stderr)
+        return 2
+    sub = argparse.ArgumentParser(prog=f"cropweed {name}", description=helptext)
+    module.add_arguments(sub)
+    args = sub.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except CropweedError as err:
+        print(f"cropweed {name}: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"cropweed {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
