@@ -1,0 +1,147 @@
+"""Evaluation report folder: metrics JSON, the paper-style table and PNG plots (matplotlib, Agg).
+
+matplotlib is imported lazily (it is an optional dependency); figures are made with
+``matplotlib.figure.Figure``, never pyplot, so no global backend or state is touched.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..types import CLASS_NAMES, colour_mask
+from .metric import MetricResult, format_table
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["Sample", "plot_class_scores", "plot_confusion_matrix", "save_montage", "write_report"]
+
+#: (image (H, W, 3|4) uint8 R, G, B[, NIR], predicted labels (H, W), ground-truth labels (H, W))
+Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _figure(**kwargs: Any) -> Figure:
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as err:  # pragma: no cover - matplotlib is in the test extras
+        raise InputError("reports need matplotlib (pip install matplotlib)") from err
+    return Figure(**kwargs)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    return path
+
+
+def plot_confusion_matrix(matrix: Sequence[Sequence[int]] | np.ndarray, path: str | Path, *,
+                          labels: Sequence[str] = CLASS_NAMES, title: str = "pixel confusion",
+                          col_labels: Sequence[str] | None = None) -> Path:
+    """Row-normalised confusion matrix (rows: ground truth, columns: prediction) with counts."""
+    cm = np.asarray(matrix, dtype=np.float64)
+    cols = list(col_labels) if col_labels is not None else list(labels)
+    if cm.ndim != 2 or cm.shape != (len(labels), len(cols)):
+        raise InputError(f"confusion matrix shape {cm.shape} does not fit labels {labels} x {cols}")
+    rows = cm.sum(axis=1, keepdims=True)
+    norm = np.divide(cm, rows, out=np.zeros_like(cm), where=rows > 0)
+    fig = _figure(figsize=(1.3 * len(cols) + 1.5, 1.1 * len(labels) + 1.2))
+    ax = fig.add_subplot()
+    im = ax.imshow(norm, vmin=0.0, vmax=1.0, cmap="Blues")
+    for (i, j), v in np.ndenumerate(norm):
+        ax.text(j, i, f"{100 * v:.1f}%\n{int(cm[i, j])}", ha="center", va="center", fontsize=8,
+                color="white" if v > 0.5 else "black")
+    ax.set_xticks(range(len(cols)), cols)
+    ax.set_yticks(range(len(labels)), list(labels))
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("ground truth")
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax, fraction=0.046)
+    return _save(fig, path)
+
+
+def plot_class_scores(results: MetricResult | Mapping[str, MetricResult], path: str | Path) -> Path:
+    """Grouped bars of object-wise precision, recall and F1 for crop and weed (per result)."""
+    if isinstance(results, MetricResult):
+        results = {"": results}
+    groups = ["crop P", "crop R", "crop F1", "weed P", "weed R", "weed F1"]
+    fig = _figure(figsize=(7.0, 3.2))
+    ax = fig.add_subplot()
+    x = np.arange(len(groups))
+    width = 0.8 / max(len(results), 1)
+    for k, (name, r) in enumerate(results.items()):
+        vals = [r.crop.precision, r.crop.recall, r.crop.f1, r.weed.precision, r.weed.recall, r.weed.f1]
+        vals = [0.0 if np.isnan(v) else 100.0 * v for v in vals]
+        bars = ax.bar(x + (k - (len(results) - 1) / 2) * width, vals, width, label=name or None)
+        ax.bar_label(bars, fmt="%.0f", fontsize=7)
+    ax.set_xticks(x, groups)
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("%")
+    ax.set_title("object-wise precision / recall / F1")
+    if len(results) > 1:
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def _fit(img: np.ndarray, width: int, nearest: bool) -> np.ndarray:
+    if img.shape[1] <= width:
+        return img
+    h = max(1, round(img.shape[0] * width / img.shape[1]))
+    return cv2.resize(img, (width, h), interpolation=cv2.INTER_NEAREST if nearest else cv2.INTER_AREA)
+
+
+def save_montage(samples: Sequence[Sample], path: str | Path, *, max_width: int = 400) -> Path:
+    """One row per sample: RGB image | prediction | ground truth (colour masks)."""
+    if not samples:
+        raise InputError(f"{path}: no samples for the montage")
+    fig = _figure(figsize=(9.0, 2.4 * len(samples)))
+    axes = fig.subplots(len(samples), 3, squeeze=False)
+    for row, (image, pred, gt) in zip(axes, samples):
+        if image.shape[:2] != pred.shape or pred.shape != gt.shape:
+            raise InputError(f"montage sample shapes differ: {image.shape}, {pred.shape}, {gt.shape}")
+        panels = (_fit(np.ascontiguousarray(image[..., :3]), max_width, False),
+                  _fit(colour_mask(pred), max_width, True), _fit(colour_mask(gt), max_width, True))
+        for ax, panel, title in zip(row, panels, ("image", "prediction", "ground truth")):
+            ax.imshow(panel)
+            ax.set_title(title, fontsize=9)
+            ax.set_axis_off()
+    return _save(fig, path)
+
+
+def write_report(out_dir: str | Path, results: MetricResult | Mapping[str, MetricResult], *,
+                 samples: Sequence[Sample] = ()) -> dict[str, Path]:
+    """Write metrics.json, table.txt and the plots into ``out_dir``; returns {name: path}.
+
+    ``results`` is one result or several by name (each gets its own confusion matrices).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    named = {"model": results} if isinstance(results, MetricResult) else dict(results)
+    if not named:
+        raise InputError(f"{out}: no results to report")
+    paths: dict[str, Path] = {}
+    paths["metrics"] = out / "metrics.json"
+    paths["metrics"].write_text(json.dumps({k: r.to_dict() for k, r in named.items()}, indent=2) + "\n")
+    paths["table"] = out / "table.txt"
+    paths["table"].write_text(format_table(named) + "\n")
+    for name, r in named.items():
+        suffix = "" if len(named) == 1 else f"_{_slug(name)}"
+        paths[f"confusion{suffix}"] = plot_confusion_matrix(
+            r.pixel_confusion, out / f"confusion_matrix{suffix}.png", title=f"pixel confusion {name}".strip())
+        paths[f"object_confusion{suffix}"] = plot_confusion_matrix(
+            r.object_confusion, out / f"object_confusion{suffix}.png", labels=CLASS_NAMES[1:],
+            col_labels=("missed", *CLASS_NAMES[1:]), title=f"object confusion {name}".strip())
+    paths["scores"] = plot_class_scores(named, out / "precision_recall.png")
+    if samples:
+        paths["montage"] = save_montage(samples, out / "montage.png")
+    return paths
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "result"

@@ -1,0 +1,57 @@
+"""``cropweed export``: write a TorchScript artifact from a training checkpoint (or random weights)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from ..config import from_dict, load_yaml
+from ..errors import ModelLoadError
+from .artifact import ModelMetadata, export_model
+from .network import NetworkConfig, SequentialFCN, count_parameters
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="artifact path to write (.pt)")
+    p.add_argument("--checkpoint", help="training checkpoint (.ckpt with 'model' state and 'network' config)")
+    p.add_argument("--network", help="NetworkConfig YAML (without --checkpoint: random He-initialised weights)")
+    p.add_argument("--baseline", action="store_true", help="without --checkpoint: export the baseline")
+    p.add_argument("--width", type=int, help="input width (default: the checkpoint's, else 512)")
+    p.add_argument("--height", type=int, help="input height (default: the checkpoint's, else 384)")
+    p.add_argument("--mm-per-px", type=float, help="ground resolution at the input size (default: the "
+                   "checkpoint's, else 1.0)")
+
+
+def run(args: argparse.Namespace) -> int:
+    training: dict[str, object] = {"note": "random weights (untrained)"}
+    size: dict[str, float] = {"width": 512, "height": 384, "ground_resolution_m": 0.001}
+    if args.checkpoint:
+        try:
+            ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+            cfg = from_dict(NetworkConfig, ckpt["network"], f"{args.checkpoint}:network")
+        except (OSError, RuntimeError, KeyError) as err:
+            raise ModelLoadError(f"{args.checkpoint}: not a cropweed_ros checkpoint ({err})") from err
+        net = SequentialFCN(cfg)
+        net.load_state_dict(ckpt["model"], strict=True)
+        training = dict(ckpt.get("provenance", {}))
+        size.update(ckpt.get("input", {}))
+    else:
+        cfg = load_yaml(NetworkConfig, args.network) if args.network else NetworkConfig()
+        if args.baseline:
+            cfg = from_dict(NetworkConfig, {**_asdict(cfg), "sequential": False})
+        net = SequentialFCN(cfg)
+    meta = ModelMetadata(
+        network=cfg, input_width=int(args.width or size["width"]), input_height=int(args.height or size["height"]),
+        ground_resolution_m=args.mm_per_px / 1000.0 if args.mm_per_px else float(size["ground_resolution_m"]),
+        training=training)
+    out = export_model(net, meta, Path(args.out))
+    print(f"wrote {out} ({count_parameters(net):,} parameters, {out.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+def _asdict(cfg: NetworkConfig) -> dict[str, object]:
+    import dataclasses
+    return dataclasses.asdict(cfg)

@@ -1,0 +1,128 @@
+"""Cached, incremental inference: each frame is encoded once; its visual code is kept by the caller.
+
+Start-up policy (fewer than S-1 earlier codes): the missing oldest slots are filled by repeating the
+oldest code available, or the current frame's own code when there is none. With no history at all
+the result equals full recomputation over a sequence of S copies of the current frame.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..errors import InputError
+from ..types import CameraModel
+from .artifact import ModelMetadata, load_artifact
+
+__all__ = ["ModelRunner", "StepResult", "model_input_size", "configure_threads"]
+
+
+def configure_threads(threads: int | None) -> int:
+    """Set torch's intra-op threads (None: 1 thread, measured fastest on a busy 2-core machine)."""
+    n = 1 if threads is None or threads <= 0 else int(threads)
+    torch.set_num_threads(n)
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    return n
+
+
+def model_input_size(camera: CameraModel, camera_height: float, meta: ModelMetadata) -> tuple[int, int]:
+    """Input size (w, h) at which ``camera`` images have the model's ground resolution.
+
+    Rounded to the network's stride; the residual scale error is below stride/2 pixels.
+    """
+    res = camera.ground_resolution(camera_height)
+    scale = res / meta.ground_resolution_m
+    stride = meta.network.stride
+
+    def fit(n: int) -> int:
+        return max(stride, int(round(n * scale / stride)) * stride)
+
+    w, h = fit(camera.width), fit(camera.height)
+    if not (math.isfinite(scale) and scale > 0):
+        raise InputError(f"cannot scale {camera} at height {camera_height} to the model")
+    return w, h
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Output of one cached step: class probabilities (C, H, W) and the frame's visual code."""
+
+    probs: np.ndarray
+    code: torch.Tensor
+
+    @property
+    def labels(self) -> np.ndarray:
+        return self.probs.argmax(0).astype(np.uint8)
+
+
+class ModelRunner:
+    """Runs a model artifact (or an eager network with ``encode``/``segment``) frame by frame."""
+
+    def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu") -> None:
+        self.module: Any = module.eval()
+        self.meta = meta
+        self.device = torch.device(device)
+        self.channels = meta.network.in_channels
+        self.seq_len = meta.sequence_length
+
+    @classmethod
+    def from_artifact(cls, path: str | Path, device: str = "cpu", expect_channels: int | None = None
+                      ) -> ModelRunner:
+        module, meta = load_artifact(path, device, expect_channels=expect_channels)
+        return cls(module, meta, device)
+
+    @property
+    def input_size(self) -> tuple[int, int]:
+        return self.meta.input_width, self.meta.input_height
+
+    def to_tensor(self, image: np.ndarray) -> torch.Tensor:
+        """(H, W, C) uint8 -> (1, C, H, W) float on the device, uint8 range."""
+        if image.ndim != 3 or image.shape[2] != self.channels:
+            raise InputError(f"model needs (H, W, {self.channels}) images, got {image.shape}")
+        stride = self.meta.network.stride
+        if image.shape[0] % stride or image.shape[1] % stride:
+            raise InputError(f"image size {image.shape[1]}x{image.shape[0]} is not a multiple of {stride}")
+        t = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
+        return t.permute(2, 0, 1).unsqueeze(0).float()
+
+    def encode(self, image: np.ndarray) -> list[torch.Tensor]:
+        with torch.inference_mode():
+            return self.module.encode(self.to_tensor(image))
+
+    def past_tensor(self, past_codes: Sequence[torch.Tensor], current: torch.Tensor) -> torch.Tensor:
+        """Stack up to S-1 earlier codes (oldest first) into (1, S-1, C, h, w), padding per policy."""
+        need = self.seq_len - 1
+        codes = list(past_codes)[-need:] if need > 0 else []
+        for c in codes:
+            if c.shape != current.shape:
+                raise InputError(f"cached code shape {tuple(c.shape)} != current {tuple(current.shape)}; "
+                                 "reset the history when the input size changes")
+        if need > 0:
+            pad = codes[0] if codes else current
+            codes = [pad] * (need - len(codes)) + codes
+            return torch.stack(codes, 1)
+        return current.unsqueeze(1)[:, :0]
+
+    def segment(self, feats: list[torch.Tensor], past_codes: Sequence[torch.Tensor]) -> np.ndarray:
+        with torch.inference_mode():
+            probs = self.module.segment(feats, self.past_tensor(past_codes, feats[-1]))
+        return probs[0].float().cpu().numpy()
+
+    def step(self, image: np.ndarray, past_codes: Sequence[torch.Tensor]) -> StepResult:
+        """Encode ``image`` once and segment it given the cached ``past_codes`` (oldest first)."""
+        feats = self.encode(image)
+        return StepResult(self.segment(feats, past_codes), feats[-1])
+
+    def full(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        """Full recomputation over S images (oldest first, current last): probabilities (C, H, W)."""
+        if len(images) != self.seq_len:
+            raise InputError(f"full recomputation needs {self.seq_len} images, got {len(images)}")
+        seq = torch.cat([self.to_tensor(im) for im in images], 0).unsqueeze(0)
+        with torch.inference_mode():
+            return self.module(seq)[0].float().cpu().numpy()

@@ -1,0 +1,297 @@
+"""The sequential FCN of Lottes et al. (2018), Sec. III-C/D, and its single-image baseline.
+
+Shape of the network (``NetworkConfig`` sets every number):
+
+* **Visual encoder** (shared along time): preprocessing, a 5x5 conv with 32 kernels, then per level
+  a dense block (1x1 bottleneck of 2G kernels + 3x3 conv of G kernels per layer, block input
+  concatenated to its output; this is the level's skip), a learnable halving 1x1 bottleneck and a
+  5x5 stride-2 conv. A last dense block at 1/2^levels resolution gives the *visual code*.
+* **Visual decoder**: per level a 2x2 stride-2 transposed conv, concatenation with the skip, a
+  halving 1x1 bottleneck and a dense block *without* input concatenation.
+* **Sequential module**: the S visual codes (oldest first, current last) stacked on a time axis;
+  three 3D conv layers of 16 kernels [S x k x k], k = 5, 7, 9, spatial dilation 1, 2, 4, BatchNorm
+  over all time steps jointly. The first two keep the time axis ('same' padding in time), the
+  last has no time padding and collapses it, so every output sees the whole sequence. A separate
+  spatio-temporal decoder (same structure as the visual decoder, no skips, no shared weights)
+  brings the sequence code to full resolution.
+* **Merge**: concatenation, 1x1 conv to 12, two 3x3 conv layers, 1x1 conv to 3 class logits
+  (softmax is applied by the caller / the exported artifact).
+* **Baseline** (``sequential=False``): identical, but the 3D module is replaced by 2D convs with
+  the same kernels and dilations on the current code only, their width chosen so that both
+  models have a comparable number of parameters (the paper's fair comparison).
+
+Layers are conv-ReLU-BN-dropout as in the paper (``layer_order='paper'``) or conv-BN-ReLU-dropout
+(``'conv_bn_relu'``), where BatchNorm can be folded into the conv for deployment.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import torch
+from torch import nn
+
+from .preprocess import DEFAULT_CLIP_SIGMA, Preprocess
+
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters"]
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Architecture hyper-parameters. Defaults follow the paper where it states them."""
+
+    in_channels: int = 4
+    num_classes: int = 3
+    sequential: bool = True
+    seq_len: int = 5
+    growth: int = 4
+    first_filters: int = 32
+    encoder_layers: tuple[int, ...] = (4, 4, 4, 4)
+    code_layers: int = 4
+    decoder_layers: tuple[int, ...] = (4, 4, 4, 4)
+    seq_filters: int = 16
+    seq_kernels: tuple[int, ...] = (5, 7, 9)
+    seq_dilations: tuple[int, ...] = (1, 2, 4)
+    merge_filters: int = 12
+    dropout: float = 1.0 / 3.0
+    layer_order: Literal["paper", "conv_bn_relu"] = "paper"
+    blur_size: int = 5
+    blur_sigma: float = 1.0
+    clip_sigma: float = DEFAULT_CLIP_SIGMA
+
+    def __post_init__(self) -> None:
+        if self.in_channels not in (1, 3, 4):
+            raise ValueError(f"in_channels must be 1, 3 or 4, got {self.in_channels}")
+        if self.seq_len < 1 or (self.sequential and self.seq_len % 2 != 1):
+            raise ValueError(f"seq_len must be odd and >= 1, got {self.seq_len}")
+        if len(self.decoder_layers) != len(self.encoder_layers) or not self.encoder_layers:
+            raise ValueError("encoder_layers and decoder_layers need the same (non-zero) length")
+        if len(self.seq_kernels) != len(self.seq_dilations) or not self.seq_kernels:
+            raise ValueError("seq_kernels and seq_dilations need the same (non-zero) length")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if self.layer_order not in ("paper", "conv_bn_relu"):
+            raise ValueError(f"layer_order must be 'paper' or 'conv_bn_relu', got {self.layer_order!r}")
+
+    @property
+    def levels(self) -> int:
+        return len(self.encoder_layers)
+
+    @property
+    def stride(self) -> int:
+        """Input sizes must be multiples of this."""
+        return 2 ** self.levels
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+class ConvLayer(nn.Module):
+    """conv -> ReLU -> BN -> dropout (paper) or conv -> BN -> ReLU -> dropout, 2D or 3D."""
+
+    def __init__(self, cin: int, cout: int, kernel: int | tuple[int, ...], cfg: NetworkConfig, *,
+                 stride: int = 1, dilation: int | tuple[int, ...] = 1,
+                 padding: int | tuple[int, ...] | None = None, dims: int = 2) -> None:
+        super().__init__()
+        conv_t: Any = nn.Conv2d if dims == 2 else nn.Conv3d
+        bn_t = nn.BatchNorm2d if dims == 2 else nn.BatchNorm3d
+        if padding is None:
+            assert isinstance(kernel, int) and isinstance(dilation, int)
+            padding = dilation * (kernel - 1) // 2
+        self.conv = conv_t(cin, cout, kernel, stride=stride, padding=padding,
+                           dilation=dilation, bias=cfg.layer_order == "paper")
+        self.bn = bn_t(cout)
+        self.paper_order = cfg.layer_order == "paper"
+        self.drop = nn.Dropout(cfg.dropout) if cfg.dropout > 0 else nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.conv(x)
+        if self.paper_order:
+            x = self.bn(torch.relu(x))
+        else:
+            x = torch.relu(self.bn(x))
+        return self.drop(x)
+
+
+class DenseBlock(nn.Module):
+    """L layers (1x1 bottleneck to 2G, 3x3 to G), each fed the concatenation of all before it."""
+
+    def __init__(self, cin: int, layers: int, cfg: NetworkConfig, keep_input: bool) -> None:
+        super().__init__()
+        g = cfg.growth
+        self.layers = nn.ModuleList()
+        for i in range(layers):
+            self.layers.append(nn.Sequential(ConvLayer(cin + i * g, 2 * g, 1, cfg),
+                                             ConvLayer(2 * g, g, 3, cfg)))
+        self.keep_input = keep_input
+        self.out_channels = (cin if keep_input else 0) + layers * g
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        feats = [x]
+        for layer in self.layers:
+            feats.append(layer(torch.cat(feats, 1)))
+        if self.keep_input:
+            return torch.cat(feats, 1)
+        return torch.cat(feats[1:], 1)
+
+
+class Encoder(nn.Module):
+    """Preprocessing + FC-DenseNet encoder. Returns the skips (fine to coarse) and the code last."""
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.pre = Preprocess(cfg.in_channels, cfg.blur_size, cfg.blur_sigma, cfg.clip_sigma)
+        self.first = ConvLayer(cfg.in_channels, cfg.first_filters, 5, cfg)
+        c = cfg.first_filters
+        self.blocks = nn.ModuleList()
+        self.downs = nn.ModuleList()
+        self.skip_channels: list[int] = []
+        for n in cfg.encoder_layers:
+            block = DenseBlock(c, n, cfg, keep_input=True)
+            self.blocks.append(block)
+            c = block.out_channels
+            self.skip_channels.append(c)
+            half = max(c // 2, 1)
+            self.downs.append(nn.Sequential(ConvLayer(c, half, 1, cfg),
+                                            ConvLayer(half, half, 5, cfg, stride=2)))
+            c = half
+        self.code_block = DenseBlock(c, cfg.code_layers, cfg, keep_input=True)
+        self.code_channels = self.code_block.out_channels
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        x = self.first(self.pre(x))
+        out: list[torch.Tensor] = []
+        for block, down in zip(self.blocks, self.downs, strict=False):
+            x = block(x)
+            out.append(x)
+            x = down(x)
+        out.append(self.code_block(x))
+        return out
+
+
+class Decoder(nn.Module):
+    """Transposed-conv upsampling, optional skip concatenation, halving bottleneck, dense block."""
+
+    def __init__(self, cin: int, cfg: NetworkConfig, skip_channels: list[int] | None) -> None:
+        super().__init__()
+        self.ups = nn.ModuleList()
+        self.fuse = nn.ModuleList()
+        self.use_skips = skip_channels is not None
+        c = cin
+        for i, n in enumerate(cfg.decoder_layers):
+            level = cfg.levels - 1 - i
+            up_c = n * cfg.growth
+            self.ups.append(nn.ConvTranspose2d(c, up_c, 2, stride=2))
+            cat_c = up_c + (skip_channels[level] if skip_channels is not None else 0)
+            bott = max(cat_c // 2, 1)
+            block = DenseBlock(bott, n, cfg, keep_input=False)
+            self.fuse.append(nn.Sequential(ConvLayer(cat_c, bott, 1, cfg), block))
+            c = block.out_channels
+        self.out_channels = c
+
+    def forward(self, x: torch.Tensor, skips: list[torch.Tensor]) -> torch.Tensor:
+        n = len(self.ups)
+        for i, (up, fuse) in enumerate(zip(self.ups, self.fuse, strict=False)):
+            x = up(x)
+            if self.use_skips:
+                x = torch.cat([x, skips[n - 1 - i]], 1)
+            x = fuse(x)
+        return x
+
+
+def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
+    """Width of the 2D context convs so the baseline's parameters match the 3D module's."""
+    def params_3d() -> int:
+        c, total = cin, 0
+        for k in cfg.seq_kernels:
+            total += c * cfg.seq_filters * k * k * cfg.seq_len + 3 * cfg.seq_filters
+            c = cfg.seq_filters
+        return total
+
+    def params_2d(w: int) -> int:
+        c, total = cin, 0
+        for k in cfg.seq_kernels:
+            total += c * w * k * k + 3 * w
+            c = w
+        return total
+
+    target = params_3d()
+    return min(range(1, 16 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
+
+
+class SequentialFCN(nn.Module):
+    """Sequential FCN (or the baseline). ``forward`` recomputes a whole sequence (B, S, C, H, W);
+    ``encode`` + ``segment`` are the cached, per-frame path used at run time."""
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.sequential = cfg.sequential
+        self.seq_len = cfg.seq_len if cfg.sequential else 1
+        self.encoder = Encoder(cfg)
+        cc = self.encoder.code_channels
+        self.code_channels = cc
+        self.visual_decoder = Decoder(cc, cfg, self.encoder.skip_channels)
+        ctx: list[nn.Module] = []
+        c = cc
+        width = cfg.seq_filters if cfg.sequential else _baseline_width(cfg, cc)
+        n = len(cfg.seq_kernels)
+        for i, (k, d) in enumerate(zip(cfg.seq_kernels, cfg.seq_dilations, strict=False)):
+            sp = d * (k - 1) // 2
+            if cfg.sequential:
+                tpad = cfg.seq_len // 2 if i < n - 1 else 0
+                ctx.append(ConvLayer(c, width, (cfg.seq_len, k, k), cfg, dilation=(1, d, d),
+                                     padding=(tpad, sp, sp), dims=3))
+            else:
+                ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
+            c = width
+        self.context = nn.Sequential(*ctx)
+        self.context_decoder = Decoder(width, cfg, None)
+        m = cfg.merge_filters
+        self.merge = nn.Sequential(
+            ConvLayer(self.visual_decoder.out_channels + self.context_decoder.out_channels, m, 1, cfg),
+            ConvLayer(m, m, 3, cfg),
+            ConvLayer(m, m, 3, cfg),
+            nn.Conv2d(m, cfg.num_classes, 1),
+        )
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for mod in self.modules():
+            if isinstance(mod, (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d)):
+                nn.init.kaiming_normal_(mod.weight, nonlinearity="relu")  # He et al. 2015
+                if mod.bias is not None:
+                    nn.init.zeros_(mod.bias)
+
+    @torch.jit.export
+    def encode(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """Images (B, C, H, W), uint8 range -> [skip_0, ..., skip_{L-1}, visual code]."""
+        return self.encoder(x)
+
+    @torch.jit.export
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
+        """Logits (B, classes, H, W) of the current frame from its ``encode`` output and the
+        S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline)."""
+        code = feats[-1]
+        skips = feats[:-1]
+        visual = self.visual_decoder(code, skips)
+        if self.sequential:
+            seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
+            ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
+        else:
+            ctx = self.context(code)
+        ctx = self.context_decoder(ctx, skips)
+        return self.merge(torch.cat([visual, ctx], 1))
+
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+        """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it."""
+        b, s = seq.shape[0], seq.shape[1]
+        if self.sequential:
+            feats = self.encode(seq.flatten(0, 1))
+            codes = feats[-1].unflatten(0, (b, s))
+            current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]]
+            current.append(codes[:, -1])
+            return self.segment(current, codes[:, :-1])
+        feats = self.encode(seq[:, -1])
+        return self.segment(feats, feats[-1].unsqueeze(1)[:, :0])

@@ -1,0 +1,115 @@
+"""Stable weed ids across overlapping frames: greedy nearest-neighbour association in ``odom``.
+
+Consecutive images overlap, so a weed is detected several times. Detections are matched to the
+existing tracks by distance in the odometry frame (greedy, closest pairs first, within
+``assoc_radius_m``); a matched track averages the positions, an unmatched detection starts a new
+track. Tracks not seen for ``max_age_s`` are dropped, and at most ``max_tracks`` are kept.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .targets import WeedDetection, WeedTarget
+
+__all__ = ["TargetTracker"]
+
+
+@dataclass
+class _Track:
+    id: int
+    x: float
+    y: float
+    area_m2: float
+    confidence: float
+    near_crop: bool
+    first_seen: float
+    last_seen: float
+    hits: int = 1
+
+    def absorb(self, d: WeedDetection) -> None:
+        self.hits += 1
+        k = 1.0 / self.hits  # running means
+        self.x += k * (d.x - self.x)
+        self.y += k * (d.y - self.y)
+        self.area_m2 += k * (d.area_m2 - self.area_m2)
+        self.confidence += k * (d.confidence - self.confidence)
+        self.near_crop = self.near_crop or d.near_crop
+        self.last_seen = max(self.last_seen, d.stamp)
+
+
+class TargetTracker:
+    """Associates per-frame detections with weed tracks; see the module docstring."""
+
+    def __init__(self, assoc_radius_m: float = 0.03, max_age_s: float = 5.0, max_tracks: int = 10000) -> None:
+        if not (math.isfinite(assoc_radius_m) and assoc_radius_m >= 0):
+            raise InputError(f"TargetTracker: assoc_radius_m must be finite and >= 0, got {assoc_radius_m}")
+        if not (math.isfinite(max_age_s) and max_age_s >= 0):
+            raise InputError(f"TargetTracker: max_age_s must be finite and >= 0, got {max_age_s}")
+        if max_tracks < 1:
+            raise InputError(f"TargetTracker: max_tracks must be >= 1, got {max_tracks}")
+        self.assoc_radius_m = float(assoc_radius_m)
+        self.max_age_s = float(max_age_s)
+        self.max_tracks = int(max_tracks)
+        self._tracks: dict[int, _Track] = {}
+        self._next_id = 1
+        self._latest = -math.inf
+
+    def __len__(self) -> int:
+        return len(self._tracks)
+
+    @property
+    def total_tracks(self) -> int:
+        """Number of distinct weeds seen since the last reset (ids handed out)."""
+        return self._next_id - 1
+
+    def reset(self) -> None:
+        """Forget every track (odometry discontinuity); ids keep increasing, never reused."""
+        self._tracks.clear()
+        self._latest = -math.inf
+
+    def update(self, detections: Sequence[WeedDetection], stamp: float) -> list[WeedTarget]:
+        """Associate one frame's detections; returns one target per detection, in input order."""
+        self._latest = max(self._latest, stamp)
+        self._drop_stale()
+        tracks = list(self._tracks.values())
+        assigned: list[_Track | None] = [None] * len(detections)
+        if tracks and detections:
+            dx = np.array([d.x for d in detections])[:, None] - np.array([t.x for t in tracks])[None, :]
+            dy = np.array([d.y for d in detections])[:, None] - np.array([t.y for t in tracks])[None, :]
+            dist = np.hypot(dx, dy)
+            pairs = np.argwhere(dist <= self.assoc_radius_m)
+            order = np.argsort(dist[pairs[:, 0], pairs[:, 1]], kind="stable")
+            used_t: set[int] = set()
+            for di, ti in pairs[order]:
+                if assigned[di] is None and ti not in used_t:
+                    assigned[di] = tracks[ti]
+                    used_t.add(int(ti))
+        out: list[WeedTarget] = []
+        for d, tr in zip(detections, assigned):
+            if tr is None:
+                tr = _Track(self._next_id, d.x, d.y, d.area_m2, d.confidence, d.near_crop, d.stamp, d.stamp)
+                self._tracks[tr.id] = tr
+                self._next_id += 1
+            else:
+                tr.absorb(d)
+            out.append(WeedTarget(id=tr.id, x=tr.x, y=tr.y, area_m2=tr.area_m2, confidence=tr.confidence,
+                                  near_crop=tr.near_crop, stamp=d.stamp, hits=tr.hits, u=d.u, v=d.v))
+        self._bound()
+        return out
+
+    def _drop_stale(self) -> None:
+        horizon = self._latest - self.max_age_s
+        for tid in [tid for tid, t in self._tracks.items() if t.last_seen < horizon]:
+            del self._tracks[tid]
+
+    def _bound(self) -> None:
+        extra = len(self._tracks) - self.max_tracks
+        if extra > 0:
+            oldest = sorted(self._tracks.values(), key=lambda t: (t.last_seen, t.id))[:extra]
+            for t in oldest:
+                del self._tracks[t.id]

@@ -1,0 +1,55 @@
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from cropweed_ros.model.preprocess import Preprocess
+
+
+def _reference(img: np.ndarray, clip: float = 3.0) -> np.ndarray:
+    """Independent numpy/OpenCV version of Sec. III-B, channel by channel."""
+    out = np.empty(img.shape, np.float64)
+    for c in range(img.shape[2]):
+        ch = cv2.GaussianBlur(img[:, :, c].astype(np.float64), (5, 5), 1.0,
+                              borderType=cv2.BORDER_REFLECT_101)
+        z = (ch - ch.mean()) / (ch.std() + 1e-6)
+        out[:, :, c] = np.clip(z / clip, -1, 1)
+    return out
+
+
+@pytest.mark.parametrize("shape", [(48, 64, 4), (37, 53, 3), (96, 128, 4)])
+def test_matches_opencv_reference(shape: tuple[int, int, int]) -> None:
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, shape).astype(np.uint8)
+    img[10:20, 10:20] = 250  # a bright "plant" gives a skewed distribution
+    ref = _reference(img)
+    got = Preprocess(shape[2])(torch.from_numpy(img).permute(2, 0, 1)[None].float())
+    np.testing.assert_allclose(got[0].permute(1, 2, 0).numpy(), ref, atol=2e-5)
+
+
+def test_range_and_zero_centre() -> None:
+    img = torch.rand(2, 4, 40, 40) * 255
+    out = Preprocess(4)(img)
+    assert out.min() >= -1 and out.max() <= 1
+    assert out.mean(dim=(2, 3)).abs().max() < 0.02
+
+
+def test_invariant_to_gain_and_offset() -> None:
+    """Per-image standardisation removes lighting gain/offset (why the paper preprocesses)."""
+    img = torch.rand(1, 4, 32, 32) * 100
+    pre = Preprocess(4)
+    torch.testing.assert_close(pre(img), pre(img * 2.0 + 30.0), atol=1e-4, rtol=0)
+
+
+def test_constant_channel_is_zero() -> None:
+    out = Preprocess(1)(torch.full((1, 1, 16, 16), 80.0))
+    assert torch.all(out == 0)
+
+
+def test_rejects_bad_parameters() -> None:
+    with pytest.raises(ValueError, match="odd"):
+        Preprocess(4, size=4)
+    with pytest.raises(ValueError, match="positive"):
+        Preprocess(4, sigma=0.0)
