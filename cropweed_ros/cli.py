@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("cropweed_ros.sim.commands", "generate a synthetic field drive (dataset or bag)"),
     "train": ("cropweed_ros.train.commands", "train a model from a YAML config"),
     "evaluate": ("cropweed_ros.eval.commands", "object-wise evaluation of a model on a dataset"),
+    "experiment": ("cropweed_ros.train.experiments", "rerun one of the paper's experiments on simulated data"),
     "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
     "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),
     "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),

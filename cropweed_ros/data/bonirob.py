@@ -238,7 +238,7 @@ def write_extrinsics_yaml(extrinsics: dict[str, Sequence[float]], path: str | Pa
     """Write {name: (x, y, z, qx, qy, qz, qw)} in the extrinsics.yaml format; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(f"{name}: {' '.join(f'{v:.6g}' for v in vals)}\n\n"
+    path.write_text("".join(f"{name}: {' '.join(f'{v:.10g}' for v in vals)}\n\n"
                             for name, vals in extrinsics.items()))
     return path
 

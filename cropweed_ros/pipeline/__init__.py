@@ -1,1 +1,13 @@
-"""pipeline layer."""
+"""pipeline layer: the ROS-free per-frame pipeline (history, targets, tracker) shared by node and bags."""
+from __future__ import annotations
+
+from .history import Footprint, HistoryBuffer
+from .odometry import OdometryBuffer, OdomEvent
+from .overlay import make_overlay
+from .pipeline import Counters, FrameResult, Pipeline, PipelineConfig
+from .targets import TargetConfig, WeedDetection, WeedTarget, extract_targets
+from .tracker import TargetTracker
+
+__all__ = ["Footprint", "HistoryBuffer", "OdomEvent", "OdometryBuffer", "make_overlay", "Counters",
+           "FrameResult", "Pipeline", "PipelineConfig", "TargetConfig", "WeedDetection", "WeedTarget",
+           "extract_targets", "TargetTracker"]

@@ -46,7 +46,8 @@ class Footprint:
         """Ground footprint of ``camera`` on ``mount`` with the robot at ``pose``."""
         across, along = camera.footprint(mount.height)
         # the footprint is centred on the image centre, not on the principal point
-        bx, by = mount.pixel_to_base(camera, (camera.width - 1) / 2.0, (camera.height - 1) / 2.0)
+        bx, by = mount.pixel_to_base(camera, np.array((camera.width - 1) / 2.0),
+                                     np.array((camera.height - 1) / 2.0))
         cx, cy = pose.base_to_odom(bx, by)
         return Footprint(float(cx), float(cy), pose.yaw + mount.yaw, along, across)
 

@@ -24,7 +24,7 @@ from ..errors import ConfigError, CropweedError, InputError
 from ..model.inference import ModelRunner, model_input_size
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
-from .odometry import OdomEvent, OdometryBuffer
+from .odometry import OdometryBuffer, OdomEvent
 from .targets import TargetConfig, WeedTarget, extract_targets
 from .tracker import TargetTracker
 

@@ -90,7 +90,7 @@ class TargetTracker:
                     assigned[di] = tracks[ti]
                     used_t.add(int(ti))
         out: list[WeedTarget] = []
-        for d, tr in zip(detections, assigned):
+        for d, tr in zip(detections, assigned, strict=True):
             if tr is None:
                 tr = _Track(self._next_id, d.x, d.y, d.area_m2, d.confidence, d.near_crop, d.stamp, d.stamp)
                 self._tracks[tr.id] = tr

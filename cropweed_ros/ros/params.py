@@ -1,7 +1,8 @@
 """The segmenter node's parameters: defaults, descriptions, ranges and validation in one place.
 
 This module is ROS-free so that the defaults can be checked against ``config/segmenter.yaml``
-without rclpy; the node turns :data:`PARAM_SPECS` into ``ParameterDescriptor`` objects.
+without rclpy; the node turns :data:`PARAM_SPECS` into ``ParameterDescriptor`` objects. The
+pipeline's settings take their defaults from :class:`~cropweed_ros.pipeline.PipelineConfig`.
 """
 from __future__ import annotations
 
@@ -11,7 +12,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ConfigError
+from ..pipeline import PipelineConfig
 from ..types import CameraMount
+
+_PIPE = PipelineConfig()
+_MOUNT = CameraMount()
 
 __all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params"]
 
@@ -23,10 +28,10 @@ class SegmenterParams:
     model_path: str = ""                      # '' = the shipped default model
     device: str = "cpu"                       # torch device: cpu, cuda, cuda:N
     threads: int = 1                          # torch intra-op threads on the CPU
-    camera_height: float = 0.85               # metres above the ground
-    camera_x: float = 0.0                     # optical centre forward of base_link, metres
-    camera_y: float = 0.0                     # optical centre left of base_link, metres
-    camera_yaw: float = 0.0                   # image "up" vs robot forward, radians (CCW)
+    camera_height: float = _MOUNT.height      # metres above the ground
+    camera_x: float = _MOUNT.x                # optical centre forward of base_link, metres
+    camera_y: float = _MOUNT.y                # optical centre left of base_link, metres
+    camera_yaw: float = _MOUNT.yaw            # image "up" vs robot forward, radians (CCW)
     input_mode: str = "rgbn"                  # rgbn (one 4-channel topic) | separate (rgb + nir)
     image_topic: str = "/camera/rgbn/image_raw"
     camera_info_topic: str = "/camera/rgbn/camera_info"
@@ -38,11 +43,11 @@ class SegmenterParams:
     qos_reliability: str = "reliable"         # reliable | best_effort (inputs, policy latest)
     qos_depth: int = 5                        # history depth of input subscriptions (policy latest)
     pair_tolerance: float = 0.005             # max |stamp difference| of an rgb/nir pair, seconds
-    overlap_margin: float = 0.0               # keyframe: footprint overlap allowed, fraction of length
-    min_target_area: float = 2.0e-5           # weeds smaller than this (m^2) are not targets
-    safety_distance: float = 0.02             # weeds closer than this to a crop (m) are near_crop
-    withhold_near_crop: bool = True           # do not publish near_crop weeds as targets
-    max_latency: float = 0.5                  # policy latest: drop frames older than this (s); 0 = off
+    overlap_margin: float = _PIPE.overlap_margin        # keyframes: allowed footprint overlap
+    min_target_area: float = _PIPE.min_weed_area_m2     # weeds smaller than this (m^2): no target
+    safety_distance: float = _PIPE.safety_distance_m    # weeds closer to a crop (m): near_crop
+    withhold_near_crop: bool = _PIPE.withhold_near_crop  # do not publish near_crop weeds
+    max_latency: float = _PIPE.max_latency_s            # policy latest: older frames get no targets
     odom_wait: float = 0.2                    # lockstep: wait this long for odometry past the stamp (s)
     publish_overlay: bool = True              # compute ~/overlay (only while it has subscribers)
     policy: str = "latest"                    # latest (live, drops) | lockstep (replay, never drops)
@@ -50,6 +55,14 @@ class SegmenterParams:
 
     def mount(self) -> CameraMount:
         return CameraMount(self.camera_height, self.camera_x, self.camera_y, self.camera_yaw)
+
+    def pipeline_config(self) -> PipelineConfig:
+        """The pipeline settings these parameters stand for (the rest keep PipelineConfig's defaults)."""
+        return dataclasses.replace(_PIPE, mount=self.mount(), overlap_margin=self.overlap_margin,
+                                   min_weed_area_m2=self.min_target_area,
+                                   safety_distance_m=self.safety_distance,
+                                   withhold_near_crop=self.withhold_near_crop,
+                                   max_latency_s=self.max_latency)
 
 
 @dataclass(frozen=True)
@@ -87,11 +100,13 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "qos_depth": ParamSpec("input QoS history depth (policy latest; lockstep keeps all)", 1, 1000),
     "pair_tolerance": ParamSpec("max stamp difference of an rgb/nir pair (s)", 0.0, 1.0, read_only=False),
     "overlap_margin": ParamSpec("keyframe selection: allowed footprint overlap (fraction)", 0.0, 0.9),
-    "min_target_area": ParamSpec("minimum weed area to report as a target (m^2)", 0.0, 1.0),
-    "safety_distance": ParamSpec("weeds closer than this to a crop are flagged near_crop (m)", 0.0, 1.0),
-    "withhold_near_crop": ParamSpec("do not publish weeds flagged near_crop as targets"),
-    "max_latency": ParamSpec("policy latest: drop frames older than this when picked up (s); 0 = never",
-                             0.0, 60.0, read_only=False),
+    "min_target_area": ParamSpec("minimum weed area to report as a target (m^2)", 0.0, 1.0,
+                                 read_only=False),
+    "safety_distance": ParamSpec("weeds closer than this to a crop are flagged near_crop (m)", 0.0, 1.0,
+                                 read_only=False),
+    "withhold_near_crop": ParamSpec("do not publish weeds flagged near_crop as targets", read_only=False),
+    "max_latency": ParamSpec("policy latest: frames older than this (node clock - stamp, s) get a mask "
+                             "but no targets", 0.0, 60.0, read_only=False),
     "odom_wait": ParamSpec("lockstep: wait up to this long for odometry past the image stamp (s)",
                            0.0, 10.0, read_only=False),
     "publish_overlay": ParamSpec("publish ~/overlay (computed only while subscribed)", read_only=False),

@@ -150,7 +150,7 @@ class RenderConfig:
     soil_rgb: tuple[float, float, float] = (60.0, 49.0, 35.0)
     soil_nir: float = 55.0
     soil_contrast: float = 1.0         # scale of the texture amplitude
-    clod_density: float = 900.0        # clods per m^2
+    clod_density: float = 2500.0       # clods (and crumbs) per m^2
     clod_size: float = 0.012           # m, typical clod radius
     stone_density: float = 15.0        # per m^2
     residue_density: float = 25.0      # straw pieces per m^2
@@ -210,7 +210,7 @@ def _stuttgart() -> SimConfig:
                           weed_pressure=1.2, crop_area_cm2=(3.0, 25.0), weed_area_cm2=(2.0, 60.0),
                           weed_types=(0.45, 0.35, 0.2)),
         render=RenderConfig(soil_rgb=(92.0, 84.0, 74.0), soil_nir=95.0, soil_contrast=0.7,
-                            clod_density=500.0, clod_size=0.008, stone_density=60.0,
+                            clod_density=1500.0, clod_size=0.008, stone_density=60.0,
                             residue_density=5.0, moisture=0.15, plant_rgb=(70.0, 105.0, 45.0),
                             plant_nir=200.0, light_rgb=(1.0, 1.0, 1.08), vignetting=0.25,
                             sensor_noise=2.5))
@@ -222,7 +222,7 @@ def _bonn2017() -> SimConfig:
         field=FieldConfig(row_spacing=0.50, row_offset=0.08, intra_row_spacing=0.18,
                           weed_pressure=1.0, crop_area_cm2=(0.5, 3.0), weed_area_cm2=(0.5, 3.0),
                           weed_types=(0.4, 0.3, 0.3)),
-        render=RenderConfig(soil_rgb=(70.0, 56.0, 42.0), soil_nir=62.0, clod_density=1100.0,
+        render=RenderConfig(soil_rgb=(70.0, 56.0, 42.0), soil_nir=62.0, clod_density=3000.0,
                             clod_size=0.010, moisture=0.45, plant_rgb=(60.0, 88.0, 38.0),
                             plant_nir=165.0, light_rgb=(1.03, 1.0, 0.95)))
 

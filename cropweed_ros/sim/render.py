@@ -75,7 +75,7 @@ def plant_polygons(plant: Plant) -> list[tuple[np.ndarray, float]]:
         for k in range(n):
             ang = a0 + 2 * math.pi * k / n + (k % 2) * 0.3 + rng.normal(0, 0.2)
             length = 1.0 if k < 4 else 0.75 + 0.25 * rng.random()
-            leaves.append(_leaf(length, ratio * length, ang, rng.normal(0, 0.08), petiole, 0.9))
+            leaves.append(_leaf(length, ratio * length, ang, rng.normal(0, 0.04), petiole, 0.9))
     elif plant.kind == "broadleaf":
         n = int(rng.integers(3, 7))
         for k in range(n):
@@ -83,11 +83,12 @@ def plant_polygons(plant: Plant) -> list[tuple[np.ndarray, float]]:
             length = 0.7 + 0.3 * rng.random()
             leaves.append(_leaf(length, 0.75 * length, ang, rng.normal(0, 0.1), 0.2, 0.6))
     elif plant.kind == "grass":
-        n = int(rng.integers(1, 5))
+        cm2 = plant.area * 1e4
+        n = int(np.clip(rng.integers(1, 4) + cm2 // 6, 1, 12))
         for _ in range(n):
-            ang = a0 + rng.normal(0, 0.6)
+            ang = a0 + rng.normal(0, 0.7)
             length = 0.6 + 0.4 * rng.random()
-            leaves.append(_leaf(length, 0.07 * length, ang, rng.normal(0, 0.15), 0.0, 0.5, n=10))
+            leaves.append(_leaf(length, 0.12 * length, ang, rng.normal(0, 0.08), 0.0, 0.5, n=10))
     elif plant.kind == "rosette":
         n = int(rng.integers(7, 13))
         for k in range(n):
@@ -224,7 +225,7 @@ class GroundRenderer:
         h, w = self.rows_px, self.tile_px
         cells_per_tile_big = self.tile_px // self.big
         shade = np.zeros((h, w), np.float32)
-        for tag, div, amp in ((1, 1, 0.10), (2, 4, 0.07), (3, 16, 0.05)):
+        for tag, div, amp in ((1, 1, 0.10), (2, 4, 0.07), (3, 16, 0.06), (5, 64, 0.07)):
             cell = self.big // div
             if cell < 2:
                 continue
@@ -233,40 +234,54 @@ class GroundRenderer:
         wet = _cell_noise(self.seed, 4, self.big, index * cells_per_tile_big, cells_per_tile_big,
                           h // self.big, cells_per_tile_big)
         wet = np.clip((wet - 1.0 + 1.6 * r.moisture) * 1.5, 0, 1) * 0.25 * min(1.0, 2 * r.moisture)
-        # clods: lit tops with a dark crevice around them, drawn on the shading map
-        clods = np.zeros((h, w), np.float32)
-        x0 = index * self.field.tile_length
-        for t in (index - 1, index, index + 1):
-            rng = np.random.default_rng([self.seed, 31, t + 1_000_000])
-            area = self.field.tile_length * (h * res)
-            n = rng.poisson(r.clod_density * area)
-            cx = (t - index) * self.field.tile_length + rng.uniform(0, self.field.tile_length, n)
-            cy = rng.uniform(0, h * res, n)
-            rad = np.clip(rng.gamma(2.0, r.clod_size / 2.0, n), 0.002, 6 * r.clod_size)
-            ecc = rng.uniform(0.6, 1.0, n)
-            ang = rng.uniform(0, 180, n)
-            lum = rng.uniform(0.05, 0.25, n)
-            keep = (cx + rad > -0.01) & (cx - rad < self.field.tile_length + 0.01)
-            for X, Y, R, E, A, V in zip(cx[keep], cy[keep], rad[keep], ecc[keep], ang[keep], lum[keep]):
-                c = (int(round(X / res * 16)), int(round(Y / res * 16)))
-                ax = (max(16, int(R / res * 16)), max(16, int(R * E / res * 16)))
-                cv2.ellipse(clods, c, (ax[0] + 24, ax[1] + 24), float(A), 0, 360, -0.22, -1, cv2.LINE_8, 4)
-                cv2.ellipse(clods, c, ax, float(A), 0, 360, float(V), -1, cv2.LINE_AA, 4)
-                hl = (c[0] - ax[0] // 4, c[1] - ax[1] // 4)
-                cv2.ellipse(clods, hl, (ax[0] // 2, ax[1] // 2), float(A), 0, 360, float(V) + 0.08, -1,
-                            cv2.LINE_AA, 4)
-        clods = cv2.GaussianBlur(clods, (0, 0), max(0.6, 0.0012 / res))
+        clods = self._clods(index, h)
         fine = np.random.default_rng([self.seed, 32, index + 1_000_000]).standard_normal(
-            (h, w), dtype=np.float32) * 0.05
+            (h, w), dtype=np.float32) * 0.04
         shade = (1.0 + r.soil_contrast * (shade + clods + fine)) * (1.0 - wet)
         base = np.array([*r.soil_rgb, r.soil_nir], np.float32)
         img = shade[..., None] * base
-        # brightness-dependent colour: lit clod tops are a little more yellow, crevices greyer
-        img[..., 2] *= 1 - 0.25 * np.clip(clods, 0, 1)
-        self._soil_objects(index, img, x0)
+        # lit clod tops are a little more yellow, crevices greyer
+        img[..., 2] *= 1 - 0.3 * np.clip(clods, 0, 1)
+        self._soil_objects(index, img)
         return np.clip(img, 0, 255).astype(np.uint8)
 
-    def _soil_objects(self, index: int, img: np.ndarray, x0: float) -> None:
+    def _clods(self, index: int, h: int) -> np.ndarray:
+        """Shading map of soil clods: irregular lit polygons over dark crevices (light from top-left).
+
+        Clods of the neighbouring tiles near the border are drawn too, so tiles join seamlessly.
+        """
+        r, res, L = self.render, self.res, self.field.tile_length
+        out = np.zeros((h, self.tile_px), np.float32)
+        shadows, bodies, tops = [], [[] for _ in range(4)], []
+        for t in (index - 1, index, index + 1):
+            rng = np.random.default_rng([self.seed, 31, t + 1_000_000])
+            n = rng.poisson(r.clod_density * L * h * res)
+            # heavy-tailed sizes: many crumbs, some big clods
+            rad = np.clip(r.clod_size * 0.35 * (1 - rng.random(n)) ** -0.45, 0.0015, 5 * r.clod_size)
+            cx = (t - index) * L + rng.uniform(0, L, n)
+            cy = rng.uniform(0, h * res, n)
+            k = 7
+            ang = np.sort(rng.uniform(0, 2 * np.pi, (n, k)), 1)
+            rr = rad[:, None] * rng.uniform(0.65, 1.0, (n, k))
+            lum = rng.integers(0, 4, n)
+            keep = (cx + rad > -0.01) & (cx - rad < L + 0.01)
+            for i in np.flatnonzero(keep):
+                px = np.stack([cx[i] + rr[i] * np.cos(ang[i]), cy[i] + rr[i] * np.sin(ang[i])], 1) / res
+                shift = 0.3 * rad[i] / res
+                shadows.append(np.round((px + shift) * 16).astype(np.int32))
+                bodies[lum[i]].append(np.round(px * 16).astype(np.int32))
+                c = np.array([cx[i], cy[i]]) / res
+                tops.append(np.round(((px - c) * 0.55 + c - 0.25 * shift) * 16).astype(np.int32))
+        if shadows:
+            cv2.fillPoly(out, shadows, -0.35, cv2.LINE_8, 4)
+        for level, group in enumerate(bodies):
+            if group:
+                cv2.fillPoly(out, group, 0.03 + 0.06 * level, cv2.LINE_AA, 4)
+        if tops:
+            cv2.fillPoly(out, tops, 0.3, cv2.LINE_AA, 4)
+        return cv2.GaussianBlur(out, (0, 0), max(0.5, 0.0008 / res))
+
+    def _soil_objects(self, index: int, img: np.ndarray) -> None:
         """Stones (grey polygons) and straw residue (thin bright lines, bright in NIR)."""
         r, res = self.render, self.res
         h = img.shape[0]
@@ -276,23 +291,25 @@ class GroundRenderer:
             off = (t - index) * L
             for _ in range(rng.poisson(r.stone_density * L * h * res)):
                 c = np.array([off + rng.uniform(0, L), rng.uniform(0, h * res)])
-                rad = rng.gamma(2.0, 0.006)
+                rad = min(rng.gamma(2.0, 0.003), 0.03)
                 k = int(rng.integers(5, 9))
                 ang = np.sort(rng.uniform(0, 2 * math.pi, k))
                 rr = rad * rng.uniform(0.6, 1.0, k)
                 pts = c + np.stack([rr * np.cos(ang), rr * np.sin(ang)], 1)
-                grey = rng.uniform(0.9, 1.5)
+                grey = rng.uniform(0.9, 1.4)
                 col = np.array([*r.soil_rgb, r.soil_nir]) * grey
                 col[:3] = col[:3].mean() * 0.4 + col[:3] * 0.6
                 q = np.round(pts / res * 16).astype(np.int32)
                 cv2.fillPoly(img, [q], tuple(float(v) for v in col), cv2.LINE_AA, 4)
+                top = np.round(((pts - c) * 0.5 + c - 0.2 * rad) / res * 16).astype(np.int32)
+                cv2.fillPoly(img, [top], tuple(float(v) * 1.12 for v in col), cv2.LINE_AA, 4)
             for _ in range(rng.poisson(r.residue_density * L * h * res)):
                 a = np.array([off + rng.uniform(0, L), rng.uniform(0, h * res)])
                 ang = rng.uniform(0, 2 * math.pi)
                 ln = rng.uniform(0.01, 0.05)
                 b = a + ln * np.array([math.cos(ang), math.sin(ang)])
-                col = (float(r.soil_rgb[0] * 1.9), float(r.soil_rgb[1] * 1.9), float(r.soil_rgb[2] * 1.7),
-                       float(r.soil_nir * 1.9))
+                col = (float(r.soil_rgb[0] * 1.7), float(r.soil_rgb[1] * 1.7), float(r.soil_rgb[2] * 1.5),
+                       float(r.soil_nir * 1.8))
                 pa, pb = (tuple(int(v) for v in np.round(p / res * 16)) for p in (a, b))
                 cv2.line(img, pa, pb, col, max(1, int(round(0.002 / res))), cv2.LINE_AA, 4)
 
