@@ -73,7 +73,7 @@ def _colour_codes(colours: Mapping[tuple[int, int, int], int]) -> dict[int, int]
     return {(r << 16) | (g << 8) | b: int(c) for (r, g, b), c in colours.items()}
 
 
-_DEFAULT_COLOURS = {tuple(c): i for i, c in enumerate(CLASS_COLOURS)}
+_DEFAULT_COLOURS: dict[tuple[int, int, int], int] = {c: i for i, c in enumerate(CLASS_COLOURS)}
 
 
 def labels_from_colour(rgb: np.ndarray, *, source: str = "annotation",
@@ -213,7 +213,7 @@ class LabelledDataset:
         found = _by_key(folder)
         out = tuple(found.get(k) for k in self.keys)
         if required:
-            for key, path in zip(self.keys, out):
+            for key, path in zip(self.keys, out, strict=True):
                 if path is None:
                     raise DatasetError(f"{folder}: no {what} for frame {key!r} ({self._rgb[self.keys.index(key)]})")
         extra = sorted(set(found) - set(self.keys))

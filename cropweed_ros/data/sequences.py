@@ -19,12 +19,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
 from ..errors import InputError
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 
 __all__ = ["build_sequences", "overlap_threshold", "select_keyframes", "travel_along"]
 
 FrameOrPose = Frame | Pose2D | None
+_EPS = 1e-9  # metres: a travel equal to the threshold up to rounding counts as enough
 
 
 def _pose(item: FrameOrPose) -> Pose2D | None:
@@ -40,8 +43,8 @@ def overlap_threshold(camera: CameraModel, mount: CameraMount, margin: float = 0
 
 def travel_along(a: Pose2D, b: Pose2D, mount: CameraMount) -> float:
     """|Camera-centre displacement from ``a`` to ``b``| projected on ``b``'s image vertical axis."""
-    ax, ay = a.base_to_odom(mount.x, mount.y)
-    bx, by = b.base_to_odom(mount.x, mount.y)
+    ax, ay = a.base_to_odom(np.asarray(mount.x), np.asarray(mount.y))
+    bx, by = b.base_to_odom(np.asarray(mount.x), np.asarray(mount.y))
     heading = b.yaw + mount.yaw
     return abs(float(bx - ax) * math.cos(heading) + float(by - ay) * math.sin(heading))
 
@@ -84,7 +87,7 @@ def select_keyframes(frames: Sequence[FrameOrPose], camera: CameraModel | None =
     for i, p in enumerate(poses):
         if p is None:
             continue
-        if last is None or travel_along(last, p, mount) >= threshold:
+        if last is None or travel_along(last, p, mount) >= threshold - _EPS:
             keys.append(i)
             last = p
     return keys
@@ -127,6 +130,6 @@ def _previous(poses: list[Pose2D | None], j: int, use_poses: bool, threshold: fl
     assert ref is not None
     for i in range(j - 1, -1, -1):
         p = poses[i]
-        if p is not None and travel_along(p, ref, mount) >= threshold:
+        if p is not None and travel_along(p, ref, mount) >= threshold - _EPS:
             return i
     return None

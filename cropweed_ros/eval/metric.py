@@ -99,7 +99,7 @@ class MetricResult:
         cm = np.asarray(self.pixel_confusion, dtype=np.float64)
         inter = np.diag(cm)
         union = cm.sum(0) + cm.sum(1) - inter
-        return tuple(_ratio(float(i), float(u)) for i, u in zip(inter, union))
+        return tuple(_ratio(float(i), float(u)) for i, u in zip(inter, union, strict=True))
 
     @property
     def mean_iou(self) -> float:
@@ -112,7 +112,7 @@ class MetricResult:
             "crop": self.crop.to_dict(),
             "weed": self.weed.to_dict(),
             "intra_weed": None if self.intra_weed is None else self.intra_weed.to_dict(),
-            "iou": {name: _json(v) for name, v in zip(CLASS_NAMES, self.iou)},
+            "iou": {name: _json(v) for name, v in zip(CLASS_NAMES, self.iou, strict=True)},
             "mean_iou": _json(self.mean_iou),
             "pixel_confusion": [list(r) for r in self.pixel_confusion],
             "object_confusion": [list(r) for r in self.object_confusion],
@@ -245,7 +245,7 @@ def format_table(results: Mapping[str, MetricResult]) -> str:
     widths = [max(len(row[i]) for row in table) for i in range(len(head1))]
 
     def line(row: list[str]) -> str:
-        return " | ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths)))
+        return " | ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
 
     sep = "-+-".join("-" * w for w in widths)
     return "\n".join([line(head1), line(head2), sep, *(line(r) for r in rows)])

@@ -77,9 +77,10 @@ def plot_class_scores(results: MetricResult | Mapping[str, MetricResult], path: 
     width = 0.8 / max(len(results), 1)
     for k, (name, r) in enumerate(results.items()):
         vals = [r.crop.precision, r.crop.recall, r.crop.f1, r.weed.precision, r.weed.recall, r.weed.f1]
+        texts = ["n/a" if np.isnan(v) else f"{100.0 * v:.0f}" for v in vals]
         vals = [0.0 if np.isnan(v) else 100.0 * v for v in vals]
         bars = ax.bar(x + (k - (len(results) - 1) / 2) * width, vals, width, label=name or None)
-        ax.bar_label(bars, fmt="%.0f", fontsize=7)
+        ax.bar_label(bars, labels=texts, fontsize=7)
     ax.set_xticks(x, groups)
     ax.set_ylim(0, 105)
     ax.set_ylabel("%")
@@ -102,12 +103,12 @@ def save_montage(samples: Sequence[Sample], path: str | Path, *, max_width: int 
         raise InputError(f"{path}: no samples for the montage")
     fig = _figure(figsize=(9.0, 2.4 * len(samples)))
     axes = fig.subplots(len(samples), 3, squeeze=False)
-    for row, (image, pred, gt) in zip(axes, samples):
+    for row, (image, pred, gt) in zip(axes, samples, strict=True):
         if image.shape[:2] != pred.shape or pred.shape != gt.shape:
             raise InputError(f"montage sample shapes differ: {image.shape}, {pred.shape}, {gt.shape}")
         panels = (_fit(np.ascontiguousarray(image[..., :3]), max_width, False),
                   _fit(colour_mask(pred), max_width, True), _fit(colour_mask(gt), max_width, True))
-        for ax, panel, title in zip(row, panels, ("image", "prediction", "ground truth")):
+        for ax, panel, title in zip(row, panels, ("image", "prediction", "ground truth"), strict=True):
             ax.imshow(panel)
             ax.set_title(title, fontsize=9)
             ax.set_axis_off()

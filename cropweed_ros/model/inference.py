@@ -8,19 +8,51 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError, ModelLoadError
 from ..types import CameraModel
-from .artifact import ModelMetadata, load_artifact
+from .artifact import DeployModule, ModelMetadata, load_artifact
+from .network import SequentialFCN
 
-__all__ = ["ModelRunner", "StepResult", "model_input_size", "configure_threads"]
+__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", "configure_threads",
+           "to_channels_last"]
+
+
+@dataclass(frozen=True)
+class InferenceOptions:
+    """How an artifact is run. ``backend='eager'`` rebuilds the network from the artifact's
+    metadata and weights (needed for channels_last and bf16); ``'script'`` runs the TorchScript
+    graph as saved. See ``cropweed bench`` for what each costs and how far it is from fp32."""
+
+    backend: Literal["eager", "script"] = "eager"
+    precision: Literal["fp32", "bf16"] = "fp32"
+    channels_last: bool = True
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("eager", "script"):
+            raise ConfigError(f"backend must be 'eager' or 'script', got {self.backend!r}")
+        if self.precision not in ("fp32", "bf16"):
+            raise ConfigError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+
+    @property
+    def name(self) -> str:
+        return f"{self.backend}-{self.precision}" + ("-channels_last" if self.channels_last else "")
+
+
+def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
+    """NHWC weights for every 2D layer (3D convs keep their layout)."""
+    for m in module.modules():
+        if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d)):
+            m.to(memory_format=torch.channels_last)
+    return module
 
 
 def configure_threads(threads: int | None) -> int:
@@ -64,18 +96,47 @@ class StepResult:
 class ModelRunner:
     """Runs a model artifact (or an eager network with ``encode``/``segment``) frame by frame."""
 
-    def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu") -> None:
+    def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu",
+                 options: InferenceOptions | None = None) -> None:
+        self.options = options or InferenceOptions(backend="script", channels_last=False)
         self.module: Any = module.eval()
         self.meta = meta
         self.device = torch.device(device)
         self.channels = meta.network.in_channels
         self.seq_len = meta.sequence_length
+        self._memory_format = torch.channels_last if self.options.channels_last else torch.contiguous_format
+        if self.options.channels_last and isinstance(module, torch.nn.Module) and \
+                not isinstance(module, torch.jit.ScriptModule):
+            to_channels_last(module)
 
     @classmethod
-    def from_artifact(cls, path: str | Path, device: str = "cpu", expect_channels: int | None = None
-                      ) -> ModelRunner:
+    def from_artifact(cls, path: str | Path, device: str = "cpu", expect_channels: int | None = None,
+                      options: InferenceOptions | None = None) -> ModelRunner:
+        """Load ``path``; with the eager backend (default) the network is rebuilt from the metadata."""
+        opts = options or InferenceOptions()
         module, meta = load_artifact(path, device, expect_channels=expect_channels)
-        return cls(module, meta, device)
+        if opts.backend == "eager":
+            net = SequentialFCN(meta.network)
+            wanted = net.state_dict().keys()  # TorchScript also lists non-persistent buffers
+            state = {k.removeprefix("net."): v for k, v in module.state_dict().items()
+                     if k.removeprefix("net.") in wanted}
+            try:
+                net.load_state_dict(state, strict=True)
+            except RuntimeError as err:
+                raise ModelLoadError(f"{path}: weights do not fit the architecture in its metadata: {err}") from err
+            module = DeployModule(net).to(device)
+        elif opts.channels_last:
+            raise ConfigError("channels_last needs the eager backend")
+        return cls(module, meta, device, opts)
+
+    @contextlib.contextmanager
+    def _context(self) -> Iterator[None]:
+        with torch.inference_mode():
+            if self.options.precision == "bf16":
+                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                    yield
+            else:
+                yield
 
     @property
     def input_size(self) -> tuple[int, int]:
@@ -89,10 +150,10 @@ class ModelRunner:
         if image.shape[0] % stride or image.shape[1] % stride:
             raise InputError(f"image size {image.shape[1]}x{image.shape[0]} is not a multiple of {stride}")
         t = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
-        return t.permute(2, 0, 1).unsqueeze(0).float()
+        return t.permute(2, 0, 1).unsqueeze(0).float().contiguous(memory_format=self._memory_format)
 
     def encode(self, image: np.ndarray) -> list[torch.Tensor]:
-        with torch.inference_mode():
+        with self._context():
             return self.module.encode(self.to_tensor(image))
 
     def past_tensor(self, past_codes: Sequence[torch.Tensor], current: torch.Tensor) -> torch.Tensor:
@@ -110,7 +171,7 @@ class ModelRunner:
         return current.unsqueeze(1)[:, :0]
 
     def segment(self, feats: list[torch.Tensor], past_codes: Sequence[torch.Tensor]) -> np.ndarray:
-        with torch.inference_mode():
+        with self._context():
             probs = self.module.segment(feats, self.past_tensor(past_codes, feats[-1]))
         return probs[0].float().cpu().numpy()
 
@@ -123,6 +184,7 @@ class ModelRunner:
         """Full recomputation over S images (oldest first, current last): probabilities (C, H, W)."""
         if len(images) != self.seq_len:
             raise InputError(f"full recomputation needs {self.seq_len} images, got {len(images)}")
-        seq = torch.cat([self.to_tensor(im) for im in images], 0).unsqueeze(0)
-        with torch.inference_mode():
+        seq = torch.stack([torch.from_numpy(np.ascontiguousarray(im)).permute(2, 0, 1).float()
+                           for im in images], 0).unsqueeze(0).to(self.device)
+        with self._context():
             return self.module(seq)[0].float().cpu().numpy()

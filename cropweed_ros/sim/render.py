@@ -206,7 +206,7 @@ class GroundRenderer:
         # larger plants: slightly brighter, more saturated
         stage = min(1.0, p.area * 1e4 / 30.0)
         base = base * (1 + 0.1 * stage * np.array([-0.3, 0.4, -0.3, 0.2]))
-        for (poly, bright), q in zip(polys, pts):
+        for (_poly, bright), q in zip(polys, pts, strict=True):
             col = np.clip(base * bright, 0, 255)
             cv2.fillPoly(image, [q], tuple(float(c) for c in col), cv2.LINE_AA, 4)
         # midribs: a lighter line along the leaves of large-enough plants
@@ -221,7 +221,7 @@ class GroundRenderer:
 
     def _soil(self, index: int) -> np.ndarray:
         """Soil texture (h, w, 4) uint8 of tile ``index``: noise, moisture, clods, stones, residue."""
-        r, res = self.render, self.res
+        r = self.render
         h, w = self.rows_px, self.tile_px
         cells_per_tile_big = self.tile_px // self.big
         shade = np.zeros((h, w), np.float32)

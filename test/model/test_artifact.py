@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from cropweed_ros.errors import MetadataMismatchError, ModelLoadError
+from cropweed_ros.errors import ConfigError, MetadataMismatchError, ModelLoadError
 from cropweed_ros.model.artifact import (
     DeployModule,
     ModelMetadata,
@@ -17,7 +17,7 @@ from cropweed_ros.model.artifact import (
     load_artifact,
     read_metadata,
 )
-from cropweed_ros.model.inference import ModelRunner, model_input_size
+from cropweed_ros.model.inference import InferenceOptions, ModelRunner, model_input_size
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.types import CameraModel
 
@@ -138,3 +138,30 @@ def test_model_input_size_matches_ground_resolution() -> None:
     assert (w, h) == (512, 384)  # the paper: ~1 mm/px at 512x384
     half = bonirob.scaled(648, 483)
     assert model_input_size(half, 0.85, meta) == (512, 384)
+
+
+@pytest.mark.parametrize("options", [InferenceOptions(), InferenceOptions(channels_last=False),
+                                     InferenceOptions(backend="script", channels_last=False)])
+def test_inference_paths_agree_with_fp32(artifact: tuple[Path, SequentialFCN], options: InferenceOptions) -> None:
+    """Every exact path matches the TorchScript fp32 graph; cached codes stay interchangeable."""
+    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(backend="script", channels_last=False))
+    run = ModelRunner.from_artifact(artifact[0], options=options)
+    rng = np.random.default_rng(3)
+    imgs = [rng.integers(0, 256, (48, 64, 4), dtype=np.uint8) for _ in range(5)]
+    codes = [run.encode(im)[-1] for im in imgs[:4]]
+    np.testing.assert_allclose(run.step(imgs[4], codes).probs, ref.full(imgs), atol=1e-4)
+
+
+def test_bf16_path_within_tolerance(artifact: tuple[Path, SequentialFCN]) -> None:
+    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(channels_last=False))
+    run = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(precision="bf16"))
+    img = np.random.default_rng(4).integers(0, 256, (48, 64, 4), dtype=np.uint8)
+    diff = np.abs(run.step(img, []).probs - ref.step(img, []).probs).max()
+    assert diff < 0.05
+
+
+def test_inference_options_validation() -> None:
+    with pytest.raises(ConfigError, match="precision"):
+        InferenceOptions(precision="fp8")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="backend"):
+        InferenceOptions(backend="onnx")  # type: ignore[arg-type]

@@ -1,0 +1,428 @@
+"""The ``segmenter`` node: a thin rclpy adapter around :class:`~cropweed_ros.pipeline.Pipeline`.
+
+Callbacks only convert and check messages (:mod:`.convert`) and hand frames to one worker thread,
+which owns the pipeline (it is not thread-safe), feeds it the odometry received so far and
+publishes the results with the input image's header. Policies: ``latest`` (live; one pending
+frame, a newer frame replaces it and the replaced one is counted as dropped) and ``lockstep``
+(replay; every frame in order, KEEP_ALL/RELIABLE inputs, nothing dropped). Bad input is logged
+(throttled per kind), counted in /diagnostics, and the node goes on with the next message.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from ..errors import ConfigError, CropweedError, InputError
+from ..model import default_model_path
+from ..model.inference import ModelRunner, configure_threads
+from ..pipeline import FrameResult, Pipeline, make_overlay
+from ..types import CameraModel, Frame, Pose2D
+from . import convert
+from .pairing import LatestMailbox, Mailbox, QueueMailbox, StampPairer
+from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
+from .stats import NodeStats
+
+__all__ = ["SegmenterNode", "main", "load_runner", "NODE_NAME"]
+
+NODE_NAME = "segmenter"
+#: A frame stamp this far before the last one is a restart (bag loop), not an out-of-order frame.
+RESTART_BACKWARDS_S = 1.0
+LOG_THROTTLE_S = 2.0
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A converted input frame waiting for the worker."""
+
+    header: Header
+    stamp: float
+    image: np.ndarray
+    camera: CameraModel
+    received: float  # monotonic time of arrival
+
+
+def load_runner(params: SegmenterParams) -> ModelRunner:
+    """Load the model the parameters name ('' = the shipped default); ModelLoadError when unusable."""
+    configure_threads(params.threads)
+    path = Path(params.model_path) if params.model_path else default_model_path()
+    return ModelRunner.from_artifact(path, params.device, expect_channels=4)
+
+
+def _descriptor(name: str, default: Any) -> ParameterDescriptor:
+    spec = PARAM_SPECS[name]
+    desc = ParameterDescriptor(name=name, description=spec.description, read_only=spec.read_only)
+    if spec.choices:
+        desc.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.low is not None and spec.high is not None:
+        if isinstance(default, bool):
+            pass
+        elif isinstance(default, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+    desc.type = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(default)]
+    return desc
+
+
+class SegmenterNode(Node):
+    """Crop/weed segmentation of a 4-channel camera stream; see docs/node.md for the interface."""
+
+    def __init__(self, runner: ModelRunner | None = None, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = self._declare_parameters()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        p = self.params
+        self.runner = runner if runner is not None else load_runner(p)
+        self.pipeline = Pipeline(self.runner, p.pipeline_config())
+        self.stats = NodeStats()
+        self._loggers: dict[str, Any] = {}
+        self._lockstep = p.policy == "lockstep"
+        self._mailbox: Mailbox[_Job] = QueueMailbox() if self._lockstep else LatestMailbox()
+        self._camera: CameraModel | None = None
+        self._last_stamp = -math.inf
+        self._odom_cond = threading.Condition()
+        self._odom_pending: deque[Pose2D] = deque(maxlen=4096)
+        self._odom_latest = -math.inf
+        self._pending_cfg: SegmenterParams | None = None
+        self._pipe_counters: dict[str, Any] = {}
+
+        in_qos, out_qos = self._qos()
+        self.pub_mask = self.create_publisher(Image, "~/label_mask", out_qos)
+        self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos)
+        self.pub_targets = self.create_publisher(PoseArray, "~/weed_targets", out_qos)
+        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        if p.input_mode == "rgbn":
+            self.create_subscription(Image, p.image_topic, self._on_rgbn, in_qos)
+            self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos)
+            self._pairer: StampPairer[Image, Image] | None = None
+        else:
+            self._pairer = StampPairer(p.pair_tolerance, on_discard=self._on_unpaired)
+            self.create_subscription(Image, p.rgb_topic, self._on_rgb, in_qos)
+            self.create_subscription(Image, p.nir_topic, self._on_nir, in_qos)
+            self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos)
+        odom_qos = in_qos if self._lockstep else QoSProfile(depth=100, reliability=in_qos.reliability)
+        self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+
+        self._worker = threading.Thread(target=self._work, name="segmenter_worker", daemon=True)
+        self._worker.start()
+        meta = self.runner.meta
+        self.get_logger().info(
+            f"ready: policy {p.policy}, input {p.input_mode}, model {meta.network.in_channels}ch "
+            f"seq {self.runner.seq_len} at {meta.ground_resolution_m * 1e3:.2f} mm/px, device {p.device}")
+
+    # --- parameters -------------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> SegmenterParams:
+        defaults = SegmenterParams()
+        values: dict[str, Any] = {}
+        for f in dataclasses.fields(SegmenterParams):
+            default = getattr(defaults, f.name)
+            try:
+                param = self.declare_parameter(f.name, default, _descriptor(f.name, default))
+            except Exception as err:  # rclpy raises several types for bad overrides
+                raise ConfigError(f"parameter {f.name}: {err}") from err
+            value = param.value
+            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            values[f.name] = value
+        return check_params(SegmenterParams(**values))
+
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for prm in params:
+            value = prm.value
+            if prm.name in changes or not hasattr(self.params, prm.name):
+                return SetParametersResult(successful=False, reason=f"unknown parameter {prm.name!r}")
+            if isinstance(getattr(self.params, prm.name), float) and isinstance(value, int) \
+                    and not isinstance(value, bool):
+                value = float(value)
+            reason = validate_value(prm.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[prm.name] = value
+        if not hasattr(self, "pipeline"):  # still declaring: nothing to apply yet
+            return SetParametersResult(successful=True)
+        self.params = dataclasses.replace(self.params, **changes)
+        if self._pairer is not None:
+            self._pairer.tolerance = self.params.pair_tolerance
+        self._pending_cfg = self.params  # the worker applies it between frames
+        return SetParametersResult(successful=True)
+
+    def _qos(self) -> tuple[QoSProfile, QoSProfile]:
+        p = self.params
+        if self._lockstep:
+            keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+            return keep_all, keep_all
+        rel = ReliabilityPolicy.RELIABLE if p.qos_reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
+        return QoSProfile(depth=p.qos_depth, reliability=rel), QoSProfile(depth=10)
+
+    # --- input callbacks ----------------------------------------------------------------------------
+
+    def _fail(self, kind: str, message: str, *, error: bool = True) -> None:
+        """Count and log (throttled per kind) one problem with the input or the processing."""
+        (self.stats.on_error if error else self.stats.on_warning)(kind)
+        logger = self._loggers.get(kind)
+        if logger is None:
+            logger = self._loggers[kind] = self.get_logger().get_child(kind)
+        logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        try:
+            self._camera = convert.camera_model_from_info(msg)
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.pose_from_odometry(msg, self.params.odom_topic)
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+            return
+        with self._odom_cond:
+            self._odom_pending.append(pose)
+            self._odom_latest = max(self._odom_latest, pose.stamp)
+            self._odom_cond.notify_all()
+
+    def _on_rgbn(self, msg: Image) -> None:
+        self.stats.on_received()
+        try:
+            image = convert.rgbn_from_image(msg, self.params.image_topic)
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+            return
+        self._submit(msg.header, image)
+
+    def _on_rgb(self, msg: Image) -> None:
+        assert self._pairer is not None
+        pair = self._pairer.add_a(convert.stamp_to_sec(msg.header.stamp), msg)
+        if pair is not None:
+            self._on_pair(*pair)
+
+    def _on_nir(self, msg: Image) -> None:
+        assert self._pairer is not None
+        pair = self._pairer.add_b(convert.stamp_to_sec(msg.header.stamp), msg)
+        if pair is not None:
+            self._on_pair(*pair)
+
+    def _on_unpaired(self, stream: str, stamp: float) -> None:
+        topic = self.params.rgb_topic if stream == "a" else self.params.nir_topic
+        self.stats.on_dropped("unpaired")
+        self._fail("unpaired", f"{topic}: image at {stamp:.6f} s found no partner within "
+                               f"{self.params.pair_tolerance} s; dropped", error=False)
+
+    def _on_pair(self, rgb: Image, nir: Image) -> None:
+        self.stats.on_received()
+        try:
+            image = convert.rgbn_from_pair(rgb, nir, self.params.rgb_topic, self.params.nir_topic)
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+            return
+        self._submit(rgb.header, image)
+
+    def _submit(self, header: Header, image: np.ndarray) -> None:
+        """Check stamp order and calibration, then hand the frame to the worker."""
+        stamp = convert.stamp_to_sec(header.stamp)
+        cam = self._camera
+        topic = self.params.image_topic if self.params.input_mode == "rgbn" else self.params.rgb_topic
+        if cam is None:
+            info = (self.params.camera_info_topic if self.params.input_mode == "rgbn"
+                    else self.params.rgb_camera_info_topic)
+            self._fail("camera_info", f"{topic}: frame at {stamp:.6f} s skipped: no CameraInfo received on "
+                                      f"{info} yet")
+            return
+        h, w = image.shape[:2]
+        if (cam.width, cam.height) != (w, h):
+            self._fail("camera_info", f"{topic}: image is {w}x{h} but CameraInfo says {cam.width}x"
+                                      f"{cam.height}; frame at {stamp:.6f} s skipped")
+            return
+        if stamp <= self._last_stamp:
+            if self._last_stamp - stamp < RESTART_BACKWARDS_S:
+                self._fail("stamp_order", f"{topic}: stamp {stamp:.6f} s is not after the previous frame's "
+                                          f"{self._last_stamp:.6f} s; frame skipped")
+                return
+            self._fail("time_backwards", f"{topic}: time went back {self._last_stamp - stamp:.3f} s "
+                                         f"(bag loop?); history reset", error=False)
+        self._last_stamp = stamp
+        dropped = self._mailbox.put(_Job(header, stamp, image, cam, time.monotonic()))
+        if dropped is not None:
+            self.stats.on_dropped("busy")
+
+    # --- worker -------------------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while not self._mailbox.closed:
+            job = self._mailbox.get(timeout=0.2)
+            if job is None:
+                continue
+            try:
+                self._process(job)
+            except CropweedError as err:
+                self._fail(type(err).__name__, f"frame at {job.stamp:.6f} s: {err}")
+            except Exception as err:  # the node must survive anything a frame can trigger
+                self._fail("internal", f"frame at {job.stamp:.6f} s: unexpected {type(err).__name__}: {err}")
+
+    def _feed_odometry(self, stamp: float) -> None:
+        with self._odom_cond:
+            if self._lockstep and self._odom_latest > -math.inf:
+                self._odom_cond.wait_for(lambda: self._odom_latest >= stamp or self._mailbox.closed,
+                                         self.params.odom_wait)
+            poses = list(self._odom_pending)
+            self._odom_pending.clear()
+        for pose in poses:
+            try:
+                event = self.pipeline.add_odometry(pose)
+            except InputError as err:
+                self._fail("odometry", str(err))
+                continue
+            if event is not None:
+                self._fail(f"odom_{event.kind}", event.detail, error=False)
+
+    def _apply_pending_config(self) -> None:
+        p, self._pending_cfg = self._pending_cfg, None
+        if p is not None:
+            self.pipeline.cfg = dataclasses.replace(
+                self.pipeline.cfg, min_weed_area_m2=p.min_target_area, safety_distance_m=p.safety_distance,
+                withhold_near_crop=p.withhold_near_crop, max_latency_s=p.max_latency)
+
+    def _process(self, job: _Job) -> FrameResult:
+        self._feed_odometry(job.stamp)
+        self._apply_pending_config()
+        frame = Frame(job.image, job.stamp, job.camera, frame_id=job.header.frame_id)
+        now = None if self._lockstep else self.get_clock().now().nanoseconds * 1e-9
+        result = self.pipeline.process(frame, now)
+        self._publish(job, result)
+        for w in result.warnings:
+            kind = "no_pose" if w.startswith("no odometry") else "stale" if "old" in w else "pipeline"
+            self._fail(kind, w, error=False)
+        done_wall = time.monotonic()
+        stamp_latency = self.get_clock().now().nanoseconds * 1e-9 - job.stamp
+        need = max(self.runner.seq_len - 1, 1)
+        self.stats.on_processed(result.model_ms, result.total_ms, done_wall - job.received, stamp_latency,
+                                result.history_fill / need)
+        self._pipe_counters = self.pipeline.counters.as_dict()
+        return result
+
+    def _publish(self, job: _Job, result: FrameResult) -> None:
+        self.pub_mask.publish(convert.image_from_labels(result.labels, job.header))
+        if self.params.publish_overlay and self.pub_overlay.get_subscription_count() > 0:
+            rgb = make_overlay(job.image, result.labels, result.targets)
+            self.pub_overlay.publish(convert.image_from_overlay(rgb, job.header))
+        odom_header = Header(stamp=job.header.stamp, frame_id=self.params.odom_frame)
+        self.pub_targets.publish(convert.pose_array_from_targets(result.targets, odom_header))
+        self.pub_markers.publish(convert.marker_array_from_targets(result.targets, odom_header))
+
+    # --- diagnostics --------------------------------------------------------------------------------
+
+    def diagnostics_report(self) -> convert.DiagnosticReport:
+        snap = self.stats.snapshot(new_period=True)
+        values: list[tuple[str, str]] = [
+            ("frames received", str(snap.received)),
+            ("frames processed", str(snap.processed)),
+            ("frames dropped", str(snap.dropped_total)),
+            ("errors", str(snap.errors_total)),
+            ("rate (Hz)", f"{snap.rate_hz:.2f}"),
+            ("model latency (ms)", f"{snap.model_ms:.1f}"),
+            ("pipeline latency (ms)", f"{snap.total_ms:.1f}"),
+            ("end-to-end latency (ms)", f"{snap.latency_ms:.1f}"),
+            ("stamp-to-publish latency (ms)", f"{snap.stamp_latency_ms:.1f}"),
+            ("history fill", f"{snap.history_fill:.2f}"),
+            ("queue", str(len(self._mailbox))),  # type: ignore[arg-type]
+            ("policy", self.params.policy),
+        ]
+        values += [(f"dropped.{k}", str(v)) for k, v in sorted(snap.dropped.items())]
+        values += [(f"errors.{k}", str(v)) for k, v in sorted(snap.errors.items())]
+        values += [(f"warnings.{k}", str(v)) for k, v in sorted(snap.warnings.items())]
+        values += [(f"pipeline.{k}", str(v)) for k, v in dict(self._pipe_counters).items()]
+        if snap.errors_in_period:
+            level, message = 1, f"{snap.errors_in_period} bad input(s) or failure(s) in the last period"
+        elif snap.received == 0:
+            level, message = 1, "no images received yet"
+        elif snap.dropped_in_period and self._lockstep:
+            level, message = 1, "frames dropped in lockstep"
+        else:
+            level, message = 0, f"ok, {snap.rate_hz:.1f} Hz"
+        return convert.DiagnosticReport(f"{self.get_name()}: segmentation", level, message,
+                                        self.get_fully_qualified_name(), tuple(values))
+
+    def publish_diagnostics(self) -> None:
+        self.pub_diag.publish(convert.diagnostic_array([self.diagnostics_report()], self.get_clock().now().to_msg()))
+
+    def destroy_node(self) -> None:
+        self._mailbox.close()
+        with self._odom_cond:
+            self._odom_cond.notify_all()
+        if self._worker.is_alive():
+            self._worker.join(timeout=5.0)
+        super().destroy_node()
+
+
+def _arg_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=NODE_NAME,
+        description="Crop/weed segmentation node (ROS 2). Parameters are ROS parameters: "
+                    "--ros-args -p model_path:=FILE -p policy:=lockstep, or --params-file "
+                    "config/segmenter.yaml. Parameters and defaults: " + ", ".join(
+                        f"{f.name}={getattr(SegmenterParams(), f.name)!r}"
+                        for f in dataclasses.fields(SegmenterParams)))
+    return parser
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run cropweed_ros segmenter``; returns the exit status."""
+    argv = list(sys.argv if args is None else args)
+    _arg_parser().parse_args(remove_ros_args(argv)[1:])  # --help exits here, before rclpy starts
+    rclpy.init(args=argv)
+    node: SegmenterNode | None = None
+    try:
+        node = SegmenterNode()
+    except CropweedError as err:
+        print(f"{NODE_NAME}: fatal: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 130
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""Training configuration: frozen dataclasses loaded from YAML (unknown keys are rejected).
+
+Defaults are the paper's recipe (Sec. IV-B): weighted cross-entropy (soil 1, crop 10, weed 10),
+RMSprop with learning rate 0.01 divided by 10 after epochs 10 and 25, dropout 1/3 and He
+initialisation (network defaults), mini-batches of B=2 sequences of S=5 images.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from ..config import from_dict, load_yaml, to_dict
+from ..errors import ConfigError
+from ..model.network import NetworkConfig
+
+__all__ = [
+    "FieldVariation",
+    "DataConfig",
+    "InputConfig",
+    "OptimConfig",
+    "AugmentConfig",
+    "TrainConfig",
+    "load_train_config",
+    "config_with_overrides",
+]
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FieldVariation:
+    """Per-field random draws of the field layout (uniform in [min, max]; None keeps the preset's).
+
+    The paper's arrangement experiment varies the intra-row distance (0.15-0.25 m), the inter-row
+    distance (0.30-0.60 m) and the weed pressure (0-200 % of the crops).
+    """
+
+    row_spacing: Range | None = None
+    intra_row_spacing: Range | None = None
+    weed_pressure: Range | None = None
+    row_offset: Range | None = None
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            r = getattr(self, f.name)
+            if r is not None and not (0.0 <= r[0] <= r[1] if f.name != "row_offset" else r[0] <= r[1]):
+                raise ConfigError(f"data.vary.{f.name}: expected min <= max, got {r}")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where training sequences come from.
+
+    ``source: sim``: the simulator (``mode``, ``preset``), one field per ``sequences_per_field``
+    sequences, field seeds drawn from ``seed`` (and the process rank). ``train_sequences`` renders
+    a fixed pool once and reuses it every epoch (like a dataset); without it every step gets fresh
+    sequences. ``source: dataset``: a Sugar Beets layout folder at ``path``; the last
+    ``val_sequences`` of its sequences are held out for validation.
+    """
+
+    source: Literal["sim", "dataset"] = "sim"
+    mode: Literal["realistic", "arrangement"] = "realistic"
+    preset: str = "bonn2016"
+    seed: int = 0
+    sequences_per_field: int = 4
+    sequences_per_epoch: int = 200
+    train_sequences: int | None = None
+    vary: FieldVariation = field(default_factory=FieldVariation)
+    path: str | None = None
+    val_sequences: int = 16
+    val_seed: int = 1_000_003
+    prefetch: int = 2
+
+    def __post_init__(self) -> None:
+        if self.source == "dataset" and not self.path:
+            raise ConfigError("data.path is required when data.source is 'dataset'")
+        if self.source == "sim":
+            from ..sim.config import PRESETS
+            if self.preset not in PRESETS:
+                raise ConfigError(f"data.preset: unknown simulator preset {self.preset!r}; known: {sorted(PRESETS)}")
+        if self.sequences_per_field < 1 or self.sequences_per_epoch < 1:
+            raise ConfigError("data.sequences_per_field and data.sequences_per_epoch must be >= 1")
+        if self.train_sequences is not None and self.train_sequences < 1:
+            raise ConfigError(f"data.train_sequences must be >= 1 or null, got {self.train_sequences}")
+        if self.val_sequences < 0 or self.prefetch < 0:
+            raise ConfigError("data.val_sequences and data.prefetch must be >= 0")
+        if self.val_seed == self.seed:
+            raise ConfigError(f"data.val_seed must differ from data.seed ({self.seed})")
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """Network input size; ``ground_resolution_m`` (m/px) is derived from the camera when null
+    and checked against it (5 % tolerance) when given."""
+
+    width: int = 128
+    height: int = 96
+    ground_resolution_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ConfigError(f"input size must be positive, got {self.width}x{self.height}")
+        if self.ground_resolution_m is not None and not self.ground_resolution_m > 0:
+            raise ConfigError(f"input.ground_resolution_m must be > 0, got {self.ground_resolution_m}")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Loss, RMSprop and the step schedule (``milestones`` in epochs, lr multiplied by ``gamma``)."""
+
+    lr: float = 0.01
+    alpha: float = 0.9           # RMS decay (TensorFlow's default 0.9, the paper used TensorFlow)
+    eps: float = 1e-8
+    momentum: float = 0.0
+    weight_decay: float = 0.0
+    milestones: tuple[int, ...] = (10, 25)
+    gamma: float = 0.1
+    class_weights: tuple[float, ...] = (1.0, 10.0, 10.0)
+    grad_clip: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.lr > 0 or not 0.0 < self.alpha < 1.0 or not self.eps > 0:
+            raise ConfigError(f"optim: need lr > 0, 0 < alpha < 1, eps > 0; got {self.lr}, {self.alpha}, {self.eps}")
+        if list(self.milestones) != sorted(self.milestones) or any(m < 1 for m in self.milestones):
+            raise ConfigError(f"optim.milestones must be increasing epochs >= 1, got {self.milestones}")
+        if any(w < 0 for w in self.class_weights):
+            raise ConfigError(f"optim.class_weights must be >= 0, got {self.class_weights}")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Augmentations that keep the row geometry; flips act identically on all frames of a sequence.
+
+    ``brightness`` (grey levels) and ``contrast`` (relative) are the half-widths of uniform
+    jitters drawn once per sequence.
+    """
+
+    hflip: bool = True
+    vflip: bool = True
+    brightness: float = 15.0
+    contrast: float = 0.15
+
+    def __post_init__(self) -> None:
+        if self.brightness < 0 or not 0.0 <= self.contrast < 1.0:
+            raise ConfigError(f"augment: need brightness >= 0, 0 <= contrast < 1; got "
+                              f"{self.brightness}, {self.contrast}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    name: str = "run"
+    data: DataConfig = field(default_factory=DataConfig)
+    input: InputConfig = field(default_factory=InputConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    batch_size: int = 2
+    epochs: int = 40
+    steps_per_epoch: int | None = None   # default: data.sequences_per_epoch / (batch * processes)
+    seed: int = 0
+    threads: int = 1
+    device: str = "auto"                 # auto | cpu | cuda | cuda:N
+    checkpoint_every: int = 1            # epochs
+    export: Literal["best", "last"] = "best"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        stride = self.network.stride
+        if self.input.width % stride or self.input.height % stride:
+            raise ConfigError(f"input size {self.input.width}x{self.input.height} must be a multiple of "
+                              f"the network stride {stride}")
+        if len(self.optim.class_weights) != self.network.num_classes:
+            raise ConfigError(f"optim.class_weights has {len(self.optim.class_weights)} values for "
+                              f"{self.network.num_classes} classes")
+        if self.batch_size < 1 or self.epochs < 1 or self.checkpoint_every < 1 or self.threads < 0:
+            raise ConfigError("batch_size, epochs and checkpoint_every must be >= 1, threads >= 0")
+        if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
+            raise ConfigError(f"steps_per_epoch must be >= 1 or null, got {self.steps_per_epoch}")
+        if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
+            raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
+
+    @property
+    def seq_len(self) -> int:
+        """Frames per training sequence (the baseline gets the same sequences, uses the last)."""
+        return self.network.seq_len
+
+    def to_dict(self) -> dict[str, object]:
+        return to_dict(self)
+
+
+def load_train_config(path: str | Path) -> TrainConfig:
+    """Read a TrainConfig from YAML."""
+    return load_yaml(TrainConfig, path)
+
+
+def config_with_overrides(cfg: TrainConfig, overrides: dict[str, object]) -> TrainConfig:
+    """Copy with dotted overrides (``{'network.sequential': False, 'epochs': 2}``), re-validated."""
+    data = to_dict(cfg)
+    for key, value in overrides.items():
+        node = data
+        parts = key.split(".")
+        for p in parts[:-1]:
+            if not isinstance(node.get(p), dict):
+                raise ConfigError(f"override {key!r}: {p!r} is not a section")
+            node = node[p]  # type: ignore[assignment]
+        if parts[-1] not in node:
+            raise ConfigError(f"override {key!r}: unknown key {parts[-1]!r}")
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return from_dict(TrainConfig, data)

@@ -1,0 +1,342 @@
+"""Generator-based data pipeline: sequences of S frames -> (B, S, C, H, W) float / (B, H, W) int64.
+
+Training sequences come from the simulator (one seeded field per ``sequences_per_field``
+sequences, optional per-field layout draws) or from a Sugar Beets layout folder (sequences of
+non-overlapping keyframes, :func:`~cropweed_ros.data.sequences.build_sequences`). Everything is
+deterministic in (seed, rank, epoch), so a run resumed at an epoch boundary sees the same data.
+Memory stays bounded: streamed sequences are rendered on demand (optionally a few ahead in a
+background thread), and a fixed pool holds exactly ``train_sequences`` uint8 sequences.
+"""
+from __future__ import annotations
+
+import dataclasses
+import queue
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..data.sequences import build_sequences
+from ..errors import DatasetError, InputError
+from ..types import CameraModel, CameraMount, Frame, Pose2D
+from .config import AugmentConfig, DataConfig, FieldVariation, TrainConfig
+
+__all__ = [
+    "SeqSample",
+    "Drive",
+    "field_seed",
+    "sim_config_for",
+    "sim_drive",
+    "dataset_drive",
+    "drive_sequences",
+    "resize_frame",
+    "augment",
+    "to_batch",
+    "TrainStream",
+    "prefetch",
+    "ARRANGEMENT_VARIATION",
+]
+
+#: The paper's arrangement experiment (Sec. IV-F): intra-row 0.15-0.25 m, inter-row 0.30-0.60 m,
+#: weed pressure 0-200 %.
+ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
+                                       weed_pressure=(0.0, 2.0))
+
+
+@dataclass(frozen=True)
+class SeqSample:
+    """One sequence, oldest first: images (S, H, W, C) uint8, labels of the last frame (H, W),
+    and the intra-row weed flags of the last frame (H, W) bool when known."""
+
+    images: np.ndarray
+    labels: np.ndarray
+    intra_row: np.ndarray | None = None
+
+
+def field_seed(*key: int) -> int:
+    """A 31-bit seed from an integer key (e.g. (seed, rank, field index))."""
+    return int(np.random.SeedSequence([int(k) & 0xFFFFFFFF for k in key]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
+                   seed: int) -> object:
+    """The SimConfig of one field: the preset at ``width`` x ``height``, layout drawn from ``vary``."""
+    from ..sim.config import preset as sim_preset
+    cfg = sim_preset(preset, mode)  # type: ignore[arg-type]
+    cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, width=width, height=height))
+    if vary is None:
+        return cfg
+    rng = np.random.default_rng([seed, 77])
+    changes = {}
+    for f in dataclasses.fields(vary):
+        r = getattr(vary, f.name)
+        if r is not None:
+            changes[f.name] = float(rng.uniform(r[0], r[1]))
+    if changes:
+        fld = dataclasses.replace(cfg.field, **changes)
+        if fld.intra_row_band >= fld.row_spacing / 2:
+            fld = dataclasses.replace(fld, intra_row_band=0.4 * fld.row_spacing)
+        cfg = dataclasses.replace(cfg, field=fld)
+    return cfg
+
+
+def _sample_from_frames(frames: Sequence[Frame]) -> SeqSample:
+    from ..sim.simulator import SIM_EXTRAS_KEY
+    last = frames[-1]
+    if last.labels is None:
+        raise InputError(f"frame at stamp {last.stamp} has no labels")
+    info = last.extras.get(SIM_EXTRAS_KEY)
+    intra = getattr(info, "intra_row_mask", None) if info is not None else None
+    return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra)
+
+
+def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
+                  seq_len: int, per_field: int, key: Sequence[int]) -> Iterator[SeqSample]:
+    """Endless training sequences: field k has seed ``field_seed(*key, k)``."""
+    from ..sim.simulator import Simulator
+    k = 0
+    while True:
+        seed = field_seed(*key, k)
+        sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)  # type: ignore[arg-type]
+        for frames in sim.sequences(seq_len, count=per_field):
+            yield _sample_from_frames(frames)
+        k += 1
+
+
+# --------------------------------------------------------------------------- drives (evaluation)
+@dataclass(frozen=True)
+class Drive:
+    """Random access to one drive's frames, with poses known up front (for sequence building)."""
+
+    poses: tuple[Pose2D | None, ...]
+    camera: CameraModel
+    mount: CameraMount
+    get: Callable[[int], Frame]
+    name: str
+    synthetic: bool
+
+
+def sim_drive(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None, seed: int,
+              frames: int) -> Drive:
+    """A simulated drive of ``frames`` camera frames (rendered on access)."""
+    from ..sim.simulator import Simulator
+    sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)  # type: ignore[arg-type]
+    poses = tuple(sim.odom.at(sim.stamp(i)) for i in range(frames))
+    return Drive(poses, sim.camera, sim.mount, sim.frame, f"sim:{preset}:{mode}:{seed}", True)
+
+
+def dataset_drive(root: str) -> Drive:
+    """A Sugar Beets layout folder as a drive (images read on access)."""
+    from ..data.dataset import LabelledDataset
+    ds = LabelledDataset(root)
+    return Drive(tuple(ds.poses), ds.camera, ds.mount, ds.__getitem__, str(root), False)
+
+
+def drive_sequences(drive: Drive, seq_len: int, *, pad: bool = False) -> list[tuple[int, ...]]:
+    """Sequences of non-overlapping keyframes (the data/sequences rule), oldest first."""
+    return build_sequences(list(drive.poses), seq_len, camera=drive.camera, mount=drive.mount, pad=pad)
+
+
+def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, height: int,
+                 extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Resize to ``width`` x ``height``: INTER_AREA for the image, nearest for labels/flags."""
+    if image.shape[1] == width and image.shape[0] == height:
+        return image, labels, extra
+    img = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+    if img.ndim == 2:
+        img = img[..., None]
+    lab = None if labels is None else cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST)
+    ext = None if extra is None else cv2.resize(extra.astype(np.uint8), (width, height),
+                                                interpolation=cv2.INTER_NEAREST).astype(bool)
+    return img, lab, ext
+
+
+def dataset_sequences(root: str, seq_len: int, width: int, height: int
+                      ) -> tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample], float]:
+    """Index sequences of a dataset folder, a loader to SeqSample at the input size, and m/px."""
+    drive = dataset_drive(root)
+    seqs = drive_sequences(drive, seq_len)
+    if not seqs:
+        raise DatasetError(f"{root}: no sequences of {seq_len} non-overlapping frames")
+    cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def frame(i: int) -> tuple[np.ndarray, np.ndarray]:
+        if i in cache:
+            cache.move_to_end(i)
+            return cache[i]
+        f = drive.get(i)
+        img, lab, _ = resize_frame(f.image, f.labels, width, height)
+        assert lab is not None
+        cache[i] = (img, lab)
+        if len(cache) > 4 * seq_len:
+            cache.popitem(last=False)
+        return img, lab
+
+    def load(seq: tuple[int, ...]) -> SeqSample:
+        items = [frame(i) for i in seq]
+        return SeqSample(np.stack([im for im, _ in items]), items[-1][1])
+
+    res = drive.camera.scaled(width, height).ground_resolution(drive.mount.height)
+    return seqs, load, res
+
+
+# ------------------------------------------------------------------------------- augmentation
+def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
+    """Flips (same for every frame and the labels) and a per-sequence brightness/contrast jitter."""
+    images, labels, intra = sample.images, sample.labels, sample.intra_row
+    if cfg.hflip and rng.random() < 0.5:
+        images, labels = images[:, :, ::-1], labels[:, ::-1]
+        intra = None if intra is None else intra[:, ::-1]
+    if cfg.vflip and rng.random() < 0.5:
+        images, labels = images[:, ::-1], labels[::-1]
+        intra = None if intra is None else intra[::-1]
+    if cfg.brightness > 0 or cfg.contrast > 0:
+        gain = 1.0 + rng.uniform(-cfg.contrast, cfg.contrast)
+        bias = rng.uniform(-cfg.brightness, cfg.brightness)
+        mean = images.mean(axis=(1, 2), keepdims=True)
+        images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
+    return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
+                     None if intra is None else np.ascontiguousarray(intra))
+
+
+def to_batch(samples: Sequence[SeqSample]) -> tuple[torch.Tensor, torch.Tensor]:
+    """SeqSamples -> images (B, S, C, H, W) float32 in uint8 range, labels (B, H, W) int64."""
+    imgs = torch.from_numpy(np.stack([s.images for s in samples])).permute(0, 1, 4, 2, 3).float()
+    labels = torch.from_numpy(np.stack([s.labels for s in samples]).astype(np.int64))
+    return imgs, labels
+
+
+# ------------------------------------------------------------------------------ training stream
+class TrainStream:
+    """Per-epoch batches for one process (``rank`` of ``world``), deterministic in (seed, rank, epoch)."""
+
+    def __init__(self, cfg: TrainConfig, rank: int = 0, world: int = 1) -> None:
+        self.cfg = cfg
+        self.rank, self.world = rank, world
+        d = cfg.data
+        w, h = cfg.input.width, cfg.input.height
+        self._pool: list[SeqSample] | None = None
+        self._dataset: tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample]] | None = None
+        self._vary = None if _empty(d.vary) else d.vary
+        if d.source == "dataset":
+            assert d.path is not None
+            seqs, load, self.m_per_px = dataset_sequences(d.path, cfg.seq_len, w, h)
+            n_val = min(d.val_sequences, len(seqs) - 1)
+            train = seqs[:len(seqs) - n_val] if n_val > 0 else seqs
+            self.val_index = seqs[len(seqs) - n_val:] if n_val > 0 else []
+            self._dataset = (train[rank::world] or train, load)
+            self.sequences_per_epoch = len(train)
+        else:
+            from ..sim.simulator import Simulator
+            probe = Simulator(sim_config_for(d.mode, d.preset, w, h, None, 0), 0)  # type: ignore[arg-type]
+            self.m_per_px = probe.camera.ground_resolution(probe.mount.height)
+            self.val_index = []
+            self.sequences_per_epoch = d.train_sequences or d.sequences_per_epoch
+        want = cfg.input.ground_resolution_m
+        if want is not None and abs(want - self.m_per_px) > 0.05 * self.m_per_px:
+            raise InputError(f"input.ground_resolution_m {want} does not match the data's {self.m_per_px:.5f} m/px "
+                             f"at {w}x{h}")
+
+    @property
+    def steps_per_epoch(self) -> int:
+        if self.cfg.steps_per_epoch is not None:
+            return self.cfg.steps_per_epoch
+        return max(1, self.sequences_per_epoch // (self.cfg.batch_size * self.world))
+
+    def _sim_source(self, key: Sequence[int]) -> Iterator[SeqSample]:
+        d, i = self.cfg.data, self.cfg.input
+        return sim_sequences(d.mode, d.preset, i.width, i.height, self._vary, self.cfg.seq_len,
+                             d.sequences_per_field, key)
+
+    def _pool_samples(self) -> list[SeqSample]:
+        if self._pool is None:
+            d = self.cfg.data
+            n = max(1, (d.train_sequences or 1) // self.world)
+            src = self._sim_source((d.seed, self.rank, 0xF00D))
+            self._pool = [next(src) for _ in range(n)]
+        return self._pool
+
+    def validation(self) -> list[SeqSample]:
+        """Held-out sequences (fixed seed, independent of rank and of the training seeds)."""
+        d = self.cfg.data
+        if d.source == "dataset":
+            assert self._dataset is not None
+            return [self._dataset[1](s) for s in self.val_index]
+        src = self._sim_source((d.val_seed, 0xBEEF))
+        return [next(src) for _ in range(d.val_sequences)]
+
+    def epoch(self, epoch: int) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        """``steps_per_epoch`` batches of epoch ``epoch`` (0-based)."""
+        cfg, d = self.cfg, self.cfg.data
+        rng = np.random.default_rng([d.seed, self.rank, epoch, 5])
+        source: Iterator[SeqSample]
+        if self._dataset is not None or d.train_sequences is not None:
+            items: Sequence[object]
+            if self._dataset is not None:
+                items, load = self._dataset[0], self._dataset[1]
+            else:
+                items, load = self._pool_samples(), None
+
+            def cycle() -> Iterator[SeqSample]:
+                while True:
+                    for j in rng.permutation(len(items)):
+                        it = items[int(j)]
+                        yield load(it) if load is not None else it  # type: ignore[arg-type,misc]
+            source = cycle()
+        else:
+            source = self._sim_source((d.seed, self.rank, epoch))
+
+        def batches() -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+            for _ in range(self.steps_per_epoch):
+                yield to_batch([augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)])
+        return prefetch(batches(), d.prefetch)
+
+
+def _empty(v: FieldVariation) -> bool:
+    return all(getattr(v, f.name) is None for f in dataclasses.fields(v))
+
+
+_END = object()
+
+
+def prefetch(it: Iterator[tuple[torch.Tensor, torch.Tensor]], depth: int
+             ) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """Run ``it`` in a background thread, at most ``depth`` items ahead (0: inline)."""
+    if depth <= 0:
+        yield from it
+        return
+    q: queue.Queue[object] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def work() -> None:
+        try:
+            for item in it:
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(_END)
+        except BaseException as err:  # re-raised in the consumer
+            q.put(err)
+
+    t = threading.Thread(target=work, name="cropweed-data", daemon=True)
+    t.start()
+    try:
+        while True:
+            item = q.get()
+            if item is _END:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item  # type: ignore[misc]
+    finally:
+        stop.set()
+        t.join(timeout=5)
