@@ -21,11 +21,21 @@ import torch
 
 from .. import __version__
 from ..errors import ConfigError
-from .inference import configure_threads
+from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters
 from .profile import count_macs
 
-__all__ = ["add_arguments", "run", "measure"]
+__all__ = ["add_arguments", "run", "measure", "compare_paths", "PATHS", "TOLERANCE"]
+
+#: inference paths compared by ``--paths`` (the first is the reference)
+PATHS: dict[str, InferenceOptions] = {
+    "script-fp32": InferenceOptions(backend="script", channels_last=False),
+    "eager-fp32": InferenceOptions(channels_last=False),
+    "eager-fp32-cl": InferenceOptions(channels_last=True),
+    "eager-bf16-cl": InferenceOptions(precision="bf16", channels_last=True),
+}
+#: a path may be a default only within this distance of fp32: max |dp| and label agreement
+TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -42,6 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (median)")
     p.add_argument("--baseline", action="store_true", help="also time the single-image baseline")
     p.add_argument("--json", help="write the figures to this JSON file")
+    p.add_argument("--paths", action="store_true",
+                   help="also compare inference paths (fp32/bf16, channels_last, TorchScript) on a model")
+    p.add_argument("--model", help="artifact for --paths (default: the shipped model)")
 
 
 def _median_ms(fn: Callable[[], object], repeats: int) -> float:
@@ -94,10 +107,56 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['model']:<11} {r['size']:>8} {r['parameters']:>8,} "
               f"{r['gmac_cached']:>5.2f}/{r['gmac_naive']:<5.2f} {r['cached_ms']:>10.1f} {r['naive_ms']:>9.1f} "
               f"{r['naive_over_cached']:>11.2f}x {r['mac_bound_ratio']:>8.2f}x")
+    paths: list[dict[str, Any]] = []
+    if args.paths:
+        from . import default_model_path
+        model = Path(args.model) if args.model else default_model_path()
+        for w, h in sizes:
+            paths.extend(compare_paths(model, w, h, args.repeats))
+        print(f"\ninference paths on {model.name} (cached per-frame; tolerance vs script-fp32: "
+              f"max |dp| <= {TOLERANCE['max_abs_prob']}, labels >= {TOLERANCE['label_agreement']:.1%})")
+        print(f"{'path':<15} {'size':>8} {'ms':>8} {'speed-up':>9} {'max |dp|':>9} {'labels':>8} {'ok':>4}")
+        for r in paths:
+            print(f"{r['path']:<15} {r['size']:>8} {r['ms']:>8.1f} {r['speedup']:>8.2f}x "
+                  f"{r['max_abs_prob']:>9.4f} {r['label_agreement']:>7.2%} {'yes' if r['within'] else 'NO':>4}")
     if args.json:
         out = {"package_version": __version__, "torch": torch.__version__, "threads": threads,
-               "cpu_count": os.cpu_count(), "machine": platform.machine(), "results": rows}
+               "cpu_count": os.cpu_count(), "machine": platform.machine(), "results": rows,
+               "paths": paths, "tolerance": TOLERANCE}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")
     return 0
+
+
+def _frames(width: int, height: int, n: int) -> list[Any]:
+    """Simulated bonn2016 frames (synthetic) at the given size, for the tolerance check."""
+    from ..sim.config import preset
+    from ..sim.simulator import Simulator
+    cfg = preset("bonn2016").with_overrides(**{"camera.width": width, "camera.height": height})
+    return [f.image for f in Simulator(cfg, seed=11).frames(n)]
+
+
+def compare_paths(model: Path, width: int, height: int, repeats: int) -> list[dict[str, Any]]:
+    """Latency and distance from fp32 of every path in PATHS, cached per-frame, at one size."""
+    images = _frames(width, height, 6)
+    rows: list[dict[str, Any]] = []
+    ref_probs: list[Any] = []
+    base_ms = 0.0
+    for name, opts in PATHS.items():
+        runner = ModelRunner.from_artifact(model, options=opts)
+        codes: list[torch.Tensor] = []
+        probs = []
+        for im in images:
+            step = runner.step(im, codes)
+            codes = (codes + [step.code])[-(runner.seq_len - 1):] if runner.seq_len > 1 else []
+            probs.append(step.probs)
+        ms = _median_ms(lambda: runner.step(images[-1], codes), repeats)
+        if not ref_probs:
+            ref_probs, base_ms = probs, ms
+        diff = max(float(abs(p - q).max()) for p, q in zip(probs, ref_probs))
+        agree = sum(float((p.argmax(0) == q.argmax(0)).mean()) for p, q in zip(probs, ref_probs)) / len(probs)
+        rows.append({"path": name, "size": f"{width}x{height}", "ms": ms, "speedup": base_ms / ms,
+                     "max_abs_prob": diff, "label_agreement": agree,
+                     "within": diff <= TOLERANCE["max_abs_prob"] and agree >= TOLERANCE["label_agreement"]})
+    return rows

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from ..config import load_yaml
 from ..errors import ConfigError
@@ -184,7 +184,7 @@ class SimConfig:
     camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
 
-    def with_overrides(self, **kwargs: object) -> SimConfig:
+    def with_overrides(self, **kwargs: Any) -> SimConfig:
         """Copy with dotted overrides, e.g. ``with_overrides(**{'robot.speed': 0.5})``."""
         cfg: SimConfig = self
         for key, value in kwargs.items():
@@ -192,10 +192,11 @@ class SimConfig:
             if not tail:
                 cfg = dataclasses.replace(cfg, **{head: value})
                 continue
-            sub = getattr(cfg, head, None)
+            sub: Any = getattr(cfg, head, None)
             if sub is None or not dataclasses.is_dataclass(sub) or not hasattr(sub, tail):
                 raise ConfigError(f"sim config: unknown override {key!r}")
-            cfg = dataclasses.replace(cfg, **{head: dataclasses.replace(sub, **{tail: value})})
+            new_sub: Any = dataclasses.replace(sub, **{tail: value})
+            cfg = dataclasses.replace(cfg, **{head: new_sub})
         return cfg
 
 

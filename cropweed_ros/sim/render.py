@@ -211,12 +211,12 @@ class GroundRenderer:
             cv2.fillPoly(image, [q], tuple(float(c) for c in col), cv2.LINE_AA, 4)
         # midribs: a lighter line along the leaves of large-enough plants
         if p.kind in ("sugar_beet", "broadleaf") and math.sqrt(p.area) / self.res > 25:
-            col = tuple(float(c) for c in np.clip(base * (1.12, 1.15, 1.1, 1.05), 0, 255))
+            rib = tuple(float(c) for c in np.clip(base * (1.12, 1.15, 1.1, 1.05), 0, 255))
             c0 = self._to_px(np.array([[p.x, p.y]]), x0)[0]
             for poly, _ in polys:
                 n = len(poly) // 2
                 tip = self._to_px(poly[n - 2: n - 1] * 0.85 + (p.x, p.y), x0)[0]
-                cv2.line(image, tuple(int(v) for v in c0), tuple(int(v) for v in tip), col, 1,
+                cv2.line(image, tuple(int(v) for v in c0), tuple(int(v) for v in tip), rib, 1,
                          cv2.LINE_AA, 4)
 
     def _soil(self, index: int) -> np.ndarray:
@@ -252,7 +252,9 @@ class GroundRenderer:
         """
         r, res, L = self.render, self.res, self.field.tile_length
         out = np.zeros((h, self.tile_px), np.float32)
-        shadows, bodies, tops = [], [[] for _ in range(4)], []
+        shadows: list[np.ndarray] = []
+        tops: list[np.ndarray] = []
+        bodies: list[list[np.ndarray]] = [[] for _ in range(4)]
         for t in (index - 1, index, index + 1):
             rng = np.random.default_rng([self.seed, 31, t + 1_000_000])
             n = rng.poisson(r.clod_density * L * h * res)
@@ -291,7 +293,7 @@ class GroundRenderer:
             off = (t - index) * L
             for _ in range(rng.poisson(r.stone_density * L * h * res)):
                 c = np.array([off + rng.uniform(0, L), rng.uniform(0, h * res)])
-                rad = min(rng.gamma(2.0, 0.003), 0.03)
+                rad = min(float(rng.gamma(2.0, 0.003)), 0.03)
                 k = int(rng.integers(5, 9))
                 ang = np.sort(rng.uniform(0, 2 * math.pi, k))
                 rr = rad * rng.uniform(0.6, 1.0, k)
@@ -305,13 +307,13 @@ class GroundRenderer:
                 cv2.fillPoly(img, [top], tuple(float(v) * 1.12 for v in col), cv2.LINE_AA, 4)
             for _ in range(rng.poisson(r.residue_density * L * h * res)):
                 a = np.array([off + rng.uniform(0, L), rng.uniform(0, h * res)])
-                ang = rng.uniform(0, 2 * math.pi)
+                phi = float(rng.uniform(0, 2 * math.pi))
                 ln = rng.uniform(0.01, 0.05)
-                b = a + ln * np.array([math.cos(ang), math.sin(ang)])
-                col = (float(r.soil_rgb[0] * 1.7), float(r.soil_rgb[1] * 1.7), float(r.soil_rgb[2] * 1.5),
-                       float(r.soil_nir * 1.8))
+                b = a + ln * np.array([math.cos(phi), math.sin(phi)])
+                straw = (float(r.soil_rgb[0] * 1.7), float(r.soil_rgb[1] * 1.7), float(r.soil_rgb[2] * 1.5),
+                         float(r.soil_nir * 1.8))
                 pa, pb = (tuple(int(v) for v in np.round(p / res * 16)) for p in (a, b))
-                cv2.line(img, pa, pb, col, max(1, int(round(0.002 / res))), cv2.LINE_AA, 4)
+                cv2.line(img, pa, pb, straw, max(1, int(round(0.002 / res))), cv2.LINE_AA, 4)
 
 
 # ------------------------------------------------------------------------------------- the camera
@@ -341,7 +343,7 @@ def camera_effects(image: np.ndarray, render: RenderConfig, vignette: np.ndarray
         k = np.ones(n, np.float32)
         k[0] = k[-1] = mb / 2 if mb < 1 else max(0.0, (mb - (n - 2)) / 2)
         k /= k.sum()
-        img = cv2.filter2D(img, -1, k.reshape(-1, 1), borderType=cv2.BORDER_REFLECT)
+        img = np.asarray(cv2.filter2D(img, -1, k.reshape(-1, 1), borderType=cv2.BORDER_REFLECT), np.float32)
     if render.sensor_noise > 0:
         img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(render.sensor_noise)
     return np.clip(img, 0, 255).astype(np.uint8)

@@ -140,15 +140,15 @@ def test_masks_equal_offline_pipeline(harness_factory, runner) -> None:
     h.camera_info()
     for i, img in enumerate(imgs):
         t = 1.0 + 0.1 * i
-        h.odom(t - 0.05)
-        h.odom(t + 0.05)
+        h.odom(t - 0.03)
+        h.odom(t + 0.03)
         h.image(img, t)
     wait_for(lambda: len(h.masks) == 4, what="4 masks")
     offline = Pipeline(runner, SegmenterParams().pipeline_config())
     for i, (img, msg) in enumerate(zip(imgs, h.masks)):
         t = 1.0 + 0.1 * i
-        offline.add_odometry(pose(t - 0.05))
-        offline.add_odometry(pose(t + 0.05))
+        offline.add_odometry(pose(t - 0.03))
+        offline.add_odometry(pose(t + 0.03))
         expected = offline.process(Frame(img, t, CAMERA)).labels
         assert msg.header.frame_id == "cam" and convert.stamp_to_sec(msg.header.stamp) == pytest.approx(t)
         np.testing.assert_array_equal(convert.labels_from_image(msg), expected, err_msg=f"frame {i}")
@@ -192,9 +192,11 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         h.image(img, 1.2)  # older than the previous frame
     elif kind == "channels_bgra_ok":
         h.image(img, 1.0, "bgra8")
+        wait_for(lambda: len(h.masks) == 1, what="bgra8 mask")
     n = len(h.masks)
     h.image(img, 2.0)
     wait_for(lambda: len(h.masks) == n + 1, what="the next good frame's mask")
+    wait_for(lambda: h.node.stats.processed == n + 1, what="stats")
     errors = h.node.stats.snapshot().errors
     if kind == "channels_bgra_ok":
         assert errors == {} and n == 1
@@ -218,7 +220,7 @@ def test_latest_policy_drops_older_pending_frame(harness_factory, tiny_model) ->
     h.image(imgs[1], 1.1)
     h.image(imgs[2], 1.2)  # replaces 1.1, which is dropped
     gated.gate.set()
-    wait_for(lambda: len(h.masks) == 2, what="2 masks")
+    wait_for(lambda: len(h.masks) == 2 and h.node.stats.processed == 2, what="2 masks")
     assert [convert.stamp_to_sec(m.header.stamp) for m in h.masks] == pytest.approx([1.0, 1.2])
     snap = h.node.stats.snapshot()
     assert snap.dropped == {"busy": 1} and snap.received == 3 and snap.processed == 2

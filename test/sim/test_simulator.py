@@ -123,7 +123,7 @@ def test_sequences_do_not_overlap(tiny_cfg) -> None:
     frames = [f for s in seqs for f in s]
     idx = [_info(f).index for f in frames]
     assert idx == sorted(idx) and idx[0] == 0
-    for a, b in zip(idx, idx[1:]):
+    for a, b in zip(idx, idx[1:], strict=False):
         assert not footprints_overlap(sim.footprint(a), sim.footprint(b))
         assert footprints_overlap(sim.footprint(b - 1), sim.footprint(a)) or b - 1 == a
     with pytest.raises(InputError, match="sequence length"):

@@ -1,0 +1,401 @@
+"""``cropweed process``: run the node's pipeline offline over bags and write its outputs to new bags.
+
+Each bag's frames go through exactly :class:`~cropweed_ros.pipeline.Pipeline`, fed the way the node
+is fed in ``lockstep`` replay: odometry in stamp order up to the first pose at or after the image
+stamp, then the frame without a pose (the pipeline looks it up), no latency check. The label masks
+(mono8), weed targets (geometry_msgs/PoseArray, odom frame) and markers (visualization_msgs/
+MarkerArray) go to a new bag under the node's topic names. The bag is written to a hidden temporary
+directory next to OUT and renamed at the end, so a failed or interrupted run leaves no OUT. When a
+bag has ground truth (``/ground_truth/label_mask``) the masks are scored with the object-wise metric.
+
+Several bags (or a folder of bags) run in parallel worker processes (``--jobs``); OUT is then a
+folder with one output bag per input. Under ``torchrun`` each rank takes ``bags[RANK::WORLD_SIZE]``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from tqdm import tqdm
+
+from ..config import from_dict, load_yaml
+from ..errors import BagError, ConfigError, CropweedError
+from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
+from ..pipeline import FrameResult, Pipeline, PipelineConfig, WeedTarget, make_overlay
+from ..types import CameraMount, Frame, Pose2D
+from .rosbag_io import TYPESTORE, BagTopics, image_to_msg, read_frames, read_odometry, stamp_to_msg
+
+__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags",
+           "targets_to_pose_array_msg", "targets_to_marker_array_msg", "merge_metrics", "OUTPUT_TOPICS"]
+
+_T = TYPESTORE.types
+IMAGE = "sensor_msgs/msg/Image"
+POSE_ARRAY = "geometry_msgs/msg/PoseArray"
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+#: output topic suffixes under ``--namespace`` (the node publishes the same under ``~/``)
+OUTPUT_TOPICS = {"labels": "label_mask", "overlay": "overlay", "targets": "weed_targets", "markers": "markers"}
+#: marker colours (RGBA 0-1), as the node's: weeds to treat, weeds withheld near a crop
+WEED_COLOUR = (1.0, 0.0, 0.0, 0.8)
+NEAR_CROP_COLOUR = (1.0, 0.65, 0.0, 0.8)
+
+
+# ----------------------------------------------------------------------------- message builders
+def _header(stamp: float, frame_id: str) -> Any:
+    return _T["std_msgs/msg/Header"](stamp=stamp_to_msg(stamp), frame_id=frame_id)
+
+
+def _pose(x: float, y: float, z: float = 0.0) -> Any:
+    g = "geometry_msgs/msg/"
+    return _T[g + "Pose"](position=_T[g + "Point"](x=float(x), y=float(y), z=float(z)),
+                          orientation=_T[g + "Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+
+
+def targets_to_pose_array_msg(targets: Sequence[WeedTarget], stamp: float, frame_id: str = "odom") -> Any:
+    """Weed targets (x, y in ``frame_id``) -> geometry_msgs/PoseArray on the ground plane."""
+    return _T[POSE_ARRAY](header=_header(stamp, frame_id), poses=[_pose(t.x, t.y) for t in targets])
+
+
+def _marker(header: Any, ns: str, mid: int, mtype: int, action: int, pose: Any, scale: tuple[float, ...],
+            colour: tuple[float, ...], lifetime_ns: int, text: str = "") -> Any:
+    m = _T["visualization_msgs/msg/Marker"]
+    sec, nsec = divmod(lifetime_ns, 1_000_000_000)
+    return m(header=header, ns=ns, id=mid, type=mtype, action=action, pose=pose,
+             scale=_T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
+             color=_T["std_msgs/msg/ColorRGBA"](r=colour[0], g=colour[1], b=colour[2], a=colour[3]),
+             lifetime=_T["builtin_interfaces/msg/Duration"](sec=sec, nanosec=nsec), frame_locked=False,
+             points=[], colors=[], texture_resource="",
+             texture=_T["sensor_msgs/msg/CompressedImage"](header=header, format="", data=np.zeros(0, np.uint8)),
+             uv_coordinates=[], text=text, mesh_resource="",
+             mesh_file=_T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+             mesh_use_embedded_materials=False)
+
+
+def targets_to_marker_array_msg(targets: Sequence[WeedTarget], stamp: float, frame_id: str = "odom",
+                                ns: str = "weeds", lifetime_s: float = 1.0) -> Any:
+    """Targets -> DELETEALL, then per target a sphere (disc of its area) and a text "#id area conf",
+    the same markers the node publishes."""
+    m: Any = _T["visualization_msgs/msg/Marker"]
+    header = _header(stamp, frame_id)
+    life = int(lifetime_s * 1e9)
+    zero = (0.0, 0.0, 0.0, 0.0)
+    markers = [_marker(header, ns, 0, m.ARROW, m.DELETEALL, _pose(0, 0), (0.0, 0.0, 0.0), zero, 0)]
+    for t in targets:
+        d = max(2.0 * math.sqrt(max(t.area_m2, 0.0) / math.pi), 0.005)
+        colour = NEAR_CROP_COLOUR if t.near_crop else WEED_COLOUR
+        text = f"#{t.id} {t.area_m2 * 1e4:.1f}cm2 {t.confidence:.2f}" + (" near crop" if t.near_crop else "")
+        markers.append(_marker(header, ns, 2 * t.id, m.SPHERE, m.ADD, _pose(t.x, t.y), (d, d, 0.2 * d),
+                               colour, life))
+        markers.append(_marker(header, ns + "_text", 2 * t.id + 1, m.TEXT_VIEW_FACING, m.ADD,
+                               _pose(t.x, t.y, d + 0.01), (0.0, 0.0, 0.02), (1.0, 1.0, 1.0, 1.0), life, text))
+    return _T[MARKER_ARRAY](markers=markers)
+
+
+# ----------------------------------------------------------------------------------- processing
+@dataclass(frozen=True)
+class ProcessOptions:
+    """Everything a worker needs to process one bag (picklable)."""
+
+    model: Path
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    topics: BagTopics = field(default_factory=BagTopics)
+    source: Literal["auto", "rgbn", "separate"] = "auto"
+    namespace: str = "/segmenter"
+    odom_frame: str = "odom"
+    storage: Literal["mcap", "sqlite3"] = "mcap"
+    overlay: bool = False
+    evaluate: bool = True
+    device: str = "cpu"
+    threads: int | None = 1
+    progress: bool = True
+    position: int = 0
+
+
+@dataclass(frozen=True)
+class BagReport:
+    """What processing one bag gave: counts, speed, pipeline counters and the metric (with GT)."""
+
+    bag: Path
+    out: Path
+    frames: int
+    keyframes: int
+    weeds_tracked: int
+    targets_published: int
+    withheld: int
+    seconds: float
+    mean_model_ms: float
+    mean_total_ms: float
+    counters: dict[str, Any]
+    metric: MetricResult | None = None
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    def summary(self) -> str:
+        return (f"{self.bag.name}: {self.frames} frames ({self.keyframes} keyframes) in {self.seconds:.1f} s "
+                f"({self.fps:.1f} frames/s, model {self.mean_model_ms:.1f} ms, pipeline "
+                f"{self.mean_total_ms:.1f} ms per frame); {self.weeds_tracked} weeds tracked, "
+                f"{self.targets_published} target messages, {self.withheld} withheld near crops -> {self.out}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bag": str(self.bag), "out": str(self.out), "frames": self.frames, "keyframes": self.keyframes,
+                "weeds_tracked": self.weeds_tracked, "targets_published": self.targets_published,
+                "withheld": self.withheld, "seconds": round(self.seconds, 3), "frames_per_s": round(self.fps, 2),
+                "mean_model_ms": round(self.mean_model_ms, 3), "mean_total_ms": round(self.mean_total_ms, 3),
+                "counters": self.counters, "metric": None if self.metric is None else self.metric.to_dict()}
+
+
+def _count_images(bag: Path, topics: BagTopics) -> int | None:
+    from rosbags.highlevel import AnyReader
+    try:
+        with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+    except Exception:  # only for the progress bar: read_frames reports real problems
+        return None
+    return counts.get(topics.image) or counts.get(topics.nir) or counts.get(topics.rgb)
+
+
+def _lockstep(frames: Iterable[Frame], odometry: Sequence[Pose2D], pipe: Pipeline
+              ) -> Iterator[tuple[Frame, FrameResult]]:
+    """Feed odometry up to the first pose at/after each image stamp, then the pose-less frame."""
+    i = 0
+    for frame in frames:
+        while i < len(odometry) and not (i > 0 and odometry[i - 1].stamp >= frame.stamp):
+            pipe.add_odometry(odometry[i])
+            i += 1
+        bare = dataclasses.replace(frame, pose=None, labels=None)
+        yield frame, pipe.process(bare)
+
+
+def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagReport:
+    """Process one bag into a new bag ``out`` (atomically); see the module docstring."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from ..model.inference import ModelRunner, configure_threads
+
+    bag, out = Path(bag), Path(out)
+    if out.exists():
+        raise BagError(f"{out}: output exists already, not overwriting")
+    configure_threads(opts.threads)
+    runner = ModelRunner.from_artifact(opts.model, opts.device)
+    pipe = Pipeline(runner, opts.pipeline)
+    odometry = read_odometry(bag, opts.topics)
+    metric = ObjectMetric() if opts.evaluate else None
+    scored = 0
+    ns = "/" + opts.namespace.strip("/") if opts.namespace.strip("/") else ""
+    names = {k: f"{ns}/{v}" for k, v in OUTPUT_TOPICS.items()}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_dir = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    if tmp_dir.exists():
+        shutil.rmtree(tmp_dir)
+    tmp_dir.mkdir()
+    tmp = tmp_dir / out.name
+    bar = tqdm(total=_count_images(bag, opts.topics), unit="frame", desc=bag.name[-30:],
+               disable=not opts.progress, position=opts.position, leave=opts.position == 0, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    try:
+        plugin = StoragePlugin.MCAP if opts.storage == "mcap" else StoragePlugin.SQLITE3
+        try:
+            writer = Writer(tmp, version=9, storage_plugin=plugin)
+            writer.open()
+        except Exception as err:  # rosbags' WriterError, OSError
+            raise BagError(f"{out}: cannot create bag: {err}") from err
+        conns: dict[str, Any] = {}
+
+        def put(key: str, msgtype: str, msg: Any, stamp: float) -> None:
+            if key not in conns:
+                conns[key] = writer.add_connection(names[key], msgtype, typestore=TYPESTORE)
+            writer.write(conns[key], int(round(stamp * 1e9)), TYPESTORE.serialize_cdr(msg, msgtype))
+
+        try:
+            frames = read_frames(bag, opts.topics, source=opts.source, with_labels=opts.evaluate)
+            for frame, res in _lockstep(frames, odometry, pipe):
+                t = frame.stamp
+                put("labels", IMAGE, image_to_msg(res.labels, t, frame.frame_id, "mono8"), t)
+                if opts.overlay:
+                    rgb = make_overlay(frame.image, res.labels, res.targets)
+                    put("overlay", IMAGE, image_to_msg(rgb, t, frame.frame_id, "rgb8"), t)
+                put("targets", POSE_ARRAY, targets_to_pose_array_msg(res.targets, t, opts.odom_frame), t)
+                put("markers", MARKER_ARRAY, targets_to_marker_array_msg(res.targets, t, opts.odom_frame), t)
+                if metric is not None and frame.labels is not None:
+                    metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
+                    scored += 1
+                bar.update()
+        except CropweedError as err:
+            if isinstance(err, BagError) and str(bag) in str(err):
+                raise
+            raise BagError(f"{bag}: {err}") from err
+        finally:
+            writer.close()
+        tmp.rename(out)
+    finally:
+        bar.close()
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+    seconds = time.perf_counter() - t0
+    c = pipe.counters
+    return BagReport(bag=bag, out=out, frames=c.frames, keyframes=c.keyframes,
+                     weeds_tracked=pipe.tracker.total_tracks, targets_published=c.targets_published,
+                     withheld=c.withheld, seconds=seconds, mean_model_ms=c.mean_model_ms,
+                     mean_total_ms=c.mean_total_ms, counters=c.as_dict(),
+                     metric=metric.result() if metric is not None and scored else None)
+
+
+def merge_metrics(results: Sequence[MetricResult]) -> MetricResult:
+    """Sum the object and pixel counts of several bags' results (the metric over all of them)."""
+    if not results:
+        raise ValueError("merge_metrics needs at least one result")
+
+    def add(a: ClassScores, b: ClassScores) -> ClassScores:
+        return ClassScores(a.tp + b.tp, a.fp + b.fp, a.fn + b.fn)
+
+    def addm(a: tuple[tuple[int, ...], ...], b: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+        return tuple(tuple(x + y for x, y in zip(ra, rb, strict=True)) for ra, rb in zip(a, b, strict=True))
+
+    out = results[0]
+    for r in results[1:]:
+        intra = out.intra_weed if r.intra_weed is None else r.intra_weed if out.intra_weed is None \
+            else add(out.intra_weed, r.intra_weed)
+        out = MetricResult(add(out.crop, r.crop), add(out.weed, r.weed), intra,
+                           addm(out.pixel_confusion, r.pixel_confusion),
+                           addm(out.object_confusion, r.object_confusion), out.n_images + r.n_images,
+                           out.n_ignored + r.n_ignored, out.min_area_m2)
+    return out
+
+
+# ----------------------------------------------------------------------------------------- CLI
+def find_bags(paths: Sequence[str | Path]) -> list[Path]:
+    """Bag directories (with metadata.yaml) among ``paths``; a folder of bags expands to its bags."""
+    bags: list[Path] = []
+    for p in map(Path, paths):
+        if (p / "metadata.yaml").is_file() or p.suffix in (".bag", ".mcap", ".db3") and p.is_file():
+            bags.append(p)
+        elif p.is_dir():
+            inner = sorted(d for d in p.iterdir() if (d / "metadata.yaml").is_file())
+            if not inner:
+                raise BagError(f"{p}: neither a bag (no metadata.yaml) nor a folder of bags")
+            bags.extend(inner)
+        else:
+            raise BagError(f"{p}: no such bag")
+    names = [b.name for b in bags]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise BagError(f"several input bags are named {dup}; their outputs would collide")
+    return bags
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bags", nargs="+", type=Path, help="bag directories, or folders of bags")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output bag (one input) or folder of output bags (several); must not exist")
+    parser.add_argument("--model", type=Path, help="model artifact (default: the shipped model)")
+    parser.add_argument("--config", type=Path, help="PipelineConfig YAML (mount, thresholds, ...)")
+    parser.add_argument("--camera-height", type=float, help="camera height above ground [m] (default 0.85)")
+    parser.add_argument("--camera-x", type=float, help="camera forward of base_link [m]")
+    parser.add_argument("--camera-y", type=float, help="camera left of base_link [m]")
+    parser.add_argument("--camera-yaw", type=float, help="yaw of the image 'up' from forward [rad]")
+    parser.add_argument("--source", choices=("auto", "rgbn", "separate"), default="auto",
+                        help="4-channel topic, rgb + nir topics, or whichever the bag has")
+    parser.add_argument("--namespace", default="/segmenter", help="output topic namespace (the node's name)")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--overlay", action="store_true", help="also write <namespace>/overlay (rgb8)")
+    parser.add_argument("--no-eval", action="store_true", help="skip the ground-truth evaluation")
+    parser.add_argument("--json", type=Path, help="write the per-bag reports (and metrics) as JSON")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes (several bags)")
+    parser.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:N)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per worker")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
+    cfg = load_yaml(PipelineConfig, args.config) if args.config else PipelineConfig()
+    over = {k: v for k, v in (("height", args.camera_height), ("x", args.camera_x), ("y", args.camera_y),
+                              ("yaw", args.camera_yaw)) if v is not None}
+    if over:
+        mount = from_dict(CameraMount, {**dataclasses.asdict(cfg.mount), **over}, "--camera-*")
+        cfg = dataclasses.replace(cfg, mount=mount)
+    return cfg
+
+
+def _rank() -> tuple[int, int]:
+    try:
+        rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
+    except ValueError as err:
+        raise ConfigError(f"RANK/WORLD_SIZE must be integers: {err}") from err
+    if world < 1 or not 0 <= rank < world:
+        raise ConfigError(f"RANK {rank} / WORLD_SIZE {world} out of range")
+    return rank, world
+
+
+def _worker(job: tuple[Path, Path, ProcessOptions]) -> BagReport:
+    return process_bag(*job)
+
+
+def _run_jobs(jobs: list[tuple[Path, Path, ProcessOptions]], n_jobs: int) -> list[BagReport]:
+    reports: list[BagReport] = []
+    if n_jobs == 1 or len(jobs) <= 1:
+        for job in jobs:
+            reports.append(_worker(job))
+            tqdm.write(reports[-1].summary())
+        return reports
+    with ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs))) as pool:
+        for rep in pool.map(_worker, jobs):
+            reports.append(rep)
+            tqdm.write(rep.summary())
+    return reports
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.model is None:
+        from ..model import default_model_path
+        args.model = default_model_path()
+    bags = find_bags(args.bags)
+    single = len(bags) == 1
+    rank, world = _rank()
+    out: Path = args.out
+    # one process writing several bags stages them in a hidden folder renamed at the end;
+    # torchrun ranks share OUT, each of their bags is still written atomically
+    staged = not single and world == 1
+    if out.exists() and (single or staged or not out.is_dir()):
+        raise BagError(f"{out}: output exists already, not overwriting")
+    base = ProcessOptions(model=args.model, pipeline=_pipeline_config(args), source=args.source,
+                          namespace=args.namespace, storage=args.storage, overlay=args.overlay,
+                          evaluate=not args.no_eval, device=args.device, threads=args.threads,
+                          progress=not args.no_progress)
+    target = out.parent / f".{out.name}.tmp-{os.getpid()}" if staged else out
+    mine = bags[rank::world]
+    jobs = [(b, target if single else target / b.name, dataclasses.replace(base, position=i % args.jobs))
+            for i, b in enumerate(mine)]
+    try:
+        reports = _run_jobs(jobs, args.jobs)
+        if staged:
+            target.rename(out)
+            reports = [dataclasses.replace(r, out=out / r.out.name) for r in reports]
+    finally:
+        if staged:
+            shutil.rmtree(target, ignore_errors=True)
+    scored = {r.bag.name: r.metric for r in reports if r.metric is not None}
+    table: dict[str, MetricResult] = dict(scored)
+    if len(scored) > 1:
+        table["all"] = merge_metrics(list(scored.values()))
+    if table:
+        print(format_table(table))
+    if args.json:
+        path = args.json if world == 1 else args.json.with_name(f"{args.json.stem}.rank{rank}{args.json.suffix}")
+        doc: dict[str, Any] = {"model": str(args.model), "reports": [r.to_dict() for r in reports]}
+        if "all" in table:
+            doc["all"] = table["all"].to_dict()
+        path.write_text(json.dumps(doc, indent=2))
+    return 0

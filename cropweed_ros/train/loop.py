@@ -1,0 +1,298 @@
+"""The training loop: seeded, resumable, validated every epoch, exported as a TorchScript artifact.
+
+``out_dir`` receives ``config.yaml`` (the resolved config), ``log.csv`` (one row per epoch),
+``last.ckpt`` / ``best.ckpt`` (checkpoints, best by validation avg. F1), ``model.pt`` (the
+artifact, with the run's provenance in its metadata) and ``result.json``. TensorBoard event files
+are written to ``out_dir/tb`` only when ``torch.utils.tensorboard`` is importable.
+
+Determinism: model initialisation uses ``seed``; at the start of every epoch each rank reseeds
+torch (dropout) from (seed, rank, epoch), and the data of an epoch depends only on
+(data.seed, rank, epoch), so a run resumed from an epoch-boundary checkpoint continues exactly.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import subprocess
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from torch import nn
+from tqdm import tqdm
+
+from .. import __version__
+from ..config import from_dict
+from ..errors import ConfigError, ModelLoadError
+from ..eval.metric import MetricResult, ObjectMetric
+from ..model.artifact import ModelMetadata, export_model
+from ..model.network import NetworkConfig, SequentialFCN, count_parameters
+from . import distributed
+from .config import TrainConfig
+from .data import SeqSample, TrainStream, field_seed, to_batch
+
+__all__ = ["TrainResult", "train", "make_optimizer", "make_loss", "evaluate_samples", "git_commit",
+           "load_checkpoint", "CSV_FIELDS"]
+
+CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a run produced (on rank 0; other ranks get ``model_path`` None)."""
+
+    out_dir: Path
+    model_path: Path | None
+    epochs: int
+    steps: int
+    best_val_f1: float
+    final_val: dict[str, Any]
+    wall_s: float
+    rank: int = 0
+    world_size: int = 1
+
+
+def make_optimizer(cfg: TrainConfig, params: Any) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.MultiStepLR]:
+    """RMSprop and the step schedule (stepped once per epoch)."""
+    o = cfg.optim
+    opt = torch.optim.RMSprop(params, lr=o.lr, alpha=o.alpha, eps=o.eps, momentum=o.momentum,
+                              weight_decay=o.weight_decay)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(o.milestones), gamma=o.gamma)
+    return opt, sched
+
+
+def make_loss(cfg: TrainConfig, device: str | torch.device = "cpu") -> nn.CrossEntropyLoss:
+    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default)."""
+    w = torch.tensor(cfg.optim.class_weights, dtype=torch.float32, device=device)
+    return nn.CrossEntropyLoss(weight=w)
+
+
+def git_commit() -> str | None:
+    """``git rev-parse HEAD`` of the source tree, or None outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def evaluate_samples(net: nn.Module, samples: Sequence[SeqSample], m_per_px: float,
+                     device: str | torch.device = "cpu", batch: int = 2) -> MetricResult:
+    """Object-wise metric of ``net`` (eval mode, full recomputation) over sequences."""
+    metric = ObjectMetric()
+    was = net.training
+    net.eval()
+    with torch.no_grad():
+        for i in range(0, len(samples), batch):
+            chunk = samples[i:i + batch]
+            x, _ = to_batch(chunk)
+            pred = net(x.to(device)).argmax(1).cpu().numpy()
+            for p, s in zip(pred, chunk):
+                metric.update(p, s.labels, m_per_px, intra_row_mask=s.intra_row)
+    net.train(was)
+    return metric.result()
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError) as err:
+        raise ModelLoadError(f"{p}: not a readable checkpoint ({err})") from err
+    if not isinstance(ckpt, dict) or "model" not in ckpt or "network" not in ckpt:
+        raise ModelLoadError(f"{p}: not a cropweed_ros checkpoint (no 'model'/'network')")
+    return ckpt
+
+
+def _score(v: float | None) -> float:
+    return -math.inf if v is None or math.isnan(v) else v
+
+
+def _save(obj: dict[str, Any], path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    tmp.replace(path)
+
+
+def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False) -> TrainResult:
+    """Train ``cfg`` into ``out_dir`` (see the module docstring); under torchrun, one rank of many."""
+    out = Path(out_dir)
+    info = distributed.setup(cfg.device)
+    try:
+        return _train(cfg, out, resume, info)
+    finally:
+        distributed.cleanup(info)
+
+
+def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo) -> TrainResult:
+    t_start = time.perf_counter()
+    main = info.is_main
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    device = torch.device(info.device)
+    last_path, best_path = out / "last.ckpt", out / "best.ckpt"
+    if main:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+
+    torch.manual_seed(cfg.seed)
+    net = SequentialFCN(cfg.network).to(device)
+    stream = TrainStream(cfg, info.rank, info.world_size)
+    model = distributed.wrap(net, info)
+    opt, sched = make_optimizer(cfg, model.parameters())
+    loss_fn = make_loss(cfg, device)
+
+    start_epoch, step, best, history, prior_s = 0, 0, -math.inf, [], 0.0
+    if resume:
+        if not last_path.is_file():
+            raise ConfigError(f"{last_path}: no checkpoint to resume from")
+        ckpt = load_checkpoint(last_path)
+        if ckpt["network"] != dataclasses.asdict(cfg.network):
+            raise ConfigError(f"{last_path}: checkpoint network differs from the config's network")
+        net.load_state_dict(ckpt["model"], strict=True)
+        opt.load_state_dict(ckpt["optimizer"])
+        sched.load_state_dict(ckpt["scheduler"])
+        start_epoch, step = int(ckpt["epoch"]), int(ckpt["step"])
+        best, history = float(ckpt.get("best_val_f1", -math.inf)), list(ckpt.get("history", []))
+        prior_s = float(ckpt.get("wall_s", 0.0))
+        if "rng" in ckpt:
+            torch.set_rng_state(ckpt["rng"]["torch"])
+
+    val = stream.validation() if main and cfg.data.val_sequences > 0 else []
+    tb = _tensorboard(out / "tb") if main else None
+    csv_path = out / "log.csv"
+    if main and (not resume or not csv_path.is_file()):
+        with csv_path.open("w", newline="") as fh:
+            csv.writer(fh).writerow(CSV_FIELDS)
+    steps_per_epoch = stream.steps_per_epoch
+    final_val: dict[str, Any] = history[-1]["val"] if history else {}
+
+    for epoch in range(start_epoch, cfg.epochs):
+        torch.manual_seed(field_seed(cfg.seed, info.rank, epoch, 3))
+        model.train()
+        t0 = time.perf_counter()
+        lr = opt.param_groups[0]["lr"]
+        losses: list[float] = []
+        bar = tqdm(stream.epoch(epoch), total=steps_per_epoch, desc=f"epoch {epoch + 1}/{cfg.epochs}",
+                   disable=not (main and cfg.progress), leave=False, dynamic_ncols=True)
+        for x, y in bar:
+            ts = time.perf_counter()
+            x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
+            loss = loss_fn(model(x), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.optim.grad_clip:
+                nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip)
+            opt.step()
+            step += 1
+            lv = float(loss.detach())
+            if not math.isfinite(lv):
+                raise ConfigError(f"training diverged at epoch {epoch + 1}, step {step}: loss {lv}")
+            losses.append(lv)
+            bar.set_postfix(loss=f"{lv:.4f}", s_step=f"{time.perf_counter() - ts:.2f}")
+            if tb is not None:
+                tb.add_scalar("train/loss", lv, step)
+        bar.close()
+        sched.step()
+        mean_loss = distributed.all_reduce_mean(float(np.mean(losses)) if losses else math.nan, info)
+        if not main:
+            continue
+        res = evaluate_samples(net, val, stream.m_per_px, device) if val else None
+        val_dict = res.to_dict() if res is not None else {}
+        f1 = res.avg_f1 if res is not None else math.nan
+        iou = res.mean_iou if res is not None else math.nan
+        seconds = time.perf_counter() - t0
+        history.append({"epoch": epoch + 1, "step": step, "loss": mean_loss, "lr": lr, "val": val_dict,
+                        "seconds": seconds})
+        final_val = val_dict
+        with csv_path.open("a", newline="") as fh:
+            csv.writer(fh).writerow([epoch + 1, step, f"{mean_loss:.6f}", f"{lr:.3g}", _fmt(f1), _fmt(iou),
+                                     f"{seconds:.2f}"])
+        if tb is not None:
+            tb.add_scalar("train/epoch_loss", mean_loss, step)
+            tb.add_scalar("train/lr", lr, step)
+            if res is not None:
+                tb.add_scalar("val/avg_f1", f1, step)
+                tb.add_scalar("val/pixel_iou", iou, step)
+        wall = prior_s + time.perf_counter() - t_start
+        improved = _score(f1) > best or (not val and epoch == cfg.epochs - 1)
+        if improved:
+            best = max(best, _score(f1))
+        ckpt = _checkpoint(cfg, net, opt, sched, epoch + 1, step, best, history, stream, wall, info)
+        if improved:
+            _save(ckpt, best_path)
+        if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs:
+            _save(ckpt, last_path)
+
+    wall = prior_s + time.perf_counter() - t_start
+    if tb is not None:
+        tb.close()
+    if not main:
+        return TrainResult(out, None, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size)
+    weights = "best" if cfg.export == "best" and best_path.is_file() else "last"
+    src = load_checkpoint(best_path) if weights == "best" else _checkpoint(
+        cfg, net, opt, sched, cfg.epochs, step, best, history, stream, wall, info)
+    prov = dict(src["provenance"])
+    prov.update({"weights": weights, "weights_epoch": int(src["epoch"]), "total_steps": step,
+                 "total_epochs": cfg.epochs, "wall_time_s": round(wall, 2), "final_val": final_val,
+                 "best_val_avg_f1": None if math.isinf(best) else best})
+    export_net = SequentialFCN(from_dict(NetworkConfig, src["network"]))
+    export_net.load_state_dict(src["model"], strict=True)
+    meta = ModelMetadata(network=export_net.cfg, input_width=cfg.input.width, input_height=cfg.input.height,
+                         ground_resolution_m=float(stream.m_per_px), training=prov)
+    model_path = export_model(export_net, meta, out / "model.pt")
+    result = TrainResult(out, model_path, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size)
+    summary = {"model": str(model_path), "epochs": cfg.epochs, "steps": step, "wall_s": round(wall, 2),
+               "best_val_avg_f1": prov["best_val_avg_f1"], "final_val": final_val,
+               "parameters": count_parameters(net), "world_size": info.world_size, "device": info.device}
+    (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return result
+
+
+def _checkpoint(cfg: TrainConfig, net: SequentialFCN, opt: torch.optim.Optimizer, sched: Any, epoch: int,
+                step: int, best: float, history: list[dict[str, Any]], stream: TrainStream, wall: float,
+                info: distributed.DistInfo) -> dict[str, Any]:
+    """The checkpoint dict; 'model', 'network', 'provenance' and 'input' are what ``cropweed export`` reads."""
+    provenance = {
+        "data": dataclasses.asdict(cfg.data), "config": cfg.to_dict(), "name": cfg.name,
+        "epochs": epoch, "steps": step, "wall_time_s": round(wall, 2),
+        "final_val": history[-1]["val"] if history else {}, "git_commit": git_commit(),
+        "package_version": __version__, "torch_version": torch.__version__, "world_size": info.world_size,
+        "device": info.device, "synthetic": cfg.data.source == "sim",
+    }
+    return {
+        "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+        "network": dataclasses.asdict(cfg.network),
+        "provenance": provenance,
+        "input": {"width": cfg.input.width, "height": cfg.input.height,
+                  "ground_resolution_m": float(stream.m_per_px)},
+        "optimizer": opt.state_dict(),
+        "scheduler": sched.state_dict(),
+        "epoch": epoch,
+        "step": step,
+        "best_val_f1": best,
+        "history": history,
+        "wall_s": wall,
+        "rng": {"torch": torch.get_rng_state()},
+        "config": cfg.to_dict(),
+    }
+
+
+def _fmt(v: float) -> str:
+    return "" if math.isnan(v) else f"{v:.4f}"
+
+
+def _tensorboard(path: Path) -> Any:
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(path))
