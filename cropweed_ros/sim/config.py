@@ -193,7 +193,7 @@ class SimConfig:
                 cfg = dataclasses.replace(cfg, **{head: value})
                 continue
             sub: Any = getattr(cfg, head, None)
-            if sub is None or not dataclasses.is_dataclass(sub) or not hasattr(sub, tail):
+            if tail not in getattr(sub, "__dataclass_fields__", {}):
                 raise ConfigError(f"sim config: unknown override {key!r}")
             new_sub: Any = dataclasses.replace(sub, **{tail: value})
             cfg = dataclasses.replace(cfg, **{head: new_sub})

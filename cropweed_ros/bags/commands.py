@@ -1,0 +1,95 @@
+"""``cropweed bag``: bag utilities.
+
+* ``cropweed bag from-bonirob CHUNK --out BAG``: an unpacked BoniRob raw-data chunk (or the shipped
+  sample, ``--sample``) -> a ROS 2 bag with the default topics, written atomically.
+* ``cropweed bag info BAG``: topics, types, message counts and time span of a bag.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+from pathlib import Path
+from typing import Literal
+
+from tqdm import tqdm
+
+from ..errors import BagError, ConfigError
+from .rosbag_io import TYPESTORE, write_bag
+
+__all__ = ["add_arguments", "run", "bonirob_to_bag"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
+    conv = sub.add_parser("from-bonirob", help="convert a BoniRob raw-data chunk to a bag")
+    conv.add_argument("chunk", nargs="?", type=Path, help="unpacked chunk folder (camera/, odometry/, ...)")
+    conv.add_argument("--sample", action="store_true", help="convert the sample shipped with the package")
+    conv.add_argument("--out", type=Path, required=True, help="output bag directory (must not exist)")
+    conv.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    conv.add_argument("--separate-channels", action="store_true",
+                      help="also write /camera/jai/rgb/image (rgb8) + /camera/jai/nir/image (mono8)")
+    conv.add_argument("--camera-height", type=float, default=0.85, help="camera height [m] (not in the files)")
+    conv.add_argument("--no-progress", action="store_true")
+    info = sub.add_parser("info", help="topics, counts and time span of a bag")
+    info.add_argument("bag", type=Path)
+
+
+def bonirob_to_bag(chunk: Path, out: Path, *, storage: Literal["mcap", "sqlite3"] = "mcap", separate_channels: bool = False,
+                   camera_height: float = 0.85, progress: bool = False) -> str:
+    """Convert ``chunk`` into the bag ``out`` (temporary directory + rename); returns a summary line."""
+    from ..data.bonirob import ODOM_TXT, iter_bonirob_frames, read_odom_txt
+
+    if out.exists():
+        raise BagError(f"{out}: output exists already, not overwriting")
+    odom_path = chunk / ODOM_TXT
+    odometry = read_odom_txt(odom_path) if odom_path.is_file() else []
+    frames = iter_bonirob_frames(chunk, camera_height=camera_height)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_dir = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp_dir, ignore_errors=True)
+    tmp_dir.mkdir()
+    try:
+        bar = tqdm(frames, unit="frame", desc=chunk.name, disable=not progress)
+        try:
+            summary = write_bag(tmp_dir / out.name, bar, odometry, storage=storage,
+                                separate_channels=separate_channels)
+        finally:
+            bar.close()
+        (tmp_dir / out.name).rename(out)
+    finally:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+    counts = ", ".join(f"{t} {c}" for t, c in summary.counts)
+    return (f"wrote {summary.frames} frames and {summary.odometry} odometry messages to {out} "
+            f"({summary.storage}, {summary.end - summary.start:.2f} s): {counts}")
+
+
+def _info(bag: Path) -> str:
+    from rosbags.highlevel import AnyReader
+
+    try:
+        with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+            rows = sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)
+            span = (reader.end_time - reader.start_time) * 1e-9 if rows else 0.0
+    except Exception as err:  # rosbags' reader errors, OSError
+        raise BagError(f"{bag}: cannot open bag: {err}") from err
+    width = max((len(t) for t, _, _ in rows), default=5)
+    lines = [f"{bag}: {len(rows)} topics, {span:.2f} s"]
+    lines += [f"  {t.ljust(width)}  {n:6d}  {ty}" for t, ty, n in rows]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.bag_command == "info":
+        print(_info(args.bag))
+        return 0
+    if args.sample == (args.chunk is not None):
+        raise ConfigError("give either a CHUNK folder or --sample")
+    if args.sample:
+        from ..data.samples import bonirob_sample_dir
+        chunk = bonirob_sample_dir()
+    else:
+        chunk = args.chunk
+    print(bonirob_to_bag(chunk, args.out, storage=args.storage, separate_channels=args.separate_channels,
+                         camera_height=args.camera_height, progress=not args.no_progress))
+    return 0

@@ -1,0 +1,219 @@
+"""``cropweed evaluate``: object-wise evaluation of a model artifact on a dataset or simulated drives.
+
+    cropweed evaluate --model run/model.pt --data path/to/sugarbeets_folder --json out.json
+    cropweed evaluate --model run/model.pt --data sim:stuttgart:40:7 --json out.json --report out/
+
+``--data`` is a folder in the Sugar Beets layout or ``sim:NAME[:N[:SEED]]``: N sequences (default
+20) of simulated drives with seed SEED (default 12345); NAME is a simulator preset (bonn2016,
+stuttgart, bonn2017: realistic images) or ``arrangement`` (binary blobs, the paper's Sec. IV-F,
+field layout drawn per drive). Inference is cached (each frame encoded once) over sequences of
+non-overlapping keyframes (:func:`~cropweed_ros.data.sequences.build_sequences`); frames are
+resized to the model's ground resolution (INTER_AREA images, nearest labels).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import OrderedDict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..errors import ConfigError, DatasetError
+from ..model.inference import ModelRunner, model_input_size
+from ..types import Frame
+from .metric import MetricResult, ObjectMetric, format_table
+
+__all__ = ["DataSpec", "Evaluation", "parse_data_spec", "evaluate", "add_arguments", "run",
+           "DEFAULT_SIM_SEQUENCES", "DEFAULT_SIM_SEED", "SEQUENCES_PER_DRIVE"]
+
+DEFAULT_SIM_SEQUENCES = 20
+DEFAULT_SIM_SEED = 12345
+#: simulated evaluation: sequences taken from each drive (a new field, and layout, per drive)
+SEQUENCES_PER_DRIVE = 5
+_MIN_EVAL_LEN = 5
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """A parsed ``--data`` value."""
+
+    kind: str                 # 'dataset' | 'sim'
+    path: str = ""
+    name: str = ""            # sim: preset name or 'arrangement'
+    count: int = DEFAULT_SIM_SEQUENCES
+    seed: int = DEFAULT_SIM_SEED
+
+    @property
+    def label(self) -> str:
+        return self.path if self.kind == "dataset" else f"sim:{self.name}:{self.count}:{self.seed}"
+
+
+def parse_data_spec(text: str) -> DataSpec:
+    """``sim:NAME[:N[:SEED]]`` or a folder path."""
+    if not text.startswith("sim:"):
+        if not Path(text).is_dir():
+            raise DatasetError(f"{text}: no such dataset folder (or use sim:PRESET[:N[:SEED]])")
+        return DataSpec("dataset", path=text)
+    from ..sim.config import PRESETS
+    parts = text.split(":")[1:]
+    if not 1 <= len(parts) <= 3 or not parts[0]:
+        raise ConfigError(f"{text!r}: expected sim:NAME[:N[:SEED]]")
+    name = parts[0]
+    if name != "arrangement" and name not in PRESETS:
+        raise ConfigError(f"{text!r}: unknown simulator data {name!r}; known: arrangement, {', '.join(sorted(PRESETS))}")
+    try:
+        count = int(parts[1]) if len(parts) > 1 else DEFAULT_SIM_SEQUENCES
+        seed = int(parts[2]) if len(parts) > 2 else DEFAULT_SIM_SEED
+    except ValueError as err:
+        raise ConfigError(f"{text!r}: N and SEED must be integers") from err
+    if count < 1:
+        raise ConfigError(f"{text!r}: N must be >= 1")
+    return DataSpec("sim", name=name, count=count, seed=seed)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The result of one evaluation, with a few (image, prediction, ground truth) samples."""
+
+    result: MetricResult
+    data: str
+    synthetic: bool
+    n_sequences: int
+    input_size: tuple[int, int]
+    m_per_px: float
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"data": self.data, "synthetic": self.synthetic, "n_sequences": self.n_sequences,
+                "input_size": list(self.input_size), "m_per_px": self.m_per_px,
+                "metrics": self.result.to_dict()}
+
+
+def _drives(spec: DataSpec, width: int, height: int, seq_len: int) -> Iterator[tuple[Any, int]]:
+    """(drive, max sequences to take from it) until the spec's sequences are covered."""
+    from ..train.data import ARRANGEMENT_VARIATION, dataset_drive, field_seed, sim_drive
+    if spec.kind == "dataset":
+        yield dataset_drive(spec.path), -1
+        return
+    mode = "arrangement" if spec.name == "arrangement" else "realistic"
+    preset = "bonn2016" if spec.name == "arrangement" else spec.name
+    vary = ARRANGEMENT_VARIATION if spec.name == "arrangement" else None
+    left, k = spec.count, 0
+    while left > 0:
+        take = min(SEQUENCES_PER_DRIVE, left)
+        seed = field_seed(spec.seed, 0xE7A1, k)
+        yield sim_drive(mode, preset, width, height, vary, seed, (take + seq_len + 2) * 4), take
+        left -= take
+        k += 1
+
+
+def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool = False,
+             max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None
+             ) -> Evaluation:
+    """Cached inference over keyframe sequences of ``data`` and the object-wise metric.
+
+    Targets are the frames ending sequences of ``seq_len`` (default max(5, the model's S))
+    non-overlapping keyframes, so a baseline and a sequential model are scored on the same frames.
+    """
+    from ..sim.simulator import SIM_EXTRAS_KEY
+    from ..train.data import drive_sequences, resize_frame
+    spec = parse_data_spec(data) if isinstance(data, str) else data
+    meta = runner.meta
+    length = seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
+    metric = ObjectMetric() if min_area_m2 is None else ObjectMetric(min_area_m2)
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    n_seq, size, res = 0, (meta.input_width, meta.input_height), math.nan
+    for drive, take in _drives(spec, meta.input_width, meta.input_height, length):
+        seqs = drive_sequences(drive, length, pad=pad)
+        if take >= 0:
+            seqs = seqs[:take]
+        if max_sequences is not None:
+            seqs = seqs[:max(0, max_sequences - n_seq)]
+        if not seqs:
+            continue
+        size = model_input_size(drive.camera, drive.mount.height, meta)
+        res = drive.camera.scaled(*size).ground_resolution(drive.mount.height)
+        frames: OrderedDict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = OrderedDict()
+        codes: OrderedDict[int, torch.Tensor] = OrderedDict()
+
+        def load(i: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+            if i not in frames:
+                f: Frame = drive.get(i)
+                info = f.extras.get(SIM_EXTRAS_KEY)
+                intra = getattr(info, "intra_row_mask", None) if info is not None else None
+                frames[i] = resize_frame(f.image, f.labels, size[0], size[1], intra)
+                if len(frames) > 2 * length:
+                    frames.popitem(last=False)
+            return frames[i]
+
+        def code(i: int) -> torch.Tensor:
+            if i not in codes:
+                codes[i] = runner.encode(load(i)[0])[-1]
+                if len(codes) > 2 * length:
+                    codes.popitem(last=False)
+            return codes[i]
+
+        for seq in seqs:
+            target = seq[-1]
+            image, labels, intra = load(target)
+            if labels is None:
+                raise DatasetError(f"{drive.name}: frame {target} has no labels")
+            history = [code(i) for i in seq[-runner.seq_len:-1]] if runner.seq_len > 1 else []
+            feats = runner.encode(image)
+            codes[target] = feats[-1]
+            pred = runner.segment(feats, history).argmax(0).astype(np.uint8)
+            metric.update(pred, labels, res, intra_row_mask=intra)
+            if len(samples) < n_samples:
+                samples.append((image, pred, labels))
+            n_seq += 1
+        if max_sequences is not None and n_seq >= max_sequences:
+            break
+    if n_seq == 0:
+        hint = "" if pad else " (try --pad to evaluate frames with a shorter history)"
+        raise DatasetError(f"{spec.label}: no sequences of {length} non-overlapping labelled frames{hint}")
+    return Evaluation(metric.result(), spec.label, spec.kind == "sim", n_seq, (int(size[0]), int(size[1])),
+                      float(res), samples)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", required=True, help="model artifact (.pt)")
+    p.add_argument("--data", required=True, help="dataset folder (Sugar Beets layout) or sim:NAME[:N[:SEED]]")
+    p.add_argument("--json", required=True, help="write the metrics JSON here")
+    p.add_argument("--report", help="also write table.txt, metrics.json and PNG plots into this folder")
+    p.add_argument("--name", help="row name in the table (default: the model file's stem)")
+    p.add_argument("--seq-len", type=int, help="keyframes per evaluation sequence (default max(5, model's S))")
+    p.add_argument("--max-sequences", type=int, help="evaluate at most this many sequences")
+    p.add_argument("--pad", action="store_true", help="also evaluate targets with fewer earlier keyframes")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..model.inference import configure_threads
+    configure_threads(args.threads)
+    runner = ModelRunner.from_artifact(args.model, args.device)
+    ev = evaluate(runner, args.data, seq_len=args.seq_len, pad=args.pad, max_sequences=args.max_sequences)
+    name = args.name or Path(args.model).stem
+    print(f"{'SYNTHETIC data: ' if ev.synthetic else ''}{ev.data}: {ev.n_sequences} sequences at "
+          f"{ev.input_size[0]}x{ev.input_size[1]} ({1000 * ev.m_per_px:.2f} mm/px)")
+    print(format_table({name: ev.result}))
+    if ev.result.intra_weed is not None:
+        r = ev.result.intra_weed.recall
+        print(f"intra-row weed recall: {'n/a' if math.isnan(r) else f'{100 * r:.1f} %'}")
+    out = {"model": str(args.model), "name": name, **ev.to_dict()}
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    if args.report:
+        from .report import write_report
+        write_report(args.report, {name: ev.result}, samples=ev.samples)
+        print(f"wrote {path} and the report in {args.report}")
+    else:
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,161 @@
+"""``cropweed process``: a tiny bag through the real pipeline into a new bag, read back with rosbags."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from rosbags.highlevel import AnyReader
+
+from cropweed_ros.bags.process import (
+    ProcessOptions,
+    find_bags,
+    merge_metrics,
+    process_bag,
+    targets_to_marker_array_msg,
+    targets_to_pose_array_msg,
+)
+from cropweed_ros.bags.rosbag_io import TYPESTORE, msg_to_image, write_bag
+from cropweed_ros.cli import main
+from cropweed_ros.errors import BagError
+from cropweed_ros.model.artifact import ModelMetadata, export_model
+from cropweed_ros.model.inference import ModelRunner
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+from cropweed_ros.pipeline import Pipeline, PipelineConfig, WeedTarget
+from cropweed_ros.types import CameraModel, ClassId, Frame, Pose2D
+
+CAMERA = CameraModel(128, 96, 106.25, 106.25, 63.5, 47.5)  # 8 mm/px at 0.85 m
+SPEED, FPS, N = 0.4, 2.0, 6  # 0.2 m per frame: a keyframe every 4th frame
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    torch.manual_seed(0)
+    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
+    meta = ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
+    return export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("model") / "tiny.pt")
+
+
+def _frames(seed: int) -> list[Frame]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(N):
+        t = 100.0 + i / FPS
+        labels = np.zeros((96, 128), np.uint8)
+        labels[20:40, 30:50] = ClassId.CROP
+        labels[60:70, 80:90] = ClassId.WEED
+        img = rng.integers(0, 256, (96, 128, 4), dtype=np.uint8)
+        out.append(Frame(img, t, CAMERA, Pose2D(t, SPEED * (t - 100.0), 0.0, 0.0, vx=SPEED), labels))
+    return out
+
+
+def _odometry() -> list[Pose2D]:
+    ts = 99.9 + np.arange(0, N / FPS + 0.2, 0.05)
+    return [Pose2D(float(t), SPEED * (float(t) - 100.0), 0.0, 0.0, vx=SPEED) for t in ts]
+
+
+def _bag(tmp: Path, name: str, seed: int = 0) -> Path:
+    write_bag(tmp / name, _frames(seed), _odometry())
+    return tmp / name
+
+
+def _read(bag: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def test_process_one_bag_equals_the_pipeline(tmp_path: Path, model: Path, capsys: pytest.CaptureFixture) -> None:
+    bag = _bag(tmp_path, "drive")
+    out = tmp_path / "out.mcap"
+    assert main(["process", str(bag), "--out", str(out), "--model", str(model), "--no-progress",
+                 "--json", str(tmp_path / "report.json")]) == 0
+    printed = capsys.readouterr().out
+    assert "6 frames" in printed and "frames/s" in printed and "avg. F1" in printed
+    msgs = _read(out)
+    assert sorted(msgs) == ["/segmenter/label_mask", "/segmenter/markers", "/segmenter/weed_targets"]
+    assert all(len(v) == N for v in msgs.values())
+    # the same frames through the pipeline directly (poses from the same odometry)
+    pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
+    for pose in _odometry():
+        pipe.add_odometry(pose)
+    for frame, mask, poses in zip(_frames(0), msgs["/segmenter/label_mask"], msgs["/segmenter/weed_targets"],
+                                  strict=True):
+        res = pipe.process(Frame(frame.image, frame.stamp, frame.camera))
+        assert mask.encoding == "mono8"
+        np.testing.assert_array_equal(msg_to_image(mask), res.labels)
+        assert poses.header.frame_id == "odom"
+        assert [(p.position.x, p.position.y) for p in poses.poses] == [(t.x, t.y) for t in res.targets]
+    report = json.loads((tmp_path / "report.json").read_text())["reports"][0]
+    assert report["frames"] == N and report["keyframes"] == 2 and report["metric"]["n_images"] == N
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_failed_run_leaves_no_output(tmp_path: Path, model: Path) -> None:
+    bag = tmp_path / "rgb_only"
+    frames = [Frame(np.ascontiguousarray(f.image[:, :, :3]), f.stamp, f.camera) for f in _frames(0)]
+    write_bag(bag, frames, _odometry())
+    out = tmp_path / "out"
+    with pytest.raises(BagError, match="rgb_only"):
+        process_bag(bag, out, ProcessOptions(model=model, progress=False))
+    assert not out.exists() and not list(tmp_path.glob(".*tmp*"))
+    assert main(["process", str(bag), "--out", str(out), "--model", str(model), "--no-progress"]) == 1
+    assert not out.exists()
+
+
+def test_existing_output_is_refused(tmp_path: Path, model: Path) -> None:
+    bag = _bag(tmp_path, "drive")
+    (tmp_path / "out").mkdir()
+    with pytest.raises(BagError, match="exists already"):
+        process_bag(bag, tmp_path / "out", ProcessOptions(model=model, progress=False))
+
+
+def test_folder_of_bags_in_parallel_and_torchrun_split(tmp_path: Path, model: Path,
+                                                       capsys: pytest.CaptureFixture,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    src = tmp_path / "bags"
+    src.mkdir()
+    for i in range(2):
+        _bag(src, f"b{i}", seed=i)
+    assert [b.name for b in find_bags([src])] == ["b0", "b1"]
+    out = tmp_path / "out"
+    assert main(["process", str(src), "--out", str(out), "--model", str(model), "--no-progress",
+                 "--jobs", "2"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["b0", "b1"]
+    table = capsys.readouterr().out
+    assert "b0" in table and "b1" in table and "all" in table
+    monkeypatch.setenv("RANK", "1")
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    out2 = tmp_path / "out2"
+    assert main(["process", str(src), "--out", str(out2), "--model", str(model), "--no-progress",
+                 "--no-eval"]) == 0
+    assert [p.name for p in out2.iterdir()] == ["b1"]
+
+
+def test_merge_metrics_sums_counts(tmp_path: Path) -> None:
+    from cropweed_ros.eval.metric import ObjectMetric
+    gt = np.zeros((20, 20), np.uint8)
+    gt[2:10, 2:10] = ClassId.WEED
+    a, b, both = ObjectMetric(0.0), ObjectMetric(0.0), ObjectMetric(0.0)
+    a.update(gt, gt, 0.01)
+    b.update(np.zeros_like(gt), gt, 0.01)
+    both.update(gt, gt, 0.01)
+    both.update(np.zeros_like(gt), gt, 0.01)
+    assert merge_metrics([a.result(), b.result()]) == both.result()
+
+
+def test_target_messages() -> None:
+    t = WeedTarget(3, 1.0, 2.0, 1e-4, 0.9, True, 5.0, 2, 10.0, 20.0)
+    pa = targets_to_pose_array_msg([t], 5.0)
+    assert pa.header.frame_id == "odom" and pa.poses[0].position.x == 1.0
+    ma = targets_to_marker_array_msg([t], 5.0)
+    kinds = [(m.ns, m.id, m.action) for m in ma.markers]
+    assert kinds == [("weeds", 0, 3), ("weeds", 6, 0), ("weeds_text", 7, 0)]
+    assert "near crop" in ma.markers[2].text
+    for msg, name in ((pa, "geometry_msgs/msg/PoseArray"), (ma, "visualization_msgs/msg/MarkerArray")):
+        raw = TYPESTORE.serialize_cdr(msg, name)
+        assert TYPESTORE.deserialize_cdr(raw, name) is not None
