@@ -113,6 +113,35 @@ def _drives(spec: DataSpec, width: int, height: int, seq_len: int) -> Iterator[t
         k += 1
 
 
+class _DriveCache:
+    """Bounded caches of one drive's resized frames and their visual codes (each encoded once)."""
+
+    def __init__(self, drive: Any, runner: ModelRunner, size: tuple[int, int], capacity: int) -> None:
+        from ..sim.simulator import SIM_EXTRAS_KEY
+        self._key = SIM_EXTRAS_KEY
+        self.drive, self.runner, self.size, self.capacity = drive, runner, size, capacity
+        self.frames: OrderedDict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = OrderedDict()
+        self.codes: OrderedDict[int, torch.Tensor] = OrderedDict()
+
+    def frame(self, i: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        if i not in self.frames:
+            from ..train.data import resize_frame
+            f: Frame = self.drive.get(i)
+            info = f.extras.get(self._key)
+            intra = getattr(info, "intra_row_mask", None) if info is not None else None
+            self.frames[i] = resize_frame(f.image, f.labels, self.size[0], self.size[1], intra)
+            if len(self.frames) > self.capacity:
+                self.frames.popitem(last=False)
+        return self.frames[i]
+
+    def code(self, i: int) -> torch.Tensor:
+        if i not in self.codes:
+            self.codes[i] = self.runner.encode(self.frame(i)[0])[-1]
+            if len(self.codes) > self.capacity:
+                self.codes.popitem(last=False)
+        return self.codes[i]
+
+
 def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool = False,
              max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None
              ) -> Evaluation:
@@ -121,8 +150,7 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
     Targets are the frames ending sequences of ``seq_len`` (default max(5, the model's S))
     non-overlapping keyframes, so a baseline and a sequential model are scored on the same frames.
     """
-    from ..sim.simulator import SIM_EXTRAS_KEY
-    from ..train.data import drive_sequences, resize_frame
+    from ..train.data import drive_sequences
     spec = parse_data_spec(data) if isinstance(data, str) else data
     meta = runner.meta
     length = seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
@@ -139,34 +167,15 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             continue
         size = model_input_size(drive.camera, drive.mount.height, meta)
         res = drive.camera.scaled(*size).ground_resolution(drive.mount.height)
-        frames: OrderedDict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = OrderedDict()
-        codes: OrderedDict[int, torch.Tensor] = OrderedDict()
-
-        def load(i: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-            if i not in frames:
-                f: Frame = drive.get(i)
-                info = f.extras.get(SIM_EXTRAS_KEY)
-                intra = getattr(info, "intra_row_mask", None) if info is not None else None
-                frames[i] = resize_frame(f.image, f.labels, size[0], size[1], intra)
-                if len(frames) > 2 * length:
-                    frames.popitem(last=False)
-            return frames[i]
-
-        def code(i: int) -> torch.Tensor:
-            if i not in codes:
-                codes[i] = runner.encode(load(i)[0])[-1]
-                if len(codes) > 2 * length:
-                    codes.popitem(last=False)
-            return codes[i]
-
+        cache = _DriveCache(drive, runner, size, 2 * length)
         for seq in seqs:
             target = seq[-1]
-            image, labels, intra = load(target)
+            image, labels, intra = cache.frame(target)
             if labels is None:
                 raise DatasetError(f"{drive.name}: frame {target} has no labels")
-            history = [code(i) for i in seq[-runner.seq_len:-1]] if runner.seq_len > 1 else []
+            history = [cache.code(i) for i in seq[-runner.seq_len:-1]] if runner.seq_len > 1 else []
             feats = runner.encode(image)
-            codes[target] = feats[-1]
+            cache.codes[target] = feats[-1]
             pred = runner.segment(feats, history).argmax(0).astype(np.uint8)
             metric.update(pred, labels, res, intra_row_mask=intra)
             if len(samples) < n_samples:

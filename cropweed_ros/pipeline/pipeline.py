@@ -60,7 +60,8 @@ class PipelineConfig:
 
     @property
     def targets(self) -> TargetConfig:
-        return TargetConfig(self.min_weed_area_m2, self.safety_distance_m)
+        return TargetConfig(self.min_weed_area_m2, self.safety_distance_m,
+                            max(TargetConfig.crop_search_m, self.safety_distance_m))
 
 
 @dataclass(frozen=True)

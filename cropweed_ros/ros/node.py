@@ -37,7 +37,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from ..errors import ConfigError, CropweedError, InputError
+from ..errors import ConfigError, CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
 from ..model.inference import ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
@@ -69,7 +69,10 @@ class _Job:
 def load_runner(params: SegmenterParams) -> ModelRunner:
     """Load the model the parameters name ('' = the shipped default); ModelLoadError when unusable."""
     configure_threads(params.threads)
-    path = Path(params.model_path) if params.model_path else default_model_path()
+    try:
+        path = Path(params.model_path) if params.model_path else default_model_path()
+    except OSError as err:  # ament_index_python raises OSError when AMENT_PREFIX_PATH is unset
+        raise ModelLoadError(f"shipped model not found ({err}); set the model_path parameter") from err
     return ModelRunner.from_artifact(path, params.device, expect_channels=4)
 
 
@@ -106,6 +109,7 @@ class SegmenterNode(Node):
         self._lockstep = p.policy == "lockstep"
         self._mailbox: Mailbox[_Job] = QueueMailbox() if self._lockstep else LatestMailbox()
         self._camera: CameraModel | None = None
+        self._awaiting_info: tuple[Header, np.ndarray] | None = None
         self._last_stamp = -math.inf
         self._odom_cond = threading.Condition()
         self._odom_pending: deque[Pose2D] = deque(maxlen=4096)
@@ -200,6 +204,10 @@ class SegmenterNode(Node):
             self._camera = convert.camera_model_from_info(msg)
         except convert.ConversionError as err:
             self._fail(err.kind, str(err))
+            return
+        waiting, self._awaiting_info = self._awaiting_info, None
+        if waiting is not None:  # the first image came before its CameraInfo
+            self._submit(*waiting)
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -254,10 +262,13 @@ class SegmenterNode(Node):
         cam = self._camera
         topic = self.params.image_topic if self.params.input_mode == "rgbn" else self.params.rgb_topic
         if cam is None:
-            info = (self.params.camera_info_topic if self.params.input_mode == "rgbn"
-                    else self.params.rgb_camera_info_topic)
-            self._fail("camera_info", f"{topic}: frame at {stamp:.6f} s skipped: no CameraInfo received on "
-                                      f"{info} yet")
+            # keep the newest frame until the first CameraInfo comes (drivers publish either first)
+            older, self._awaiting_info = self._awaiting_info, (header, image)
+            if older is not None:
+                info = (self.params.camera_info_topic if self.params.input_mode == "rgbn"
+                        else self.params.rgb_camera_info_topic)
+                self._fail("camera_info", f"{topic}: frame at {convert.stamp_to_sec(older[0].stamp):.6f} s "
+                                          f"skipped: no CameraInfo received on {info} yet")
             return
         h, w = image.shape[:2]
         if (cam.width, cam.height) != (w, h):

@@ -39,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
     if overrides:
         cfg = config_with_overrides(cfg, overrides)
     res = train(cfg, args.out, resume=args.resume)
+    if res.world_size > 1:
+        print(f"rank {res.rank}/{res.world_size}: {res.steps} steps done", file=sys.stderr)
     if res.model_path is not None:
         f1 = res.best_val_f1
         shown = "n/a" if math.isinf(f1) or math.isnan(f1) else f"{100 * f1:.1f} %"

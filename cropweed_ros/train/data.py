@@ -23,7 +23,7 @@ import torch
 from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
 from ..types import CameraModel, CameraMount, Frame, Pose2D
-from .config import AugmentConfig, DataConfig, FieldVariation, TrainConfig
+from .config import AugmentConfig, FieldVariation, TrainConfig
 
 __all__ = [
     "SeqSample",

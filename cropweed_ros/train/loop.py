@@ -95,7 +95,7 @@ def evaluate_samples(net: nn.Module, samples: Sequence[SeqSample], m_per_px: flo
             chunk = samples[i:i + batch]
             x, _ = to_batch(chunk)
             pred = net(x.to(device)).argmax(1).cpu().numpy()
-            for p, s in zip(pred, chunk):
+            for p, s in zip(pred, chunk, strict=True):
                 metric.update(p, s.labels, m_per_px, intra_row_mask=s.intra_row)
     net.train(was)
     return metric.result()

@@ -159,3 +159,44 @@ def test_target_messages() -> None:
     for msg, name in ((pa, "geometry_msgs/msg/PoseArray"), (ma, "visualization_msgs/msg/MarkerArray")):
         raw = TYPESTORE.serialize_cdr(msg, name)
         assert TYPESTORE.deserialize_cdr(raw, name) is not None
+
+
+def test_find_bags_errors(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="no such bag"):
+        find_bags([tmp_path / "missing"])
+    with pytest.raises(BagError, match="neither a bag"):
+        find_bags([tmp_path])
+    bag = _bag(tmp_path, "drive")
+    with pytest.raises(BagError, match="named"):
+        find_bags([bag, bag])
+
+
+def test_pipeline_config_from_yaml_and_flags(tmp_path: Path) -> None:
+    import argparse
+
+    from cropweed_ros.bags.process import _pipeline_config, add_arguments
+    from cropweed_ros.errors import ConfigError
+    (tmp_path / "p.yaml").write_text("mount: {height: 0.5, x: 0.2}\nsafety_distance_m: 0.05\n")
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["b", "--out", "o", "--config", str(tmp_path / "p.yaml"), "--camera-yaw", "0.1"])
+    cfg = _pipeline_config(args)
+    assert (cfg.mount.height, cfg.mount.x, cfg.mount.yaw, cfg.safety_distance_m) == (0.5, 0.2, 0.1, 0.05)
+    (tmp_path / "bad.yaml").write_text("safety: 1\n")
+    with pytest.raises(ConfigError, match="unknown key"):
+        _pipeline_config(parser.parse_args(["b", "--out", "o", "--config", str(tmp_path / "bad.yaml")]))
+
+
+def test_bonirob_sample_to_bag_then_process(tmp_path: Path, model: Path, capsys: pytest.CaptureFixture) -> None:
+    bag = tmp_path / "sample"
+    assert main(["bag", "from-bonirob", "--sample", "--out", str(bag), "--no-progress"]) == 0
+    assert "wrote 6 frames" in capsys.readouterr().out
+    assert main(["bag", "info", str(bag)]) == 0
+    assert "/camera/rgbn/image_raw" in capsys.readouterr().out
+    assert main(["bag", "from-bonirob", "--sample", "--out", str(bag)]) == 1  # exists: refused
+    out = tmp_path / "out"
+    assert main(["process", str(bag), "--out", str(out), "--model", str(model), "--no-progress",
+                 "--overlay"]) == 0
+    msgs = _read(out)
+    assert len(msgs["/segmenter/label_mask"]) == 6 and len(msgs["/segmenter/overlay"]) == 6
+    assert msgs["/segmenter/overlay"][0].encoding == "rgb8"

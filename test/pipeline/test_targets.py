@@ -90,3 +90,37 @@ def test_pose_override_and_errors() -> None:
         extract_targets(labels, _probs(labels)[:2], _frame(labels), MOUNT)
     with pytest.raises(InputError, match="min_area_m2"):
         TargetConfig(min_area_m2=-1.0)
+
+
+def test_crop_beyond_search_radius_is_inf() -> None:
+    labels = np.zeros((CAM.height, CAM.width), np.uint8)
+    labels[40:60, 10:20] = ClassId.WEED
+    labels[40:60, 150:160] = ClassId.CROP  # 131 mm away
+    cfg = TargetConfig(crop_search_m=0.1)
+    (d,) = extract_targets(labels, _probs(labels), _frame(labels), MOUNT, cfg)
+    assert d.crop_distance_m == math.inf and not d.near_crop
+    (d,) = extract_targets(labels, _probs(labels), _frame(labels), MOUNT, TargetConfig(crop_search_m=0.2))
+    assert d.crop_distance_m == pytest.approx(0.131, abs=1e-4)
+    with pytest.raises(InputError, match="crop_search_m"):
+        TargetConfig(safety_distance_m=0.2, crop_search_m=0.1)
+
+
+@pytest.mark.parametrize("many", [False, True])
+def test_crop_distance_local_and_full_transform_agree(many: bool) -> None:
+    """Few small weeds: small distance transforms around each; many: one over the image."""
+    cam = CameraModel(800, 600, 500.0, 500.0, 399.5, 299.5)
+    labels = np.zeros((600, 800), np.uint8)
+    gaps = (10, 30, 80)
+    for k, gap in enumerate(gaps):
+        y = 100 + 150 * k
+        labels[y:y + 10, 100:110] = ClassId.WEED
+        labels[y:y + 10, 109 + gap:130 + gap] = ClassId.CROP
+    if many:  # enough weeds far from everything to make per-weed transforms pointless
+        for k in range(40):
+            labels[20 + 14 * k:28 + 14 * k, 600:608] = ClassId.WEED
+    frame = Frame(np.zeros((600, 800, 4), np.uint8), 5.0, cam, POSE, labels)
+    dets = extract_targets(labels, _probs(labels), frame, MOUNT, TargetConfig(crop_search_m=0.05))
+    near = sorted((d for d in dets if d.u < 200), key=lambda d: d.v)
+    assert [d.crop_distance_m for d in near] == pytest.approx([0.010, 0.030, math.inf], abs=1e-4)
+    assert [d.near_crop for d in near] == [True, False, False]
+    assert len(dets) == (43 if many else 3)

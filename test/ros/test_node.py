@@ -184,8 +184,11 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         bad.pose.pose.position.y = math.inf
         h.node._on_odom(bad)
     elif kind == "camera_info":
-        h.image(img, 1.0)  # before any CameraInfo
+        h.image(img, 0.5)  # before any CameraInfo: skipped once the next one comes
+        h.image(img, 1.0)  # kept until the CameraInfo comes
         h.camera_info()
+        wait_for(lambda: len(h.masks) == 1, what="the mask of the frame that waited for CameraInfo")
+        assert convert.stamp_to_sec(h.masks[0].header.stamp) == pytest.approx(1.0)
     elif kind == "stamp_order":
         h.image(img, 1.5)
         wait_for(lambda: len(h.masks) == 1, what="first mask")

@@ -1,0 +1,295 @@
+"""``cropweed replay BAG``: publish a bag's messages through rclpy, paced by the bag or in lockstep.
+
+Messages are published as the bag's own serialized CDR (``Publisher.publish(bytes)``), so nothing
+is converted on the way. ROS 1 bags are first converted to a temporary ROS 2 bag with rosbags
+(Jazzy message definitions).
+
+``--lockstep`` publishes every message in bag order, but before each camera image it waits until
+the segmenter has published the ``~/label_mask`` of the previous image (matched by stamp), with a
+timeout; publishers and the mask subscription are RELIABLE + KEEP_ALL. Two facts behind this:
+with KEEP_LAST a fast replay overwrites messages the subscriber has not taken yet (drops), and a
+BEST_EFFORT publisher never delivers to a RELIABLE subscriber.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import struct
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from ..errors import BagError
+
+__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "add_arguments",
+           "run", "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
+
+DEFAULT_MASK_TOPIC = "/segmenter/label_mask"
+#: the image topic that paces lockstep: the first of these present in the bag
+DEFAULT_TRIGGER_TOPICS = ("/camera/rgbn/image_raw", "/camera/jai/rgb/image")
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+
+
+@dataclass(frozen=True)
+class ReplayStats:
+    """What a replay did: messages published, lockstep images sent / answered / timed out."""
+
+    published: int
+    images: int
+    masks: int
+    timeouts: int
+    seconds: float
+    skipped_topics: tuple[str, ...] = ()
+
+    def summary(self) -> str:
+        s = f"published {self.published} messages in {self.seconds:.2f} s"
+        if self.images:
+            s += f"; {self.images} images, {self.masks} masks, {self.timeouts} timeouts"
+        if self.skipped_topics:
+            s += f"; skipped (no message class): {', '.join(self.skipped_topics)}"
+        return s
+
+
+def message_class(msgtype: str) -> type:
+    """'pkg/msg/Type' -> the rclpy message class (rosidl_runtime_py when present, else importlib)."""
+    try:
+        from rosidl_runtime_py.utilities import get_message  # type: ignore[import-not-found]
+    except ImportError:
+        get_message = None
+    if get_message is not None:
+        try:
+            return get_message(msgtype)
+        except (AttributeError, ModuleNotFoundError, ValueError) as err:
+            raise BagError(f"no message class for {msgtype}: {err}") from err
+    parts = msgtype.split("/")
+    if len(parts) != 3 or parts[1] != "msg":
+        raise BagError(f"{msgtype!r} is not a 'pkg/msg/Type' message type")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError) as err:
+        raise BagError(f"no message class for {msgtype}: {err}") from err
+
+
+def header_stamp_ns(raw: bytes) -> int:
+    """Stamp (ns) of a CDR message that starts with a std_msgs/Header (Image, CameraInfo, ...)."""
+    if len(raw) < 12:
+        raise BagError(f"CDR message of {len(raw)} bytes is too short for a header")
+    endian = "<" if raw[1] & 1 else ">"  # encapsulation id: CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec, nsec = struct.unpack_from(endian + "iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+@contextmanager
+def ros2_bag(path: Path) -> Iterator[Path]:
+    """``path`` itself for a ROS 2 bag; a ROS 1 ``.bag`` converted to a temporary MCAP bag."""
+    if path.suffix != ".bag":
+        yield path
+        return
+    from rosbags.convert import ConverterError, convert
+    from rosbags.typesys import Stores, get_typestore
+
+    with tempfile.TemporaryDirectory(prefix="cropweed_replay_") as tmp:
+        dst = Path(tmp) / path.stem
+        try:
+            convert([path], dst, "mcap", 9, None, "file", get_typestore(Stores.ROS1_NOETIC),
+                    get_typestore(Stores.ROS2_JAZZY), [], [], [], [])
+        except ConverterError as err:
+            raise BagError(f"{path}: cannot convert the ROS 1 bag: {err}") from err
+        yield dst
+
+
+class BagReplayer:
+    """Publishes one ROS 2 bag through ``node`` (spun by the replayer in a background thread).
+
+    ``lockstep``: wait for ``mask_topic`` after each image of the trigger topic (see module doc).
+    ``keep_masks``: store every received mask message in ``masks`` (stamp ns -> Image).
+    """
+
+    def __init__(self, node: Node, bag: str | Path, *, rate: float = 1.0, lockstep: bool = False,
+                 mask_topic: str = DEFAULT_MASK_TOPIC, trigger_topic: str | None = None,
+                 topics: Sequence[str] | None = None, timeout: float = 10.0, wait_subscribers: float = 30.0,
+                 keep_masks: bool = False) -> None:
+        if not rate > 0:
+            raise BagError(f"rate must be > 0, got {rate}")
+        self.node = node
+        self.bag = Path(bag)
+        self.rate = rate
+        self.lockstep = lockstep
+        self.mask_topic = mask_topic
+        self.trigger_topic = trigger_topic
+        self.topics = set(topics) if topics else None
+        self.timeout = timeout
+        self.wait_subscribers = wait_subscribers
+        self.keep_masks = keep_masks
+        self.masks: dict[int, Image] = {}
+        self._mask_stamps: set[int] = set()
+        self._cond = threading.Condition()
+        if lockstep:
+            self._qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        else:
+            self._qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._mask_sub = node.create_subscription(Image, mask_topic, self._on_mask, self._qos) \
+            if lockstep or keep_masks else None
+
+    def _on_mask(self, msg: Image) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self._cond:
+            self._mask_stamps.add(stamp)
+            if self.keep_masks:
+                self.masks[stamp] = msg
+            self._cond.notify_all()
+
+    def _wait(self, cond: Any, timeout: float) -> bool:
+        with self._cond:
+            return self._cond.wait_for(cond, timeout)
+
+    def _wait_graph(self, pubs: dict[str, Any], trigger: str | None) -> None:
+        """Wait until the trigger topic (lockstep) has a subscriber and the node's mask publisher is
+        matched, then until every publisher is matched with the subscribers the graph shows."""
+        end = time.monotonic() + self.wait_subscribers
+        log = self.node.get_logger()
+
+        def poll(cond: Any, what: str) -> bool:
+            while not cond():
+                if time.monotonic() > end:
+                    log.warning(f"gave up waiting for {what} after {self.wait_subscribers} s")
+                    return False
+                with self._cond:
+                    self._cond.wait(0.02)
+            return True
+
+        if self.lockstep and trigger is not None:
+            poll(lambda: pubs[trigger].get_subscription_count() > 0, f"a subscriber on {trigger}")
+            assert self._mask_sub is not None
+            poll(lambda: self._mask_sub.get_publisher_count() > 0, f"a publisher on {self.mask_topic}")
+        for topic, pub in pubs.items():
+            poll(lambda t=topic, p=pub: p.get_subscription_count() >= self.node.count_subscribers(t),
+                 f"the subscribers of {topic}")
+
+    def run(self) -> ReplayStats:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        executor = SingleThreadedExecutor(context=self.node.context)
+        executor.add_node(self.node)
+        spinner = threading.Thread(target=executor.spin, name="replay_spin", daemon=True)
+        spinner.start()
+        published = images = masks = timeouts = 0
+        skipped: list[str] = []
+        t0 = time.monotonic()
+        try:
+            with ros2_bag(self.bag) as path:
+                try:
+                    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+                    reader.open()
+                except Exception as err:  # rosbags' AnyReaderError, OSError, ...
+                    raise BagError(f"{self.bag}: cannot open bag: {err}") from err
+                try:
+                    conns = [c for c in reader.connections if self.topics is None or c.topic in self.topics]
+                    pubs: dict[str, Any] = {}
+                    for c in conns:
+                        if c.topic in pubs:
+                            continue
+                        try:
+                            pubs[c.topic] = self.node.create_publisher(message_class(c.msgtype), c.topic,
+                                                                       self._qos)
+                        except BagError as err:
+                            skipped.append(c.topic)
+                            self.node.get_logger().warning(f"{c.topic}: {err}; not replayed")
+                    present = {c.topic for c in conns if c.msgtype == IMAGE_TYPE}
+                    trigger = self.trigger_topic or next((t for t in DEFAULT_TRIGGER_TOPICS if t in present),
+                                                         None)
+                    if self.lockstep and trigger not in pubs:
+                        raise BagError(f"{self.bag}: lockstep needs an image topic ({trigger or 'one of '}"
+                                       f"{'' if trigger else list(DEFAULT_TRIGGER_TOPICS)}) in the bag")
+                    self._wait_graph(pubs, trigger)
+                    pending: int | None = None
+                    first_bag = first_wall = None
+                    for conn, bag_ns, raw in reader.messages(connections=[c for c in conns if c.topic in pubs]):
+                        if self.lockstep and conn.topic == trigger:
+                            if pending is not None:
+                                ok = self._await_mask(pending)
+                                masks, timeouts = masks + ok, timeouts + (not ok)
+                            pending = header_stamp_ns(raw)
+                            images += 1
+                        elif not self.lockstep:
+                            if first_bag is None:
+                                first_bag, first_wall = bag_ns, time.monotonic()
+                            due = first_wall + (bag_ns - first_bag) * 1e-9 / self.rate
+                            delay = due - time.monotonic()
+                            if delay > 0:
+                                time.sleep(delay)  # pacing by the bag's clock
+                        pubs[conn.topic].publish(bytes(raw))
+                        published += 1
+                    if pending is not None:
+                        ok = self._await_mask(pending)
+                        masks, timeouts = masks + ok, timeouts + (not ok)
+                    for pub in pubs.values():
+                        pub.wait_for_all_acked(rclpy.duration.Duration(seconds=min(self.timeout, 5.0)))
+                finally:
+                    reader.close()
+        finally:
+            executor.shutdown()
+            spinner.join(5.0)
+        return ReplayStats(published, images, masks, timeouts, time.monotonic() - t0, tuple(skipped))
+
+    def _await_mask(self, stamp_ns: int) -> bool:
+        ok = self._wait(lambda: stamp_ns in self._mask_stamps, self.timeout)
+        if not ok:
+            self.node.get_logger().warning(f"no {self.mask_topic} for the image at {stamp_ns * 1e-9:.9f} s "
+                                           f"within {self.timeout} s; going on")
+        return ok
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", type=Path, help="ROS 2 bag directory (mcap/sqlite3) or ROS 1 .bag file")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    mode.add_argument("--lockstep", action="store_true",
+                      help="wait for the segmenter's label mask after each image (run the node with "
+                           "policy:=lockstep)")
+    parser.add_argument("--mask-topic", default=DEFAULT_MASK_TOPIC, help="mask topic that lockstep waits for")
+    parser.add_argument("--trigger-topic", default=None,
+                        help="image topic that paces lockstep (default: the 4-channel or rgb topic)")
+    parser.add_argument("--topics", nargs="+", default=None, help="replay only these topics")
+    parser.add_argument("--timeout", type=float, default=10.0, help="lockstep: seconds to wait per mask")
+    parser.add_argument("--wait-subscribers", type=float, default=30.0,
+                        help="seconds to wait for subscribers before publishing")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.bag.exists():
+        raise BagError(f"{args.bag}: no such bag")
+    rclpy.init()
+    try:
+        node = rclpy.create_node("cropweed_replay")
+        replayer = BagReplayer(node, args.bag, rate=args.rate, lockstep=args.lockstep,
+                               mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
+                               topics=args.topics, timeout=args.timeout,
+                               wait_subscribers=args.wait_subscribers)
+        stats = replayer.run()
+        print(f"cropweed replay: {stats.summary()}")
+        node.destroy_node()
+        return 1 if stats.timeouts else 0
+    except ExternalShutdownException:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    from ..cli import main as _cli_main
+
+    sys.exit(_cli_main(["replay", *sys.argv[1:]]))

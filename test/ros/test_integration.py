@@ -1,0 +1,159 @@
+"""Through the real middleware: the segmenter as its own process, a simulator bag replayed in lockstep
+over Fast DDS (loopback, own domain, SHM profile); masks equal offline Pipeline inference."""
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("sensor_msgs")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import Image  # noqa: E402
+
+from cropweed_ros.bags.rosbag_io import read_frames, read_odometry, write_bag  # noqa: E402
+from cropweed_ros.errors import ModelLoadError  # noqa: E402
+from cropweed_ros.model import default_model_path  # noqa: E402
+from cropweed_ros.model.inference import ModelRunner  # noqa: E402
+from cropweed_ros.pipeline import Pipeline  # noqa: E402
+from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
+from cropweed_ros.ros.params import SegmenterParams  # noqa: E402
+from cropweed_ros.ros.replay import BagReplayer  # noqa: E402
+from cropweed_ros.sim.config import preset  # noqa: E402
+from cropweed_ros.sim.simulator import SIM_EXTRAS_KEY, Simulator  # noqa: E402
+from cropweed_ros.types import ClassId  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from nodetools import wait_for  # noqa: E402
+from proc import NodeProcess  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+N_FRAMES = 8
+
+
+def _shipped_model() -> Path | None:
+    try:
+        return default_model_path()
+    except (ModelLoadError, OSError):  # OSError: ament_index_python without AMENT_PREFIX_PATH
+        return None
+
+
+@pytest.fixture(scope="module")
+def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
+    """A small realistic simulator bag (128x96 at ~4 mm/px) and the ground-truth weeds it shows."""
+    cfg = preset("bonn2016", "realistic").with_overrides(**{"camera.width": 128, "camera.height": 96})
+    sim = Simulator(cfg, seed=3)
+    frames = list(sim.frames(N_FRAMES))
+    odometry = sim.odometry(sim.stamp(N_FRAMES - 1) + 0.5)
+    path = tmp_path_factory.mktemp("sim") / "drive"
+    write_bag(path, frames, odometry)
+    weeds = {p.id: p for f in frames for p in f.extras[SIM_EXTRAS_KEY].plants if p.cls == ClassId.WEED}
+    return path, list(weeds.values())
+
+
+def _offline_masks(bag: Path, model: Path, params: SegmenterParams) -> dict[int, np.ndarray]:
+    """What `cropweed process` computes: odometry fed up to the first pose at/after each stamp."""
+    pipe = Pipeline(ModelRunner.from_artifact(model, expect_channels=4), params.pipeline_config())
+    odometry = read_odometry(bag)
+    out, i = {}, 0
+    for frame in read_frames(bag, with_labels=False):
+        while i < len(odometry) and not (i > 0 and odometry[i - 1].stamp >= frame.stamp):
+            pipe.add_odometry(odometry[i])
+            i += 1
+        res = pipe.process(dataclasses.replace(frame, pose=None))
+        out[int(round(frame.stamp * 1e9))] = res.labels
+    return out
+
+
+def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_path: Path,
+                                     rclpy_context: object) -> None:
+    bag, weeds = sim_bag
+    shipped = _shipped_model()
+    model = shipped or tiny_model
+    exe = resolve_executable("segmenter")
+    print(f"segmenter: {exe.describe()}; model {model}")
+    params = {"model_path": model, "policy": "lockstep", "diagnostics_period": 0.2}
+    node = NodeProcess(exe, params, ros_env, tmp_path / "segmenter.log")
+    try:
+        node.wait_ready()
+        probe = rclpy.create_node("it_probe", context=rclpy_context)
+        targets: dict[int, PoseArray] = {}
+        diags: list[DiagnosticArray] = []
+        probe.create_subscription(PoseArray, "/segmenter/weed_targets",
+                                  lambda m: targets.__setitem__(
+                                      m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m), KEEP_ALL)
+        probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+        replayer = BagReplayer(probe, bag, lockstep=True, timeout=20.0, keep_masks=True)
+        stats = replayer.run()
+        assert (stats.images, stats.masks, stats.timeouts) == (N_FRAMES, N_FRAMES, 0), node.output()
+
+        offline = _offline_masks(bag, Path(model), SegmenterParams(model_path=str(model)))
+        assert sorted(replayer.masks) == sorted(offline)
+        for stamp, msg in replayer.masks.items():
+            assert (msg.encoding, msg.width, msg.height) == ("mono8", 128, 96)
+            np.testing.assert_array_equal(convert.labels_from_image(msg), offline[stamp],
+                                          err_msg=f"mask at {stamp} ns")
+
+        # bad input to the running node: counted, and the next good frame is still served
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(probe)
+        th = threading.Thread(target=ex.spin, daemon=True)
+        th.start()
+        pub = probe.create_publisher(Image, "/camera/rgbn/image_raw", KEEP_ALL)
+        wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
+        first = next(iter(read_frames(bag, with_labels=False)))
+        t_bad, t_good = first.stamp + 100.0, first.stamp + 101.0
+        bad = convert.image_from_rgbn(first.image, convert.make_header(t_bad, "cam"))
+        bad.encoding = "rgb8"
+        pub.publish(bad)
+        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(t_good, "cam")))
+        good_ns = int(round(t_good * 1e9))
+        wait_for(lambda: good_ns in replayer.masks, timeout=20.0, what="mask of the good frame")
+
+        def counted() -> dict[str, str]:
+            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+
+        wait_for(lambda: counted().get("errors.encoding") == "1"
+                 and counted().get("frames processed") == str(N_FRAMES + 1), timeout=10.0,
+                 what="diagnostics counting the bad and the good frame")
+        assert counted()["frames dropped"] == "0"
+        ex.shutdown()
+        th.join(5.0)
+
+        if shipped is not None:  # a trained model: targets lie near the simulator's weeds
+            pts = [(p.position.x, p.position.y) for m in targets.values() for p in m.poses]
+            assert pts, "a trained model found no weed targets"
+            gt = np.array([(w.x, w.y) for w in weeds])
+            dist = [float(np.min(np.hypot(gt[:, 0] - x, gt[:, 1] - y))) for x, y in pts]
+            assert np.median(dist) < 0.03, dist
+        probe.destroy_node()
+    finally:
+        rc = node.stop()
+    out = node.output()
+    assert rc == 0, out
+    assert "Traceback" not in out, out
+
+
+@pytest.mark.parametrize("content", [None, b"not a model"])
+def test_missing_or_corrupt_model_exits_non_zero(content: bytes | None, ros_env, tmp_path: Path) -> None:
+    path = tmp_path / "model.pt"
+    if content is not None:
+        path.write_bytes(content)
+    exe = resolve_executable("segmenter")
+    out = subprocess.run([*exe.argv, "--ros-args", "-p", f"model_path:={path}"], env=ros_env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1, out.stderr
+    assert f"segmenter: fatal: {path}: " in out.stderr
+    assert ("no such model file" if content is None else "not a TorchScript archive") in out.stderr
+    assert "Traceback" not in out.stderr + out.stdout

@@ -1,0 +1,158 @@
+"""The replay tool: raw CDR publishing, stamp parsing, ROS 1 conversion, lockstep against an echo node."""
+from __future__ import annotations
+
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("sensor_msgs")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import Image  # noqa: E402
+
+from cropweed_ros.bags.rosbag_io import TYPESTORE, write_bag  # noqa: E402
+from cropweed_ros.errors import BagError  # noqa: E402
+from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.replay import BagReplayer, header_stamp_ns, message_class, ros2_bag  # noqa: E402
+from cropweed_ros.types import Frame  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from nodetools import CAMERA, frames, pose  # noqa: E402
+
+pytestmark = pytest.mark.ros
+KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _bag(tmp_path: Path, n: int = 5) -> Path:
+    imgs = frames(n)
+    fr = [Frame(img, 10.0 + 0.5 * i, CAMERA) for i, img in enumerate(imgs)]
+    odo = [pose(10.0 + 0.05 * k) for k in range(10 * n)]
+    write_bag(tmp_path / "bag", fr, odo)
+    return tmp_path / "bag"
+
+
+def test_message_class_and_stamp_parsing() -> None:
+    assert message_class("sensor_msgs/msg/Image") is Image
+    with pytest.raises(BagError, match="no message class for nosuch_msgs/msg/Thing"):
+        message_class("nosuch_msgs/msg/Thing")
+    with pytest.raises(BagError, match="not a 'pkg/msg/Type'"):
+        message_class("Image")
+    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
+    for t in (0.0, 12.5, 1462871945.370000001):
+        ns = int(round(t * 1e9))
+        hdr = Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="x")
+        raw = TYPESTORE.serialize_cdr(hdr, "std_msgs/msg/Header")
+        assert header_stamp_ns(bytes(raw)) == ns
+        be = TYPESTORE.serialize_cdr(hdr, "std_msgs/msg/Header", little_endian=False)
+        assert header_stamp_ns(bytes(be)) == ns
+    with pytest.raises(BagError, match="too short"):
+        header_stamp_ns(b"\x00\x01")
+
+
+def test_ros1_bag_is_converted(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts1 = get_typestore(Stores.ROS1_NOETIC)
+    Img, Hdr, Time = (ts1.types[k] for k in ("sensor_msgs/msg/Image", "std_msgs/msg/Header",
+                                              "builtin_interfaces/msg/Time"))
+    path = tmp_path / "old.bag"
+    with Writer(path) as w:
+        conn = w.add_connection("/camera/rgbn/image_raw", "sensor_msgs/msg/Image", typestore=ts1)
+        msg = Img(header=Hdr(seq=3, stamp=Time(sec=5, nanosec=7), frame_id="cam"), height=2, width=2,
+                  encoding="rgba8", is_bigendian=0, step=8, data=np.arange(16, dtype=np.uint8))
+        w.write(conn, 5_000_000_007, ts1.serialize_ros1(msg, "sensor_msgs/msg/Image"))
+    with ros2_bag(path) as converted:
+        from rosbags.highlevel import AnyReader
+        with AnyReader([converted]) as reader:
+            (conn2, _, raw), = list(reader.messages())
+            assert header_stamp_ns(bytes(raw)) == 5_000_000_007
+            from rclpy.serialization import deserialize_message
+            out = deserialize_message(bytes(raw), Image)
+    assert out.encoding == "rgba8" and list(out.data) == list(range(16))
+
+
+class EchoSegmenter:
+    """Stands in for the segmenter: answers every image with a mask of the same stamp."""
+
+    def __init__(self, ctx: object) -> None:
+        self.node = rclpy.create_node("segmenter", context=ctx)
+        self.pub = self.node.create_publisher(Image, "~/label_mask", KEEP_ALL)
+        self.seen: list[float] = []
+        self.odom: list[float] = []
+        self.node.create_subscription(Image, "/camera/rgbn/image_raw", self._on_image, KEEP_ALL)
+        from nav_msgs.msg import Odometry
+        self.node.create_subscription(Odometry, "/odom", lambda m: self.odom.append(
+            convert.stamp_to_sec(m.header.stamp)), KEEP_ALL)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_image(self, msg: Image) -> None:
+        self.seen.append(convert.stamp_to_sec(msg.header.stamp))
+        # lockstep: the odometry past this image must already be here or on its way
+        self.pub.publish(convert.image_from_labels(np.zeros((2, 2), np.uint8), msg.header))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.thread.join(5.0)
+
+
+def test_lockstep_replay_waits_for_every_mask(tmp_path: Path, rclpy_context: object) -> None:
+    bag = _bag(tmp_path)
+    echo = EchoSegmenter(rclpy_context)
+    try:
+        node = rclpy.create_node("replay", context=rclpy_context)
+        rep = BagReplayer(node, bag, lockstep=True, timeout=10.0, keep_masks=True)
+        stats = rep.run()
+        node.destroy_node()
+    finally:
+        echo.close()
+    assert (stats.images, stats.masks, stats.timeouts) == (5, 5, 0)
+    assert echo.seen == pytest.approx([10.0 + 0.5 * i for i in range(5)])
+    assert len(rep.masks) == 5
+    assert stats.published == 5 * 2 + 50  # image + camera_info per frame (no labels), odometry
+
+
+def test_lockstep_times_out_without_segmenter(tmp_path: Path, rclpy_context: object) -> None:
+    bag = _bag(tmp_path, 2)
+    node = rclpy.create_node("replay", context=rclpy_context)
+    stats = BagReplayer(node, bag, lockstep=True, timeout=0.2, wait_subscribers=0.2).run()
+    node.destroy_node()
+    assert (stats.images, stats.masks, stats.timeouts) == (2, 0, 2)
+
+
+def test_rate_replay_delivers_with_keep_all_subscriber(tmp_path: Path, rclpy_context: object) -> None:
+    bag = _bag(tmp_path, 3)
+    sub_node = rclpy.create_node("listener", context=rclpy_context)
+    got: list[Image] = []
+    sub_node.create_subscription(Image, "/camera/rgbn/image_raw", got.append, KEEP_ALL)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sub_node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        node = rclpy.create_node("replay", context=rclpy_context)
+        stats = BagReplayer(node, bag, rate=20.0).run()
+        node.destroy_node()
+        from nodetools import wait_for
+        wait_for(lambda: len(got) == 3, what="3 images")
+    finally:
+        ex.shutdown()
+        sub_node.destroy_node()
+        th.join(5.0)
+    assert stats.published == 3 * 2 + 30 and stats.seconds >= (1.0 / 20.0)
+    np.testing.assert_array_equal(convert.rgbn_from_image(got[1]), frames(3)[1])
+
+
+def test_cli_registered() -> None:
+    from cropweed_ros.cli import COMMANDS
+    assert COMMANDS["replay"][0] == "cropweed_ros.ros.replay"

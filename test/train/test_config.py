@@ -1,0 +1,95 @@
+"""Training config: YAML loading, validation, the paper's recipe (schedule, class weights)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from cropweed_ros.errors import ConfigError
+from cropweed_ros.train.config import TrainConfig, config_with_overrides, load_train_config
+from cropweed_ros.train.experiments import recipe
+from cropweed_ros.train.loop import make_loss, make_optimizer
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+
+
+def test_unknown_keys_are_rejected(tmp_path: Path) -> None:
+    p = tmp_path / "c.yaml"
+    p.write_text("epochs: 3\nlearning_rate: 0.1\n")
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['learning_rate'\]"):
+        load_train_config(p)
+    p.write_text("optim:\n  lr: 0.1\n  betas: [0.9, 0.99]\n")
+    with pytest.raises(ConfigError, match=r"optim: unknown key\(s\) \['betas'\]"):
+        load_train_config(p)
+    p.write_text("network:\n  sequentiall: false\n")
+    with pytest.raises(ConfigError, match="network: unknown key"):
+        load_train_config(p)
+
+
+def test_yaml_round_trip_and_baseline_switch(tmp_path: Path) -> None:
+    p = tmp_path / "c.yaml"
+    p.write_text("name: b\nnetwork:\n  sequential: false\ninput: {width: 64, height: 48}\nepochs: 3\n")
+    cfg = load_train_config(p)
+    assert not cfg.network.sequential and cfg.input.width == 64 and cfg.epochs == 3
+    assert cfg.seq_len == 5 and cfg.batch_size == 2
+
+
+@pytest.mark.parametrize("text, match", [
+    ("input: {width: 100, height: 96}", "multiple of the network stride 16"),
+    ("data: {source: dataset}", "data.path is required"),
+    ("data: {preset: mars}", "unknown simulator preset 'mars'"),
+    ("optim: {class_weights: [1, 10]}", "class_weights has 2 values"),
+    ("optim: {milestones: [25, 10]}", "milestones must be increasing"),
+    ("device: tpu", "device must be"),
+    ("epochs: 0", "must be >= 1"),
+    ("data: {seed: 3, val_seed: 3}", "val_seed must differ"),
+])
+def test_invalid_values(tmp_path: Path, text: str, match: str) -> None:
+    p = tmp_path / "c.yaml"
+    p.write_text(text + "\n")
+    with pytest.raises(ConfigError, match=match):
+        load_train_config(p)
+
+
+def test_overrides() -> None:
+    cfg = config_with_overrides(TrainConfig(), {"network.sequential": False, "epochs": 2})
+    assert not cfg.network.sequential and cfg.epochs == 2
+    with pytest.raises(ConfigError, match="unknown key 'nope'"):
+        config_with_overrides(TrainConfig(), {"optim.nope": 1})
+
+
+def test_lr_schedule_matches_the_paper() -> None:
+    cfg = TrainConfig()
+    opt, sched = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))])
+    assert isinstance(opt, torch.optim.RMSprop)
+    lrs = []
+    for _ in range(30):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs[:10] == pytest.approx([0.01] * 10)
+    assert lrs[10:25] == pytest.approx([0.001] * 15)
+    assert lrs[25:] == pytest.approx([0.0001] * 5)
+
+
+def test_class_weights_and_dropout_defaults() -> None:
+    cfg = TrainConfig()
+    loss = make_loss(cfg)
+    assert loss.weight is not None and loss.weight.tolist() == [1.0, 10.0, 10.0]
+    assert cfg.network.dropout == pytest.approx(1 / 3)
+    # a crop pixel misclassified costs 10x a soil pixel misclassified
+    logits = torch.tensor([[[[5.0]], [[0.0]], [[0.0]]]])
+    soil = torch.nn.functional.cross_entropy(logits, torch.tensor([[[0]]]), weight=loss.weight, reduction="sum")
+    crop = torch.nn.functional.cross_entropy(logits, torch.tensor([[[1]]]), weight=loss.weight, reduction="sum")
+    assert float(crop) > 100 * float(soil)
+
+
+@pytest.mark.parametrize("name, experiment, variant", [
+    ("train_arrangement", "arrangement", "sequential"),
+    ("train_arrangement_baseline", "arrangement", "baseline"),
+    ("train_bonn2016", "generalisation", "sequential"),
+    ("train_bonn2016_baseline", "generalisation", "baseline"),
+])
+def test_shipped_configs_equal_the_experiment_recipes(name: str, experiment: str, variant: str) -> None:
+    assert load_train_config(CONFIG_DIR / f"{name}.yaml") == recipe(experiment, variant)

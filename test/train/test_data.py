@@ -1,0 +1,98 @@
+"""Training data pipeline: shapes, determinism per (seed, rank, epoch), row-preserving augmentation."""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+import torch
+
+from cropweed_ros.train.config import AugmentConfig, TrainConfig
+from cropweed_ros.train.data import SeqSample, TrainStream, augment, prefetch, sim_config_for
+
+
+def test_batches_have_the_training_shapes(tiny_config: Callable[..., TrainConfig]) -> None:
+    cfg = tiny_config(batch_size=2)
+    stream = TrainStream(cfg)
+    batches = list(stream.epoch(0))
+    assert len(batches) == 2
+    x, y = batches[0]
+    assert x.shape == (2, 5, 4, 48, 64) and x.dtype == torch.float32
+    assert y.shape == (2, 48, 64) and y.dtype == torch.int64
+    assert 0 <= float(x.min()) and float(x.max()) <= 255 and set(y.unique().tolist()) <= {0, 1, 2}
+    assert stream.m_per_px == pytest.approx(0.008, rel=0.01)  # 64x48 -> 8 mm/px
+
+
+def test_data_is_deterministic_per_rank_and_epoch(tiny_config: Callable[..., TrainConfig]) -> None:
+    cfg = tiny_config(steps_per_epoch=1)
+    a = next(iter(TrainStream(cfg).epoch(1)))[0]
+    b = next(iter(TrainStream(cfg).epoch(1)))[0]
+    c = next(iter(TrainStream(cfg, rank=1, world=2).epoch(1)))[0]
+    d = next(iter(TrainStream(cfg).epoch(2)))[0]
+    torch.testing.assert_close(a, b)
+    assert not torch.equal(a, c) and not torch.equal(a, d)
+
+
+def test_validation_differs_from_training_and_is_fixed(tiny_config: Callable[..., TrainConfig]) -> None:
+    cfg = tiny_config()
+    v1, v2 = TrainStream(cfg).validation(), TrainStream(cfg, rank=1, world=2).validation()
+    assert len(v1) == 2 and np.array_equal(v1[0].images, v2[0].images)
+    train_first = next(iter(TrainStream(cfg).epoch(0)))[0][0].permute(0, 2, 3, 1).numpy()
+    assert not np.array_equal(v1[0].images.astype(np.float32), train_first)
+
+
+def test_fixed_pool_is_reused_every_epoch(tiny_config: Callable[..., TrainConfig]) -> None:
+    cfg = tiny_config(data=dataclasses.replace(tiny_config().data, train_sequences=2), batch_size=2,
+                      augment=AugmentConfig(False, False, 0.0, 0.0), steps_per_epoch=1)
+    s = TrainStream(cfg)
+    a = next(iter(s.epoch(0)))[0].sum(dim=(1, 2, 3, 4)).sort().values
+    b = next(iter(s.epoch(5)))[0].sum(dim=(1, 2, 3, 4)).sort().values
+    torch.testing.assert_close(a, b)
+
+
+def test_flips_act_identically_on_every_frame_and_the_labels() -> None:
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 255, (3, 6, 8, 4), dtype=np.uint8)
+    labels = rng.integers(0, 3, (6, 8), dtype=np.uint8)
+    sample = SeqSample(images, labels, labels == 2)
+    cfg = AugmentConfig(hflip=True, vflip=True, brightness=0.0, contrast=0.0)
+    seen = set()
+    for seed in range(16):
+        out = augment(sample, cfg, np.random.default_rng(seed))
+        for flip in ((), (1,), (0,), (0, 1)):
+            lab = np.flip(labels, flip) if flip else labels
+            if np.array_equal(out.labels, lab):
+                imgs = np.flip(images, tuple(a + 1 for a in flip)) if flip else images
+                assert np.array_equal(out.images, imgs)
+                assert out.intra_row is not None and np.array_equal(out.intra_row, lab == 2)
+                seen.add(flip)
+                break
+        else:
+            pytest.fail("augmented labels are not a flip of the input")
+    assert len(seen) == 4
+
+
+def test_colour_jitter_keeps_uint8_and_labels() -> None:
+    sample = SeqSample(np.full((2, 4, 4, 4), 100, np.uint8), np.zeros((4, 4), np.uint8))
+    out = augment(sample, AugmentConfig(False, False, 20.0, 0.2), np.random.default_rng(1))
+    assert out.images.dtype == np.uint8 and not np.array_equal(out.images, sample.images)
+    assert np.all(out.images == out.images[0, 0, 0, 0])  # one jitter for the whole sequence
+
+
+def test_arrangement_layout_is_drawn_per_field() -> None:
+    from cropweed_ros.train.data import ARRANGEMENT_VARIATION
+    a = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 1)
+    b = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 2)
+    assert a.field.row_spacing != b.field.row_spacing  # type: ignore[attr-defined]
+    assert 0.15 <= a.field.intra_row_spacing <= 0.25 and 0.3 <= a.field.row_spacing <= 0.6  # type: ignore[attr-defined]
+
+
+def test_prefetch_passes_items_and_errors() -> None:
+    def gen() -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        yield torch.zeros(1), torch.ones(1)
+        raise ValueError("broken source")
+    it = prefetch(gen(), 2)
+    assert float(next(it)[1]) == 1.0
+    with pytest.raises(ValueError, match="broken source"):
+        next(it)

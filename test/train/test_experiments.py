@@ -1,0 +1,50 @@
+"""``cropweed experiment --quick``: both models trained, evaluated, tabulated beside the paper."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cropweed_ros.cli import main
+from cropweed_ros.errors import ConfigError
+from cropweed_ros.train.experiments import PAPER, markdown_table, recipe
+
+
+def test_quick_arrangement_experiment(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["experiment", "arrangement", "--out", str(tmp_path), "--quick"]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["synthetic"] and res["quick"]
+    assert set(res["results"]["arrangement"]) == {"sequential", "baseline"}
+    assert res["results"]["arrangement"]["sequential"]["intra_weed"] is not None
+    for v in ("sequential", "baseline"):
+        assert (tmp_path / v / "model.pt").is_file()
+    md = (tmp_path / "results.md").read_text()
+    assert "SYNTHETIC" in md and "93.6" in md and "47.3" in md and "84.2" in md
+    assert "R intra-weed" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_quick_generalisation_experiment(tmp_path: Path) -> None:
+    assert main(["experiment", "generalisation", "--out", str(tmp_path), "--quick"]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert set(res["results"]) == {"bonn2016", "stuttgart", "bonn2017"}
+    md = (tmp_path / "results.md").read_text()
+    assert "92.4" in md and "86.6" in md and "Table II" in md
+
+
+def test_markdown_table_has_paper_rows() -> None:
+    fake = {"avg_f1": 0.5, "crop": {"recall": 0.4, "precision": None}, "weed": {"recall": 1.0, "precision": 0.9},
+            "intra_weed": None, "mean_iou": 0.3}
+    table = markdown_table("generalisation", {t: {"sequential": fake, "baseline": fake}
+                                              for t in ("bonn2016", "stuttgart", "bonn2017")})
+    assert "| stuttgart | sequential | SYNTHETIC (this run) | 50.0 | 40.0 | 100.0 | n/a | 90.0 |" in table
+    assert f"{PAPER['stuttgart']['baseline']['avg_f1']:.1f}" in table and "intra" not in table
+
+
+def test_recipe_errors() -> None:
+    with pytest.raises(ConfigError, match="unknown experiment 'growth'"):
+        recipe("growth", "sequential")
+    with pytest.raises(ConfigError, match="unknown variant"):
+        recipe("arrangement", "rf")
+    assert not recipe("arrangement", "baseline").network.sequential

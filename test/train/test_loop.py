@@ -1,0 +1,123 @@
+"""End to end: train -> checkpoint -> export -> evaluate; resume; checkpoint compatibility."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import torch
+
+from cropweed_ros.errors import ConfigError
+from cropweed_ros.eval import commands as eval_commands
+from cropweed_ros.model.artifact import read_metadata
+from cropweed_ros.model.inference import ModelRunner
+from cropweed_ros.train.config import TrainConfig
+from cropweed_ros.train.loop import CSV_FIELDS, load_checkpoint, train
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_config: Callable[..., TrainConfig], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    train(tiny_config(), out)
+    return out
+
+
+def test_train_writes_log_checkpoints_and_artifact(trained: Path) -> None:
+    for name in ("config.yaml", "log.csv", "last.ckpt", "best.ckpt", "model.pt", "result.json"):
+        assert (trained / name).is_file(), name
+    rows = list(csv.DictReader((trained / "log.csv").open()))
+    assert tuple(rows[0]) == CSV_FIELDS and [r["epoch"] for r in rows] == ["1", "2"]
+    assert rows[-1]["step"] == "4" and float(rows[0]["lr"]) == pytest.approx(0.01)
+    meta = read_metadata(trained / "model.pt")
+    assert (meta.input_width, meta.input_height) == (64, 48)
+    assert meta.ground_resolution_m == pytest.approx(0.008, rel=0.01)
+    t = meta.training
+    assert t["total_steps"] == 4 and t["synthetic"] and t["data"]["source"] == "sim"
+    assert t["config"]["network"]["encoder_layers"] == [2, 2] and "git_commit" in t
+    assert t["package_version"] and t["wall_time_s"] > 0 and "avg_f1" in t["final_val"]
+
+
+def test_artifact_matches_the_checkpoint(trained: Path) -> None:
+    from cropweed_ros.config import from_dict
+    from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+    ckpt = load_checkpoint(trained / "best.ckpt")
+    net = SequentialFCN(from_dict(NetworkConfig, ckpt["network"])).eval()
+    net.load_state_dict(ckpt["model"])
+    runner = ModelRunner.from_artifact(trained / "model.pt")
+    x = torch.rand(1, 5, 4, 48, 64) * 255
+    torch.testing.assert_close(runner.module(x), torch.softmax(net(x), 1), rtol=1e-4, atol=1e-5)
+
+
+def test_checkpoint_exports_with_cropweed_export(trained: Path, tmp_path: Path) -> None:
+    from cropweed_ros.model import commands_export
+    ns = argparse.Namespace(out=str(tmp_path / "m.pt"), checkpoint=str(trained / "last.ckpt"), network=None,
+                            baseline=False, width=None, height=None, mm_per_px=None)
+    assert commands_export.run(ns) == 0
+    meta = read_metadata(tmp_path / "m.pt")
+    assert (meta.input_width, meta.input_height) == (64, 48) and meta.training["steps"] == 4
+
+
+def test_evaluate_command_on_sim_and_dataset(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                            ) -> None:
+    out = tmp_path / "ev.json"
+    ns = argparse.Namespace(model=str(trained / "model.pt"), data="sim:arrangement:3:5", json=str(out),
+                            report=str(tmp_path / "rep"), name="tiny", seq_len=None, max_sequences=None,
+                            pad=False, device="cpu", threads=1)
+    assert eval_commands.run(ns) == 0
+    text = capsys.readouterr().out
+    assert "SYNTHETIC" in text and "avg. F1" in text and "intra-row weed recall" in text
+    res = json.loads(out.read_text())
+    assert res["n_sequences"] == 3 and res["synthetic"] and res["metrics"]["intra_weed"] is not None
+    assert (tmp_path / "rep" / "montage.png").is_file() and (tmp_path / "rep" / "confusion_matrix.png").is_file()
+
+    # the same frames written as a Sugar Beets layout folder, at 2x the resolution (resized back)
+    from cropweed_ros.data.dataset import write_labelled_dataset
+    from cropweed_ros.train.data import sim_drive
+    drive = sim_drive("realistic", "bonn2016", 128, 96, None, 3, 20)
+    root = write_labelled_dataset(tmp_path / "ds", [drive.get(i) for i in range(20)])
+    ns.data, ns.report, ns.json = str(root), None, str(tmp_path / "ds.json")
+    assert eval_commands.run(ns) == 0
+    res = json.loads((tmp_path / "ds.json").read_text())
+    assert not res["synthetic"] and res["input_size"] == [64, 48] and res["n_sequences"] >= 1
+
+
+def test_evaluate_rejects_bad_data_specs(tmp_path: Path) -> None:
+    from cropweed_ros.errors import DatasetError
+    with pytest.raises(ConfigError, match="unknown simulator data 'mars'"):
+        eval_commands.parse_data_spec("sim:mars")
+    with pytest.raises(ConfigError, match="N and SEED must be integers"):
+        eval_commands.parse_data_spec("sim:bonn2016:x")
+    with pytest.raises(DatasetError, match="no such dataset folder"):
+        eval_commands.parse_data_spec(str(tmp_path / "missing"))
+    spec = eval_commands.parse_data_spec("sim:stuttgart:7")
+    assert (spec.name, spec.count, spec.seed) == ("stuttgart", 7, eval_commands.DEFAULT_SIM_SEED)
+
+
+def test_resume_continues_from_the_checkpoint(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
+    cfg = tiny_config(epochs=1)
+    train(cfg, tmp_path)
+    first = load_checkpoint(tmp_path / "last.ckpt")
+    res = train(tiny_config(epochs=2), tmp_path, resume=True)
+    ckpt = load_checkpoint(tmp_path / "last.ckpt")
+    assert first["epoch"] == 1 and ckpt["epoch"] == 2 and res.steps == 4
+    assert [h["epoch"] for h in ckpt["history"]] == [1, 2]
+    assert [r["epoch"] for r in csv.DictReader((tmp_path / "log.csv").open())] == ["1", "2"]
+    # the resumed run equals an uninterrupted one (data and dropout seeded per epoch)
+    full = tmp_path / "full"
+    train(tiny_config(epochs=2), full)
+    ref = load_checkpoint(full / "last.ckpt")
+    for k, v in ref["model"].items():
+        torch.testing.assert_close(ckpt["model"][k], v, msg=k)
+
+
+def test_resume_errors(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no checkpoint to resume from"):
+        train(tiny_config(), tmp_path, resume=True)
+    train(tiny_config(epochs=1), tmp_path)
+    from cropweed_ros.model.network import NetworkConfig
+    other = tiny_config(network=NetworkConfig(encoder_layers=(1, 1), decoder_layers=(1, 1), code_layers=1))
+    with pytest.raises(ConfigError, match="checkpoint network differs"):
+        train(other, tmp_path, resume=True)
