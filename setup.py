@@ -52,6 +52,7 @@ setup(
     entry_points={
         "console_scripts": [
             "cropweed = cropweed_ros.cli:main",
+            "segmenter = cropweed_ros.ros.node:main",
         ],
     },
     zip_safe=False,

@@ -20,7 +20,7 @@ def models_dirs() -> list[Path]:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             dirs.append(Path(get_package_share_directory("cropweed_ros")) / "models")
-        except (PackageNotFoundError, ValueError, LookupError):
+        except (PackageNotFoundError, ValueError, LookupError, OSError):
             pass
     except ImportError:
         pass

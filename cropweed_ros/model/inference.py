@@ -51,7 +51,7 @@ def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
     """NHWC weights for every 2D layer (3D convs keep their layout)."""
     for m in module.modules():
         if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d)):
-            m.to(memory_format=torch.channels_last)
+            m.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     return module
 
 
@@ -114,6 +114,7 @@ class ModelRunner:
                       options: InferenceOptions | None = None) -> ModelRunner:
         """Load ``path``; with the eager backend (default) the network is rebuilt from the metadata."""
         opts = options or InferenceOptions()
+        module: torch.nn.Module
         module, meta = load_artifact(path, device, expect_channels=expect_channels)
         if opts.backend == "eager":
             net = SequentialFCN(meta.network)
@@ -149,7 +150,7 @@ class ModelRunner:
         stride = self.meta.network.stride
         if image.shape[0] % stride or image.shape[1] % stride:
             raise InputError(f"image size {image.shape[1]}x{image.shape[0]} is not a multiple of {stride}")
-        t = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
+        t = torch.from_numpy(np.array(image, copy=not image.flags.writeable, order="C")).to(self.device)
         return t.permute(2, 0, 1).unsqueeze(0).float().contiguous(memory_format=self._memory_format)
 
     def encode(self, image: np.ndarray) -> list[torch.Tensor]:

@@ -73,6 +73,8 @@ class OdometryBuffer:
         if self._poses:
             last = self._poses[-1]
             dt = pose.stamp - last.stamp
+            if abs(dt) < 1e-9:  # the same stamp up to float noise: a republished message
+                dt = 0.0
             if dt < 0:
                 event = OdomEvent("time_backwards", pose.stamp,
                                   f"odometry stamp {pose.stamp:.6f} s is {-dt:.3f} s before the last "

@@ -26,8 +26,13 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -114,6 +119,7 @@ class SegmenterNode(Node):
         self._odom_cond = threading.Condition()
         self._odom_pending: deque[Pose2D] = deque(maxlen=4096)
         self._odom_latest = -math.inf
+        self._odom_absent = False  # lockstep: waited once and no odometry came
         self._pending_cfg: SegmenterParams | None = None
         self._pipe_counters: dict[str, Any] = {}
 
@@ -303,9 +309,12 @@ class SegmenterNode(Node):
 
     def _feed_odometry(self, stamp: float) -> None:
         with self._odom_cond:
-            if self._lockstep and self._odom_latest > -math.inf:
-                self._odom_cond.wait_for(lambda: self._odom_latest >= stamp or self._mailbox.closed,
-                                         self.params.odom_wait)
+            # lockstep: the odometry right after the stamp is on its way (the replay sends it before
+            # waiting for this mask); a stream without any odometry is waited for only once
+            if self._lockstep and (self._odom_latest > -math.inf or not self._odom_absent):
+                got = self._odom_cond.wait_for(lambda: self._odom_latest >= stamp or self._mailbox.closed,
+                                               self.params.odom_wait)
+                self._odom_absent = not got and self._odom_latest == -math.inf
             poses = list(self._odom_pending)
             self._odom_pending.clear()
         for pose in poses:

@@ -15,10 +15,10 @@ from ..errors import ConfigError
 from ..pipeline import PipelineConfig
 from ..types import CameraMount
 
+__all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params"]
+
 _PIPE = PipelineConfig()
 _MOUNT = CameraMount()
-
-__all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params"]
 
 
 @dataclass(frozen=True)

@@ -216,7 +216,7 @@ class BagReplayer:
                                        f"{'' if trigger else list(DEFAULT_TRIGGER_TOPICS)}) in the bag")
                     self._wait_graph(pubs, trigger)
                     pending: int | None = None
-                    first_bag = first_wall = None
+                    start: tuple[int, float] | None = None  # (bag ns, wall time) of the first message
                     for conn, bag_ns, raw in reader.messages(connections=[c for c in conns if c.topic in pubs]):
                         if self.lockstep and conn.topic == trigger:
                             if pending is not None:
@@ -225,9 +225,9 @@ class BagReplayer:
                             pending = header_stamp_ns(raw)
                             images += 1
                         elif not self.lockstep:
-                            if first_bag is None:
-                                first_bag, first_wall = bag_ns, time.monotonic()
-                            due = first_wall + (bag_ns - first_bag) * 1e-9 / self.rate
+                            if start is None:
+                                start = (bag_ns, time.monotonic())
+                            due = start[1] + (bag_ns - start[0]) * 1e-9 / self.rate
                             delay = due - time.monotonic()
                             if delay > 0:
                                 time.sleep(delay)  # pacing by the bag's clock

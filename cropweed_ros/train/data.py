@@ -15,6 +15,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -24,6 +25,9 @@ from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
+
+if TYPE_CHECKING:
+    from ..sim.config import SimConfig
 
 __all__ = [
     "SeqSample",
@@ -63,15 +67,15 @@ def field_seed(*key: int) -> int:
 
 
 def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
-                   seed: int) -> object:
+                   seed: int) -> SimConfig:
     """The SimConfig of one field: the preset at ``width`` x ``height``, layout drawn from ``vary``."""
     from ..sim.config import preset as sim_preset
-    cfg = sim_preset(preset, mode)  # type: ignore[arg-type]
+    cfg = sim_preset(preset, mode)  # type: ignore[arg-type]  # mode is checked by DataConfig
     cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, width=width, height=height))
     if vary is None:
         return cfg
     rng = np.random.default_rng([seed, 77])
-    changes = {}
+    changes: dict[str, Any] = {}
     for f in dataclasses.fields(vary):
         r = getattr(vary, f.name)
         if r is not None:
@@ -101,7 +105,7 @@ def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVa
     k = 0
     while True:
         seed = field_seed(*key, k)
-        sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)  # type: ignore[arg-type]
+        sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
         for frames in sim.sequences(seq_len, count=per_field):
             yield _sample_from_frames(frames)
         k += 1
@@ -124,7 +128,7 @@ def sim_drive(mode: str, preset: str, width: int, height: int, vary: FieldVariat
               frames: int) -> Drive:
     """A simulated drive of ``frames`` camera frames (rendered on access)."""
     from ..sim.simulator import Simulator
-    sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)  # type: ignore[arg-type]
+    sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
     poses = tuple(sim.odom.at(sim.stamp(i)) for i in range(frames))
     return Drive(poses, sim.camera, sim.mount, sim.frame, f"sim:{preset}:{mode}:{seed}", True)
 
@@ -232,7 +236,7 @@ class TrainStream:
             self.sequences_per_epoch = len(train)
         else:
             from ..sim.simulator import Simulator
-            probe = Simulator(sim_config_for(d.mode, d.preset, w, h, None, 0), 0)  # type: ignore[arg-type]
+            probe = Simulator(sim_config_for(d.mode, d.preset, w, h, None, 0), 0)
             self.m_per_px = probe.camera.ground_resolution(probe.mount.height)
             self.val_index = []
             self.sequences_per_epoch = d.train_sequences or d.sequences_per_epoch

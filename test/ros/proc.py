@@ -23,7 +23,8 @@ class NodeProcess:
         self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
 
     def output(self) -> str:
-        self._fh.flush()
+        if not self._fh.closed:
+            self._fh.flush()
         return self.log.read_text()
 
     def wait_ready(self, timeout: float = 30.0) -> None:

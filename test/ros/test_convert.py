@@ -113,7 +113,7 @@ def test_odometry_round_trip_and_nan() -> None:
     pose = Pose2D(3.25, 1.5, -0.5, 2.5, 0.4, 0.0, 0.1)
     back = convert.pose_from_odometry(convert.odometry_from_pose(pose))
     for a, b in zip((back.stamp, back.x, back.y, back.yaw, back.vx, back.wz),
-                    (pose.stamp, pose.x, pose.y, pose.yaw, pose.vx, pose.wz)):
+                    (pose.stamp, pose.x, pose.y, pose.yaw, pose.vx, pose.wz), strict=True):
         assert a == pytest.approx(b, abs=1e-9)
     msg = convert.odometry_from_pose(pose)
     msg.pose.pose.position.x = math.nan

@@ -145,7 +145,7 @@ def test_masks_equal_offline_pipeline(harness_factory, runner) -> None:
         h.image(img, t)
     wait_for(lambda: len(h.masks) == 4, what="4 masks")
     offline = Pipeline(runner, SegmenterParams().pipeline_config())
-    for i, (img, msg) in enumerate(zip(imgs, h.masks)):
+    for i, (img, msg) in enumerate(zip(imgs, h.masks, strict=True)):
         t = 1.0 + 0.1 * i
         offline.add_odometry(pose(t - 0.03))
         offline.add_odometry(pose(t + 0.03))
@@ -279,3 +279,43 @@ def test_diagnostics_published(harness_factory, runner) -> None:
     for key in ("rate (Hz)", "model latency (ms)", "end-to-end latency (ms)", "frames received",
                 "frames dropped", "history fill"):
         assert key in values
+
+
+def test_params_file_is_applied(tmp_path: Path, runner) -> None:
+    """config/segmenter.yaml loads through rcl (its '/**/segmenter' key matches the node)."""
+    repo = Path(__file__).resolve().parents[2]
+    text = (repo / "config" / "segmenter.yaml").read_text()
+    changed = tmp_path / "seg.yaml"
+    changed.write_text(text.replace('policy: "latest"', 'policy: "lockstep"').replace(
+        "camera_height: 0.85", "camera_height: 0.5"))
+    for path, expected in ((repo / "config" / "segmenter.yaml", SegmenterParams()),
+                           (changed, SegmenterParams(policy="lockstep", camera_height=0.5))):
+        ctx = rclpy.context.Context()
+        rclpy.init(context=ctx, args=["segmenter", "--ros-args", "--params-file", str(path)])
+        try:
+            node = SegmenterNode(runner, context=ctx)
+            assert node.params == expected
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+
+def test_lockstep_waits_for_odometry_after_the_image(harness_factory, runner) -> None:
+    h = harness_factory(runner, policy="lockstep", odom_wait=5.0)
+    h.camera_info()
+    h.image(frames(1)[0], 1.0)  # arrives before any odometry: the worker waits for it
+    timer = threading.Timer(0.1, lambda: (h.odom(0.97), h.odom(1.03)))
+    timer.start()
+    wait_for(lambda: h.node.stats.processed == 1, what="processed frame")
+    timer.join()
+    assert h.node.pipeline.counters.frames_without_pose == 0
+
+
+def test_lockstep_without_odometry_waits_only_once(harness_factory, runner) -> None:
+    h = harness_factory(runner, policy="lockstep", odom_wait=0.3)
+    h.camera_info()
+    for i, img in enumerate(frames(3)):
+        h.image(img, 1.0 + i)
+    wait_for(lambda: h.node.stats.processed == 3, timeout=5.0, what="3 frames")
+    assert h.node.pipeline.counters.frames_without_pose == 3
+    assert h.node._odom_absent

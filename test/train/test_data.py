@@ -84,8 +84,8 @@ def test_arrangement_layout_is_drawn_per_field() -> None:
     from cropweed_ros.train.data import ARRANGEMENT_VARIATION
     a = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 1)
     b = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 2)
-    assert a.field.row_spacing != b.field.row_spacing  # type: ignore[attr-defined]
-    assert 0.15 <= a.field.intra_row_spacing <= 0.25 and 0.3 <= a.field.row_spacing <= 0.6  # type: ignore[attr-defined]
+    assert a.field.row_spacing != b.field.row_spacing
+    assert 0.15 <= a.field.intra_row_spacing <= 0.25 and 0.3 <= a.field.row_spacing <= 0.6
 
 
 def test_prefetch_passes_items_and_errors() -> None:

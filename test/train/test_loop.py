@@ -97,17 +97,17 @@ def test_evaluate_rejects_bad_data_specs(tmp_path: Path) -> None:
 
 
 def test_resume_continues_from_the_checkpoint(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
-    cfg = tiny_config(epochs=1)
+    cfg = tiny_config(epochs=1, steps_per_epoch=1)
     train(cfg, tmp_path)
     first = load_checkpoint(tmp_path / "last.ckpt")
-    res = train(tiny_config(epochs=2), tmp_path, resume=True)
+    res = train(tiny_config(epochs=2, steps_per_epoch=1), tmp_path, resume=True)
     ckpt = load_checkpoint(tmp_path / "last.ckpt")
-    assert first["epoch"] == 1 and ckpt["epoch"] == 2 and res.steps == 4
+    assert first["epoch"] == 1 and ckpt["epoch"] == 2 and res.steps == 2
     assert [h["epoch"] for h in ckpt["history"]] == [1, 2]
     assert [r["epoch"] for r in csv.DictReader((tmp_path / "log.csv").open())] == ["1", "2"]
     # the resumed run equals an uninterrupted one (data and dropout seeded per epoch)
     full = tmp_path / "full"
-    train(tiny_config(epochs=2), full)
+    train(tiny_config(epochs=2, steps_per_epoch=1), full)
     ref = load_checkpoint(full / "last.ckpt")
     for k, v in ref["model"].items():
         torch.testing.assert_close(ckpt["model"][k], v, msg=k)
@@ -121,3 +121,16 @@ def test_resume_errors(tiny_config: Callable[..., TrainConfig], tmp_path: Path) 
     other = tiny_config(network=NetworkConfig(encoder_layers=(1, 1), decoder_layers=(1, 1), code_layers=1))
     with pytest.raises(ConfigError, match="checkpoint network differs"):
         train(other, tmp_path, resume=True)
+
+
+def test_evaluate_cached_inference_equals_full_recomputation(trained: Path) -> None:
+    import numpy as np
+
+    from cropweed_ros.train.data import drive_sequences, field_seed, sim_drive
+    runner = ModelRunner.from_artifact(trained / "model.pt")
+    spec = eval_commands.DataSpec("sim", name="bonn2016", count=3, seed=9)
+    ev = eval_commands.evaluate(runner, spec, n_samples=3)
+    drive = sim_drive("realistic", "bonn2016", 64, 48, None, field_seed(9, 0xE7A1, 0), 40)
+    for (_, pred, _), seq in zip(ev.samples, drive_sequences(drive, 5)[:3], strict=True):
+        full = runner.full([drive.get(i).image for i in seq]).argmax(0)
+        assert np.mean(full == pred) > 0.999
