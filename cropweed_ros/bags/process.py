@@ -36,7 +36,7 @@ from ..pipeline import FrameResult, Pipeline, PipelineConfig, WeedTarget, make_o
 from ..types import CameraMount, Frame, Pose2D
 from .rosbag_io import TYPESTORE, BagTopics, image_to_msg, read_frames, read_odometry, stamp_to_msg
 
-__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags",
+__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "lockstep",
            "targets_to_pose_array_msg", "targets_to_marker_array_msg", "merge_metrics", "OUTPUT_TOPICS"]
 
 _T = TYPESTORE.types
@@ -166,7 +166,7 @@ def _count_images(bag: Path, topics: BagTopics) -> int | None:
     return counts.get(topics.image) or counts.get(topics.nir) or counts.get(topics.rgb)
 
 
-def _lockstep(frames: Iterable[Frame], odometry: Sequence[Pose2D], pipe: Pipeline
+def lockstep(frames: Iterable[Frame], odometry: Sequence[Pose2D], pipe: Pipeline
               ) -> Iterator[tuple[Frame, FrameResult]]:
     """Feed odometry up to the first pose at/after each image stamp, then the pose-less frame."""
     i = 0
@@ -220,7 +220,7 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
 
         try:
             frames = read_frames(bag, opts.topics, source=opts.source, with_labels=opts.evaluate)
-            for frame, res in _lockstep(frames, odometry, pipe):
+            for frame, res in lockstep(frames, odometry, pipe):
                 t = frame.stamp
                 put("labels", IMAGE, image_to_msg(res.labels, t, frame.frame_id, "mono8"), t)
                 if opts.overlay:

@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
+import subprocess
 import sys
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Executable", "resolve_executable", "AMENT", "PATH", "MODULE"]
+from ..resources import find_resource
+
+__all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "AMENT", "PATH", "MODULE"]
 
 PACKAGE = "cropweed_ros"
 AMENT, PATH, MODULE = "ament index", "console script on PATH", "python -m"
@@ -60,3 +66,55 @@ def resolve_executable(executable: str = "segmenter", package: str = PACKAGE) ->
         raise FileNotFoundError(f"{package}/{executable}: not in the ament index (AMENT_PREFIX_PATH), "
                                 f"not on PATH, and no module known for it")
     return Executable((sys.executable, "-m", module), MODULE)
+
+
+def loopback_env(base: Mapping[str, str] | None = None, domain_id: int | None = None) -> dict[str, str]:
+    """Environment for a process that starts rclpy: DDS on loopback in a domain of its own, and
+    the shipped Fast DDS profile (larger shared-memory segment for big images)."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else 1 + os.getpid() % 100)
+    try:
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(find_resource("config", "fastdds_shm.xml")))
+    except Exception:  # the profile only speeds up large images
+        pass
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+class NodeProcess:
+    """The segmenter in a subprocess with its output in a log file; ``stop`` sends SIGINT."""
+
+    def __init__(self, exe: Executable, params: dict[str, object], env: dict[str, str], log: Path,
+                 extra: Sequence[str] = ()) -> None:
+        args = [*exe.argv, *extra, "--ros-args"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.log = log
+        self._fh = open(log, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(args, env=env, stdout=self._fh, stderr=subprocess.STDOUT)
+
+    def output(self) -> str:
+        if not self._fh.closed:
+            self._fh.flush()
+        return self.log.read_text()
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        end = time.monotonic() + timeout
+        while "ready:" not in self.output():
+            if self.proc.poll() is not None:
+                raise AssertionError(f"segmenter exited with {self.proc.returncode}:\n{self.output()}")
+            if time.monotonic() > end:
+                raise AssertionError(f"segmenter not ready after {timeout} s:\n{self.output()}")
+            time.sleep(0.05)
+
+    def stop(self, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        self._fh.close()
+        return self.proc.returncode
