@@ -33,7 +33,7 @@ from .model.inference import ModelRunner
 from .pipeline import Pipeline, PipelineConfig, make_overlay
 from .sim.config import preset
 from .sim.simulator import SIM_EXTRAS_KEY, Simulator
-from .types import ClassId, CameraMount, Frame, colour_mask
+from .types import CameraMount, ClassId, Frame, colour_mask
 
 __all__ = ["add_arguments", "run", "DriveResult"]
 
@@ -179,7 +179,7 @@ def _target_distances(targets: dict[int, tuple[float, float]], weeds: dict[int, 
 
 def _tile(images: list[np.ndarray], labels: list[str], width: int) -> np.ndarray:
     row = []
-    for img, text in zip(images, labels):
+    for img, text in zip(images, labels, strict=True):
         h = int(round(img.shape[0] * width / img.shape[1]))
         interp = cv2.INTER_NEAREST if img.dtype == np.uint8 and text.startswith(("mask", "truth")) else cv2.INTER_AREA
         im = cv2.resize(img, (width, h), interpolation=interp)

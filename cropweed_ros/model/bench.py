@@ -151,11 +151,11 @@ def compare_paths(model: Path, width: int, height: int, repeats: int) -> list[di
             step = runner.step(im, codes)
             codes = (codes + [step.code])[-(runner.seq_len - 1):] if runner.seq_len > 1 else []
             probs.append(step.probs)
-        ms = _median_ms(lambda: runner.step(images[-1], codes), repeats)
+        ms = _median_ms(lambda r=runner, c=codes: r.step(images[-1], c), repeats)
         if not ref_probs:
             ref_probs, base_ms = probs, ms
-        diff = max(float(abs(p - q).max()) for p, q in zip(probs, ref_probs))
-        agree = sum(float((p.argmax(0) == q.argmax(0)).mean()) for p, q in zip(probs, ref_probs)) / len(probs)
+        diff = max(float(abs(p - q).max()) for p, q in zip(probs, ref_probs, strict=True))
+        agree = sum(float((p.argmax(0) == q.argmax(0)).mean()) for p, q in zip(probs, ref_probs, strict=True)) / len(probs)
         rows.append({"path": name, "size": f"{width}x{height}", "ms": ms, "speedup": base_ms / ms,
                      "max_abs_prob": diff, "label_agreement": agree,
                      "within": diff <= TOLERANCE["max_abs_prob"] and agree >= TOLERANCE["label_agreement"]})

@@ -6,9 +6,9 @@ the result equals full recomputation over a sequence of S copies of the current 
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-import contextlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
