@@ -144,8 +144,17 @@ def camera_info_to_msg(camera: CameraModel, stamp: float, frame_id: str) -> Any:
 
 
 def msg_to_camera_model(msg: Any) -> CameraModel:
-    """sensor_msgs/CameraInfo -> CameraModel (from K; distortion is ignored)."""
-    k = np.asarray(msg.k, dtype=np.float64)
+    """sensor_msgs/CameraInfo -> CameraModel (from K; distortion is ignored).
+
+    Reads ROS 2 (``k``) and ROS 1 (``K``) definitions alike.
+    """
+    raw = getattr(msg, "k", None)
+    if raw is None:
+        raw = getattr(msg, "K", None)
+    k = np.asarray([] if raw is None else raw, dtype=np.float64).reshape(-1)
+    if k.size != 9:
+        raise BagError(f"camera_info @ {msg_to_stamp(msg.header.stamp):.9f}: expected a 9-element K, "
+                       f"got {k.size} values")
     return CameraModel(int(msg.width), int(msg.height), float(k[0]), float(k[4]), float(k[2]), float(k[5]))
 
 

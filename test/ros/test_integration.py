@@ -2,7 +2,6 @@
 over Fast DDS (loopback, own domain, SHM profile); masks equal offline Pipeline inference."""
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 import threading
@@ -20,6 +19,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
+from cropweed_ros.bags.process import lockstep  # noqa: E402
 from cropweed_ros.bags.rosbag_io import read_frames, read_odometry, write_bag  # noqa: E402
 from cropweed_ros.errors import ModelLoadError  # noqa: E402
 from cropweed_ros.model import default_model_path  # noqa: E402
@@ -63,17 +63,10 @@ def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
 
 
 def _offline_masks(bag: Path, model: Path, params: SegmenterParams) -> dict[int, np.ndarray]:
-    """What `cropweed process` computes: odometry fed up to the first pose at/after each stamp."""
+    """What `cropweed process` computes (odometry fed up to the first pose at/after each stamp)."""
     pipe = Pipeline(ModelRunner.from_artifact(model, expect_channels=4), params.pipeline_config())
-    odometry = read_odometry(bag)
-    out, i = {}, 0
-    for frame in read_frames(bag, with_labels=False):
-        while i < len(odometry) and not (i > 0 and odometry[i - 1].stamp >= frame.stamp):
-            pipe.add_odometry(odometry[i])
-            i += 1
-        res = pipe.process(dataclasses.replace(frame, pose=None))
-        out[int(round(frame.stamp * 1e9))] = res.labels
-    return out
+    return {int(round(frame.stamp * 1e9)): res.labels
+            for frame, res in lockstep(read_frames(bag, with_labels=False), read_odometry(bag), pipe)}
 
 
 def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_path: Path,
