@@ -312,7 +312,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-eval", action="store_true", help="skip the ground-truth evaluation")
     parser.add_argument("--json", type=Path, help="write the per-bag reports (and metrics) as JSON")
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes (several bags)")
-    parser.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:N)")
+    parser.add_argument("--device", default="cpu",
+                        help="torch device (cpu, cuda, cuda:N); under torchrun cuda means cuda:LOCAL_RANK")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -337,6 +338,16 @@ def _rank() -> tuple[int, int]:
     return rank, world
 
 
+def _device(device: str) -> str:
+    """A bare ``cuda`` under torchrun means this rank's GPU, ``cuda:LOCAL_RANK``."""
+    local = os.environ.get("LOCAL_RANK")
+    if device != "cuda" or local is None:
+        return device
+    if not local.isdigit():
+        raise ConfigError(f"LOCAL_RANK must be an integer, got {local!r}")
+    return f"cuda:{int(local)}"
+
+
 def _worker(job: tuple[Path, Path, ProcessOptions]) -> BagReport:
     return process_bag(*job)
 
@@ -348,10 +359,13 @@ def _run_jobs(jobs: list[tuple[Path, Path, ProcessOptions]], n_jobs: int) -> lis
             reports.append(_worker(job))
             tqdm.write(reports[-1].summary())
         return reports
-    with ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs))) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs)))
+    try:
         for rep in pool.map(_worker, jobs):
             reports.append(rep)
             tqdm.write(rep.summary())
+    finally:  # on a failure, bags not started yet are dropped instead of processed for nothing
+        pool.shutdown(wait=True, cancel_futures=True)
     return reports
 
 
@@ -372,7 +386,7 @@ def run(args: argparse.Namespace) -> int:
         raise BagError(f"{out}: output exists already, not overwriting")
     base = ProcessOptions(model=args.model, pipeline=_pipeline_config(args), source=args.source,
                           namespace=args.namespace, storage=args.storage, overlay=args.overlay,
-                          evaluate=not args.no_eval, device=args.device, threads=args.threads,
+                          evaluate=not args.no_eval, device=_device(args.device), threads=args.threads,
                           progress=not args.no_progress)
     target = out.parent / f".{out.name}.tmp-{os.getpid()}" if staged else out
     mine = bags[rank::world]

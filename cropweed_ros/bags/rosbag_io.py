@@ -243,25 +243,57 @@ def write_bag(path: str | Path, frames: Iterable[Frame], odometry: Iterable[Pose
 
 
 # ------------------------------------------------------------------------------------------- read
+def _reason(err: BaseException) -> str:
+    """One line naming the underlying error (rosbags' messages may span lines or be empty)."""
+    text = " ".join(str(err).split())
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
 def _open(path: Path) -> AnyReader:
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path}: not a bag: a ROS 2 bag directory needs a metadata.yaml "
+                       f"(found {len(list(path.iterdir()))} other entries)")
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
     try:
         reader = AnyReader([path], default_typestore=TYPESTORE)
         reader.open()
-    except Exception as err:  # rosbags' AnyReaderError, ReaderError, OSError, ...
-        raise BagError(f"{path}: cannot open bag: {err}") from err
+    except Exception as err:  # rosbags' AnyReaderError, ReaderError, OSError, UnicodeDecodeError, ...
+        if "end magic" in str(err):
+            hint = "the MCAP file ends early (truncated, e.g. by an interrupted recording; `mcap recover` may salvage it)"
+        elif path.suffix == ".bag" and "index" in str(err).lower():
+            hint = "a truncated or unindexed ROS 1 bag (`rosbag reindex` may repair it)"
+        else:
+            hint = "corrupt, truncated, or not a ROS 1 .bag file / ROS 2 bag directory"
+        raise BagError(f"{path}: cannot open bag: {_reason(err)}; {hint}") from err
     return reader
 
 
 def _messages(reader: AnyReader, path: Path, wanted: Iterable[str]) -> Iterator[tuple[str, float, Any]]:
+    """(topic, bag time [s], message) of the ``wanted`` topics in bag-time order.
+
+    A read or deserialisation failure raises BagError naming the topic and time of the failing
+    message or, when the storage itself is broken, of the last message read.
+    """
     conns = [c for c in reader.connections if c.topic in set(wanted)]
     if not conns:
         return
-    for conn, ns, raw in reader.messages(connections=conns):
+    messages = reader.messages(connections=conns)
+    last = "the first message"
+    while True:
+        try:
+            conn, ns, raw = next(messages)
+        except StopIteration:
+            return
+        except Exception as err:  # rosbags' ReaderError, struct/zstd/lz4 errors, OverflowError, OSError
+            raise BagError(f"{path}: cannot read past {last} (corrupt or truncated bag): "
+                           f"{_reason(err)}") from err
         try:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as err:
             raise BagError(f"{path}: {conn.topic} @ {ns * 1e-9:.9f}: cannot deserialise "
-                           f"{conn.msgtype}: {err}") from err
+                           f"{conn.msgtype} (corrupt message): {_reason(err)}") from err
+        last = f"{conn.topic} @ {ns * 1e-9:.9f}"
         yield conn.topic, ns * 1e-9, msg
 
 

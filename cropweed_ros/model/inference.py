@@ -33,14 +33,14 @@ class InferenceOptions:
     graph as saved. See ``cropweed bench`` for what each costs and how far it is from fp32."""
 
     backend: Literal["eager", "script"] = "eager"
-    precision: Literal["fp32", "bf16"] = "fp32"
+    precision: Literal["fp32", "bf16", "fp16"] = "fp32"
     channels_last: bool = True
 
     def __post_init__(self) -> None:
         if self.backend not in ("eager", "script"):
             raise ConfigError(f"backend must be 'eager' or 'script', got {self.backend!r}")
-        if self.precision not in ("fp32", "bf16"):
-            raise ConfigError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.precision not in ("fp32", "bf16", "fp16"):
+            raise ConfigError(f"precision must be 'fp32', 'bf16' or 'fp16' (GPU), got {self.precision!r}")
 
     @property
     def name(self) -> str:
@@ -105,6 +105,8 @@ class ModelRunner:
         self.channels = meta.network.in_channels
         self.seq_len = meta.sequence_length
         self._memory_format = torch.channels_last if self.options.channels_last else torch.contiguous_format
+        if self.options.precision == "fp16" and self.device.type != "cuda":
+            raise ConfigError("precision fp16 needs a CUDA device; use bf16 on the CPU")
         if self.options.channels_last and isinstance(module, torch.nn.Module) and \
                 not isinstance(module, torch.jit.ScriptModule):
             to_channels_last(module)
@@ -133,8 +135,9 @@ class ModelRunner:
     @contextlib.contextmanager
     def _context(self) -> Iterator[None]:
         with torch.inference_mode():
-            if self.options.precision == "bf16":
-                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+            if self.options.precision != "fp32":
+                dtype = torch.bfloat16 if self.options.precision == "bf16" else torch.float16
+                with torch.autocast(self.device.type, dtype=dtype):
                     yield
             else:
                 yield

@@ -1,0 +1,359 @@
+"""The ``stamper`` node: weed targets + odometry -> one stamp trigger per weed (a reference scheduler).
+
+A thin rclpy adapter around :class:`~cropweed_ros.actuator.scheduler.Scheduler`. It subscribes to
+the segmenter's ``~/markers`` (SPHERE markers carry the stable target id as ``id = 2 * target_id``,
+their position in the odometry frame) and to ``/odom``; every odometry message is one planning
+step at its stamp. Each stamp is published once on ``~/triggers`` as ``std_msgs/String`` holding
+JSON ``{"id", "fire_time", "impact_time", "x", "y", "lateral", "planned_at"}`` (seconds on the
+odometry clock, metres: target in odom, stamp's lateral position in base_link). Counters go to
+``/diagnostics``. See docs/actuator.md.
+
+:func:`run_nodes_on_bag` runs segmenter + stamper processes over DDS on a replayed bag (used by
+``cropweed fieldtest --via-node``).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..actuator.params import STAMPER_SPECS, StamperParams, check_stamper_params, validate_stamper_value
+from ..actuator.scheduler import Scheduler, SchedulerConfig, Target, Trigger
+from ..errors import BagError, ConfigError, CropweedError, InputError
+from ..types import CameraMount
+from . import convert
+from .launcher import Executable, NodeProcess, loopback_env, resolve_executable
+
+__all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_markers", "trigger_message",
+           "trigger_from_message", "stamper_executable", "run_nodes_on_bag"]
+
+NODE_NAME = "stamper"
+LOG_THROTTLE_S = 2.0
+_NEAR_G = convert.NEAR_CROP_COLOUR[1]
+
+
+def targets_from_markers(msg: MarkerArray, odom_frame: str, topic: str = "markers"
+                         ) -> tuple[list[Target], int]:
+    """The segmenter's MarkerArray -> targets (SPHERE + ADD markers, id // 2) and the number of
+    near-crop ones (orange); a sphere in another frame than ``odom_frame`` raises ConversionError."""
+    out: list[Target] = []
+    near = 0
+    for m in msg.markers:
+        if m.type != Marker.SPHERE or m.action != Marker.ADD:
+            continue
+        if m.header.frame_id != odom_frame:
+            raise convert.ConversionError("frame", f"{topic}: marker {m.id} is in frame {m.header.frame_id!r}, "
+                                                   f"expected {odom_frame!r}")
+        if m.id % 2:
+            raise convert.ConversionError("marker_id", f"{topic}: SPHERE marker id {m.id} is odd; the "
+                                                       f"segmenter's spheres have id = 2 * target id")
+        is_near = abs(float(m.color.g) - _NEAR_G) < 0.05 and m.color.r > 0.5
+        near += is_near
+        out.append(Target(m.id // 2, float(m.pose.position.x), float(m.pose.position.y),
+                          convert.stamp_to_sec(m.header.stamp), is_near))
+    return out, near
+
+
+def trigger_message(trigger: Trigger) -> String:
+    return String(data=trigger.to_json())
+
+
+def trigger_from_message(msg: String) -> Trigger:
+    return Trigger.from_json(msg.data)
+
+
+def _descriptor(name: str, default: Any) -> ParameterDescriptor:
+    spec = STAMPER_SPECS[name]
+    desc = ParameterDescriptor(name=name, description=spec.description, read_only=spec.read_only)
+    if spec.low is not None and spec.high is not None and not isinstance(default, bool):
+        if isinstance(default, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+    desc.type = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(default)]
+    return desc
+
+
+class StamperNode(Node):
+    """Schedules one stamp per weed target; see the module docstring."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params = self._declare_parameters()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        p = self.params
+        self.scheduler = Scheduler(p.scheduler_config())
+        self.markers_received = 0
+        self.near_crop_skipped = 0
+        self.errors: dict[str, int] = {}
+        self._loggers: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        qos = QoSProfile(depth=p.qos_depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_trigger = self.create_publisher(
+            String, p.trigger_topic, QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(MarkerArray, p.markers_topic, self._on_markers, qos)
+        self.create_subscription(Odometry, p.odom_topic, self._on_odom, qos)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        c = self.scheduler.cfg
+        self.get_logger().info(
+            f"ready: targets {p.markers_topic}, odometry {p.odom_topic}, triggers "
+            f"{self.pub_trigger.topic_name}; tool {c.tool_offset_x:.3f} m behind the camera, "
+            f"{c.tool_offset_y:+.3f} m left, radius {c.tool_radius:.3f} m, reach +-{c.tool_reach:.3f} m, "
+            f"delay {c.actuation_delay:.3f} s")
+
+    # --- parameters -------------------------------------------------------------------------------
+    def _declare_parameters(self) -> StamperParams:
+        defaults = StamperParams()
+        values: dict[str, Any] = {}
+        for f in dataclasses.fields(StamperParams):
+            default = getattr(defaults, f.name)
+            try:
+                param = self.declare_parameter(f.name, default, _descriptor(f.name, default))
+            except Exception as err:  # rclpy raises several types for bad overrides
+                raise ConfigError(f"parameter {f.name}: {err}") from err
+            value = param.value
+            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            values[f.name] = value
+        return check_stamper_params(StamperParams(**values))
+
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for prm in params:
+            value = prm.value
+            if isinstance(getattr(StamperParams(), prm.name, None), float) and isinstance(value, int) \
+                    and not isinstance(value, bool):
+                value = float(value)
+            reason = validate_stamper_value(prm.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[prm.name] = value
+        if not hasattr(self, "scheduler"):  # still declaring
+            return SetParametersResult(successful=True)
+        new = dataclasses.replace(self.params, **changes)
+        try:
+            cfg = new.scheduler_config()
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        with self._lock:
+            self.params = new
+            self.scheduler.cfg = cfg
+        return SetParametersResult(successful=True)
+
+    # --- callbacks ----------------------------------------------------------------------------------
+    def _fail(self, kind: str, message: str) -> None:
+        self.errors[kind] = self.errors.get(kind, 0) + 1
+        logger = self._loggers.get(kind)
+        if logger is None:
+            logger = self._loggers[kind] = self.get_logger().get_child(kind)
+        logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _on_markers(self, msg: MarkerArray) -> None:
+        self.markers_received += 1
+        try:
+            targets, near = targets_from_markers(msg, self.params.odom_frame, self.params.markers_topic)
+            if self.params.skip_near_crop:
+                self.near_crop_skipped += near
+                targets = [t for t in targets if not t.near_crop]
+            with self._lock:
+                self.scheduler.update_targets(targets)
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+        except CropweedError as err:
+            self._fail(type(err).__name__, f"{self.params.markers_topic}: {err}")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.pose_from_odometry(msg, self.params.odom_topic)
+            with self._lock:
+                resets = self.scheduler.counters.resets
+                triggers = self.scheduler.add_odometry(pose)
+                if self.scheduler.counters.resets != resets:
+                    self._fail("odom_reset", f"{self.params.odom_topic}: odometry discontinuity at "
+                                             f"{pose.stamp:.3f} s; pending targets forgotten")
+        except convert.ConversionError as err:
+            self._fail(err.kind, str(err))
+            return
+        except InputError as err:
+            self._fail("odometry", f"{self.params.odom_topic}: {err}")
+            return
+        for t in triggers:
+            self.pub_trigger.publish(trigger_message(t))
+
+    # --- diagnostics --------------------------------------------------------------------------------
+    def diagnostics_report(self) -> convert.DiagnosticReport:
+        with self._lock:
+            counts = self.scheduler.counters.as_dict()
+            pending = self.scheduler.pending
+        values = [(k, str(v)) for k, v in counts.items()]
+        values += [("pending", str(pending)), ("marker arrays", str(self.markers_received)),
+                   ("near crop skipped", str(self.near_crop_skipped))]
+        values += [(f"errors.{k}", str(v)) for k, v in sorted(self.errors.items())]
+        if self.errors:
+            level, message = 1, f"{sum(self.errors.values())} bad input(s)"
+        elif counts["odometry"] == 0:
+            level, message = 1, "no odometry received yet"
+        else:
+            level, message = 0, f"ok, {counts['fired']} stamps"
+        return convert.DiagnosticReport(f"{self.get_name()}: stamp scheduler", level, message,
+                                        self.get_fully_qualified_name(), tuple(values))
+
+    def publish_diagnostics(self) -> None:
+        self.pub_diag.publish(convert.diagnostic_array([self.diagnostics_report()],
+                                                       self.get_clock().now().to_msg()))
+
+
+def _arg_parser() -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(
+        prog=NODE_NAME,
+        description="Reference stamp scheduler (ROS 2): weed targets + odometry -> one trigger per weed. "
+                    "Parameters are ROS parameters (--ros-args -p tool_offset_x:=0.4). Parameters and "
+                    "defaults: " + ", ".join(f"{f.name}={getattr(StamperParams(), f.name)!r}"
+                                             for f in dataclasses.fields(StamperParams)))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run cropweed_ros stamper``; returns the exit status."""
+    argv = list(sys.argv if args is None else args)
+    _arg_parser().parse_args(remove_ros_args(argv)[1:])  # --help exits here, before rclpy starts
+    rclpy.init(args=argv)
+    try:
+        node = StamperNode()
+    except CropweedError as err:
+        print(f"{NODE_NAME}: fatal: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+# --- running the nodes on a bag ----------------------------------------------------------------------
+def stamper_executable() -> Executable:
+    """``resolve_executable('stamper')``, or ``python -m cropweed_ros.ros.stamper`` before the entry
+    point is installed."""
+    try:
+        return resolve_executable(NODE_NAME)
+    except FileNotFoundError:
+        return Executable((sys.executable, "-m", __name__), "python -m")
+
+
+def stamper_params_for(cfg: SchedulerConfig, **extra: Any) -> dict[str, object]:
+    """ROS parameter overrides that make a stamper process use ``cfg``."""
+    out: dict[str, object] = {f.name: float(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    out.update(extra)
+    return out
+
+
+def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path, *,
+                     mount: CameraMount | None = None, timeout: float = 120.0
+                     ) -> tuple[list[Trigger], dict[str, int]]:
+    """Replay ``bag`` in lockstep through real ``segmenter`` and ``stamper`` processes (DDS on
+    loopback, a domain of this process's own) and collect the stamper's triggers and counters."""
+    from rosbags.highlevel import AnyReader
+
+    from .replay import BagReplayer
+
+    mount = mount or CameraMount()
+    with AnyReader([bag]) as reader:
+        n_odom = sum(c.msgcount for c in reader.connections if c.topic == "/odom")
+    domain = 100 + os.getpid() % 100
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    env = loopback_env(domain_id=domain)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    seg = NodeProcess(resolve_executable("segmenter"),
+                      {"model_path": model, "policy": "lockstep", "camera_height": mount.height,
+                       "camera_x": mount.x, "camera_y": mount.y, "camera_yaw": mount.yaw,
+                       "publish_overlay": False}, env, workdir / "segmenter.log")
+    stamper = NodeProcess(stamper_executable(), stamper_params_for(cfg, diagnostics_period=0.2), env,
+                          workdir / "stamper.log")
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    triggers: list[Trigger] = []
+    counts: dict[str, str] = {}
+    cond = threading.Condition()
+    try:
+        seg.wait_ready(60.0)
+        stamper.wait_ready(60.0)
+        probe = rclpy.create_node("fieldtest_probe", context=ctx)
+
+        def on_trigger(msg: String) -> None:
+            with cond:
+                triggers.append(trigger_from_message(msg))
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            for r in convert.reports_from_diagnostic_array(msg):
+                if r.name.startswith(f"{NODE_NAME}:"):
+                    with cond:
+                        counts.clear()
+                        counts.update(dict(r.values))
+                        cond.notify_all()
+
+        keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        probe.create_subscription(String, f"/{NODE_NAME}/triggers", on_trigger, keep_all)
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        stats = BagReplayer(probe, bag, lockstep=True, timeout=30.0).run()
+        if stats.timeouts:
+            raise BagError(f"{bag}: {stats.timeouts} of {stats.images} images got no mask from the segmenter")
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(probe)
+        spinner = threading.Thread(target=ex.spin, daemon=True)
+        spinner.start()
+        end = time.monotonic() + timeout
+        with cond:
+            done = cond.wait_for(lambda: counts.get("odometry") == str(n_odom)
+                                 and len(triggers) >= int(counts.get("fired", "0")),
+                                 max(end - time.monotonic(), 0.0))
+        ex.shutdown()
+        spinner.join(5.0)
+        if not done:
+            raise BagError(f"{bag}: the stamper saw {counts.get('odometry', 0)} of {n_odom} odometry messages "
+                           f"within {timeout} s; see {stamper.log}")
+        probe.destroy_node()
+    finally:
+        stamper.stop()
+        seg.stop()
+        rclpy.try_shutdown(context=ctx)
+    ints = {k: int(v) for k, v in counts.items() if v.lstrip("-").isdigit()}
+    return triggers, ints
+
+
+if __name__ == "__main__":
+    sys.exit(main())
