@@ -318,7 +318,7 @@ def plot_drive(score: FieldScore, stamps: Sequence[Stamp], drive: DriveData, cfg
     ax.set_xlabel("x along the row (odom, m)")
     ax.set_ylabel("y (m)")
     ax.set_title(f"{score.name}: {score.destroyed}/{score.weeds_in_reach} weeds in reach destroyed, "
-                 f"{score.crops_hit} crops hit, {score.on_soil}/{score.stamps} stamps on soil "
+                 f"{score.crops_hit} crops hit, {score.on_soil}/{score.stamps} stamps on soil\n"
                  "(red filled: destroyed, hollow: missed; black: stamp, magenta: crop hit, grey: soil)",
                  fontsize=8)
     fig.tight_layout()

@@ -34,8 +34,11 @@ from ..errors import ConfigError, InputError
 from ..pipeline.odometry import OdometryBuffer
 from ..types import Pose2D
 
-__all__ = ["SchedulerConfig", "TargetLike", "Target", "TargetStatus", "Trigger", "SchedulerCounters",
+__all__ = ["MAX_FORGOTTEN_IDS", "SchedulerConfig", "TargetLike", "Target", "TargetStatus", "Trigger", "SchedulerCounters",
            "Scheduler"]
+
+#: how many forgotten target ids are remembered (a returning id is then ignored, not re-fired)
+MAX_FORGOTTEN_IDS = 100_000
 
 
 @dataclass(frozen=True)
@@ -179,6 +182,7 @@ class Scheduler:
         self.counters = SchedulerCounters()
         self._entries: dict[int, _Entry] = {}
         self._fired: list[tuple[float, float]] = []
+        self._done: dict[int, TargetStatus] = {}  # forgotten ids -> final status (bounded, oldest out)
         self._odom = OdometryBuffer(max_age_s=2.0, max_gap_s=self.cfg.odom_max_gap_s,
                                     max_jump_m=self.cfg.odom_max_jump_m, max_len=64)
         self._prev: Pose2D | None = None
@@ -192,7 +196,7 @@ class Scheduler:
 
     def status(self, target_id: int) -> TargetStatus | None:
         e = self._entries.get(target_id)
-        return None if e is None else e.status
+        return self._done.get(target_id) if e is None else e.status
 
     @property
     def pending(self) -> int:
@@ -203,6 +207,7 @@ class Scheduler:
         """Forget every target and fired stamp (an odometry discontinuity)."""
         self._entries.clear()
         self._fired.clear()
+        self._done.clear()
         self._prev = None
         self.counters.resets += 1
 
@@ -214,6 +219,8 @@ class Scheduler:
             tid, x, y = int(t.id), float(t.x), float(t.y)
             if not (math.isfinite(x) and math.isfinite(y)):
                 raise InputError(f"target {tid} has a non-finite position ({x}, {y})")
+            if tid in self._done:
+                continue  # forgotten far behind the tool: never fire backwards
             e = self._entries.get(tid)
             if e is not None:
                 if e.status in (TargetStatus.PENDING, TargetStatus.MISSED):
@@ -262,9 +269,14 @@ class Scheduler:
             bx, by = pose.odom_to_base(e.x, e.y)
             d = float(bx) - tx  # how far the target lies ahead of the tool centre
             if d < -cfg.forget_distance:
+                final = e.status
                 if e.status in (TargetStatus.PENDING, TargetStatus.MISSED):
                     self.counters.forgotten_unfired += 1
+                    final = TargetStatus.MISSED
                 del self._entries[e.id]
+                self._done[e.id] = final
+                if len(self._done) > MAX_FORGOTTEN_IDS:
+                    del self._done[next(iter(self._done))]
                 continue
             if e.status not in (TargetStatus.PENDING, TargetStatus.MISSED) or v < max(cfg.min_speed, 1e-6):
                 continue  # done, or stopped / reversing: never fire now

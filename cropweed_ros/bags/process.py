@@ -274,16 +274,26 @@ def merge_metrics(results: Sequence[MetricResult]) -> MetricResult:
 
 
 # ----------------------------------------------------------------------------------------- CLI
+#: single-file bags: ROS 1, and ROS 2 storage files without their metadata.yaml
+_BAG_FILE_SUFFIXES = (".bag", ".mcap", ".db3")
+
+
+def _is_bag(p: Path) -> bool:
+    return (p / "metadata.yaml").is_file() or p.suffix in _BAG_FILE_SUFFIXES and p.is_file()
+
+
 def find_bags(paths: Sequence[str | Path]) -> list[Path]:
-    """Bag directories (with metadata.yaml) among ``paths``; a folder of bags expands to its bags."""
+    """Bags among ``paths``: ROS 2 bag directories (with metadata.yaml), ROS 1 ``.bag`` files and bare
+    ``.mcap``/``.db3`` files; a folder of bags expands to its (non-hidden) bags, sorted by name."""
     bags: list[Path] = []
     for p in map(Path, paths):
-        if (p / "metadata.yaml").is_file() or p.suffix in (".bag", ".mcap", ".db3") and p.is_file():
+        if _is_bag(p):
             bags.append(p)
         elif p.is_dir():
-            inner = sorted(d for d in p.iterdir() if (d / "metadata.yaml").is_file())
+            inner = sorted(d for d in p.iterdir() if not d.name.startswith(".") and _is_bag(d))
             if not inner:
-                raise BagError(f"{p}: neither a bag (no metadata.yaml) nor a folder of bags")
+                raise BagError(f"{p}: neither a bag (no metadata.yaml) nor a folder of bags "
+                               f"(ROS 2 bag directories, {', '.join(_BAG_FILE_SUFFIXES)} files)")
             bags.extend(inner)
         else:
             raise BagError(f"{p}: no such bag")

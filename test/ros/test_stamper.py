@@ -1,0 +1,141 @@
+"""The stamper through the real middleware: segmenter and stamper as their own processes, oracle
+targets (true weed positions of a simulated drive) published as the segmenter's markers, plus
+odometry; every targeted weed is stamped exactly once and no crop is hit."""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("visualization_msgs")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from cropweed_ros.actuator.fieldscore import drive_for, oracle_batches, run_schedule, score_drive  # noqa: E402
+from cropweed_ros.actuator.scheduler import Scheduler, SchedulerConfig, Trigger  # noqa: E402
+from cropweed_ros.pipeline import WeedTarget  # noqa: E402
+from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
+from cropweed_ros.ros.stamper import (  # noqa: E402
+    stamper_executable,
+    stamper_params_for,
+    targets_from_markers,
+    trigger_from_message,
+    trigger_message,
+)
+from cropweed_ros.sim.config import preset  # noqa: E402
+from cropweed_ros.sim.simulator import Simulator  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from nodetools import wait_for  # noqa: E402
+from proc import NodeProcess  # noqa: E402
+
+KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+CFG = SchedulerConfig(tool_reach=0.3)
+N_FRAMES = 8
+
+
+def _weed_targets(batch) -> list[WeedTarget]:
+    return [WeedTarget(t.id, t.x, t.y, 1e-4, 1.0, False, t.stamp, 1, 0.0, 0.0) for t in batch.targets]
+
+
+def test_marker_and_trigger_conversion() -> None:
+    targets = [WeedTarget(3, 1.0, -0.2, 2e-4, 0.9, False, 5.0, 2, 10.0, 20.0),
+               WeedTarget(4, 1.5, 0.1, 2e-4, 0.8, True, 5.0, 1, 30.0, 20.0)]
+    msg = convert.marker_array_from_targets(targets, convert.make_header(5.0, "odom"))
+    parsed, near = targets_from_markers(msg, "odom")
+    assert [(t.id, t.x, t.y, t.near_crop) for t in parsed] == [(3, 1.0, -0.2, False), (4, 1.5, 0.1, True)]
+    assert near == 1 and parsed[0].stamp == pytest.approx(5.0)
+    with pytest.raises(convert.ConversionError, match="frame 'map', expected 'odom'"):
+        targets_from_markers(convert.marker_array_from_targets(targets, convert.make_header(5.0, "map")), "odom")
+    trig = Trigger(3, 10.0, 10.1, 1.0, -0.2, -0.19, 9.98)
+    assert trigger_from_message(trigger_message(trig)) == trig
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_path: Path,
+                                                 rclpy_context: object) -> None:
+    sim = Simulator(preset("bonn2016", "arrangement").with_overrides(
+        **{"camera.width": 128, "camera.height": 96}), seed=4)
+    drive = drive_for(sim, N_FRAMES, CFG)
+    batches = oracle_batches(drive, latency=0.0, tool_radius=CFG.tool_radius)
+    targeted = {t.id for b in batches for t in b.targets}
+    assert len(targeted) >= 8
+    offline = run_schedule(batches, drive.odometry, Scheduler(CFG))
+
+    seg = NodeProcess(resolve_executable("segmenter"), {"model_path": tiny_model, "policy": "lockstep"},
+                      ros_env, tmp_path / "segmenter.log")
+    stamper = NodeProcess(stamper_executable(), stamper_params_for(CFG, diagnostics_period=0.1), ros_env,
+                          tmp_path / "stamper.log")
+    try:
+        seg.wait_ready(40.0)
+        stamper.wait_ready(40.0)
+        probe = rclpy.create_node("stamper_probe", context=rclpy_context)
+        triggers: list[Trigger] = []
+        diag: dict[str, str] = {}
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            for r in convert.reports_from_diagnostic_array(msg):
+                if r.name.startswith("stamper:"):
+                    diag.clear()
+                    diag.update(dict(r.values))
+
+        probe.create_subscription(String, "/stamper/triggers", lambda m: triggers.append(trigger_from_message(m)),
+                                  KEEP_ALL)
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        pub_markers = probe.create_publisher(MarkerArray, "/segmenter/markers", KEEP_ALL)
+        pub_odom = probe.create_publisher(Odometry, "/odom", KEEP_ALL)
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(probe)
+        spinner = threading.Thread(target=ex.spin, daemon=True)
+        spinner.start()
+        wait_for(lambda: pub_markers.get_subscription_count() > 0 and pub_odom.get_subscription_count() > 1,
+                 timeout=20.0, what="stamper (markers, odom) and segmenter (odom) subscriptions")
+        # the stamper listens where the segmenter publishes: its markers topic has both publishers
+        wait_for(lambda: probe.count_publishers("/segmenter/markers") == 2, timeout=10.0,
+                 what="segmenter + probe publishing /segmenter/markers")
+
+        pending = sorted(batches, key=lambda b: b.available)
+        i = 0
+        for pose in drive.odometry:
+            while i < len(pending) and pending[i].available <= pose.stamp:
+                header = convert.make_header(pending[i].available, "odom")
+                pub_markers.publish(convert.marker_array_from_targets(_weed_targets(pending[i]), header))
+                i += 1
+            pub_odom.publish(convert.odometry_from_pose(pose))
+            time.sleep(0.002)  # keep markers and odometry in order across the two topics
+        n_odom = str(len(drive.odometry))
+        wait_for(lambda: diag.get("odometry") == n_odom and len(triggers) == int(diag.get("fired", -1)),
+                 timeout=20.0, what=f"the stamper to take all {n_odom} odometry messages")
+        ex.shutdown()
+        spinner.join(5.0)
+        probe.destroy_node()
+    finally:
+        rc_stamper, rc_seg = stamper.stop(), seg.stop()
+
+    ids = [t.id for t in triggers]
+    assert len(ids) == len(set(ids)), "a target fired twice"
+    score, stamps = score_drive("dds", triggers, drive, CFG)
+    covered: dict[int, int] = {}
+    for s in stamps:
+        for w in s.weeds:
+            covered[w] = covered.get(w, 0) + 1
+    assert all(covered.get(w) == 1 for w in targeted), {w: covered.get(w) for w in targeted}
+    assert score.crops_hit == 0 and score.on_soil == 0
+    # the node decides exactly what the library decides offline
+    assert ids == [t.id for t in offline]
+    for a, b in zip(triggers, offline, strict=True):
+        assert a.fire_time == pytest.approx(b.fire_time, abs=1e-6)
+    for rc, proc in ((rc_stamper, stamper), (rc_seg, seg)):
+        assert rc == 0, proc.output()
+        assert "Traceback" not in proc.output(), proc.output()
