@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..types import ClassId, Pose2D
-from .scheduler import Scheduler, SchedulerConfig, Target, TargetLike, Trigger
+from .scheduler import Scheduler, SchedulerConfig, Target, TargetLike, Trigger, base_to_odom, odom_to_base
 
 __all__ = ["SIZE_BINS_CM2", "Stamp", "BinScore", "FieldScore", "DriveData", "TargetBatch", "run_schedule",
            "land_stamps", "score_drive", "oracle_batches", "pipeline_batches", "drive_for", "format_table",
@@ -161,8 +161,7 @@ def land_stamps(triggers: Sequence[Trigger], drive: DriveData, cfg: SchedulerCon
     out = []
     for t in triggers:
         pose = drive.true_pose(t.impact_time)
-        lx, ly = pose.base_to_odom(cfg.tool_x, t.lateral)
-        lx, ly = float(lx), float(ly)
+        lx, ly = base_to_odom(pose, cfg.tool_x, t.lateral)
         hit = np.hypot(xy[:, 0] - lx, xy[:, 1] - ly) <= cfg.tool_radius if len(xy) else np.zeros(0, bool)
         out.append(Stamp(t, lx, ly, tuple(int(i) for i in ids[hit & is_weed]),
                          tuple(int(i) for i in ids[hit & ~is_weed])))
@@ -188,8 +187,8 @@ def _in_reach(poses: Sequence[Pose2D], cfg: SchedulerConfig, x: float, y: float)
     """Whether the tool's lateral range passed over (x, y) on the true drive (``poses``)."""
     prev: tuple[float, float] | None = None
     for pose in poses:
-        bx, by = pose.odom_to_base(x, y)
-        d, lat = float(bx) - cfg.tool_x, float(by) - cfg.tool_y
+        bx, by = odom_to_base(pose, x, y)
+        d, lat = bx - cfg.tool_x, by - cfg.tool_y
         if prev is not None and prev[0] > 0 >= d:
             k = prev[0] / (prev[0] - d) if prev[0] != d else 0.0
             if abs(prev[1] + k * (lat - prev[1])) <= cfg.tool_reach + cfg.tool_radius:
@@ -293,10 +292,10 @@ def plot_drive(score: FieldScore, stamps: Sequence[Stamp], drive: DriveData, cfg
     for fp in fps:
         ax.add_patch(Polygon(fp, closed=True, fill=False, ec="0.8", lw=0.5))
     ts = np.array([p.stamp for p in drive.odometry])
-    tool = np.array([drive.true_pose(t).base_to_odom(cfg.tool_x, cfg.tool_y) for t in ts])
+    tool = np.array([base_to_odom(drive.true_pose(t), cfg.tool_x, cfg.tool_y) for t in ts])
     ax.plot(tool[:, 0], tool[:, 1], "-", c="0.5", lw=0.8, label="tool centre path")
-    hi = np.array([drive.true_pose(t).base_to_odom(cfg.tool_x, cfg.tool_y + cfg.tool_reach) for t in ts])
-    lo = np.array([drive.true_pose(t).base_to_odom(cfg.tool_x, cfg.tool_y - cfg.tool_reach) for t in ts])
+    hi = np.array([base_to_odom(drive.true_pose(t), cfg.tool_x, cfg.tool_y + cfg.tool_reach) for t in ts])
+    lo = np.array([base_to_odom(drive.true_pose(t), cfg.tool_x, cfg.tool_y - cfg.tool_reach) for t in ts])
     ax.plot(hi[:, 0], hi[:, 1], ":", c="0.6", lw=0.6)
     ax.plot(lo[:, 0], lo[:, 1], ":", c="0.6", lw=0.6)
     destroyed = {w for s in stamps for w in s.weeds}

@@ -34,11 +34,24 @@ from ..errors import ConfigError, InputError
 from ..pipeline.odometry import OdometryBuffer
 from ..types import Pose2D
 
-__all__ = ["MAX_FORGOTTEN_IDS", "SchedulerConfig", "TargetLike", "Target", "TargetStatus", "Trigger", "SchedulerCounters",
-           "Scheduler"]
+__all__ = ["MAX_FORGOTTEN_IDS", "odom_to_base", "base_to_odom", "SchedulerConfig", "TargetLike", "Target",
+           "TargetStatus", "Trigger", "SchedulerCounters", "Scheduler"]
 
 #: how many forgotten target ids are remembered (a returning id is then ignored, not re-fired)
 MAX_FORGOTTEN_IDS = 100_000
+
+
+def odom_to_base(pose: Pose2D, x: float, y: float) -> tuple[float, float]:
+    """A point of the odometry frame in base_link at ``pose`` (scalar :meth:`Pose2D.odom_to_base`)."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    dx, dy = x - pose.x, y - pose.y
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def base_to_odom(pose: Pose2D, x: float, y: float) -> tuple[float, float]:
+    """A point of base_link at ``pose`` in the odometry frame (scalar :meth:`Pose2D.base_to_odom`)."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return pose.x + c * x - s * y, pose.y + s * x + c * y
 
 
 @dataclass(frozen=True)
@@ -255,8 +268,8 @@ class Scheduler:
         if q is None or p.stamp <= q.stamp:
             return 0.0, 0.0
         dt = p.stamp - q.stamp
-        fwd, left = q.odom_to_base(p.x, p.y)  # displacement in the previous base frame
-        return float(fwd) / dt, float(left) / dt
+        fwd, left = odom_to_base(q, p.x, p.y)  # displacement in the previous base frame
+        return fwd / dt, left / dt
 
     def _plan(self, pose: Pose2D) -> list[Trigger]:
         cfg = self.cfg
@@ -266,8 +279,8 @@ class Scheduler:
         r2 = cfg.tool_radius ** 2
         out: list[Trigger] = []
         for e in list(self._entries.values()):
-            bx, by = pose.odom_to_base(e.x, e.y)
-            d = float(bx) - tx  # how far the target lies ahead of the tool centre
+            bx, by = odom_to_base(pose, e.x, e.y)
+            d = bx - tx  # how far the target lies ahead of the tool centre
             if d < -cfg.forget_distance:
                 final = e.status
                 if e.status in (TargetStatus.PENDING, TargetStatus.MISSED):
@@ -289,7 +302,7 @@ class Scheduler:
                     self._miss(e, "late")
                     continue
                 fire, impact = now, now + cfg.actuation_delay
-            lateral = float(by) - vy * (impact - now)
+            lateral = by - vy * (impact - now)
             if abs(lateral - ty) > cfg.tool_reach + cfg.tool_radius:
                 self._miss(e, "out_of_reach")
                 continue
@@ -319,8 +332,5 @@ class Scheduler:
     def _prune_fired(self, pose: Pose2D) -> None:
         if len(self._fired) < 256:
             return
-        xs = [f[0] for f in self._fired]
-        ys = [f[1] for f in self._fired]
-        bx, _ = pose.odom_to_base(xs, ys)
-        keep = bx - self.cfg.tool_x >= -self.cfg.forget_distance
-        self._fired = [f for f, k in zip(self._fired, keep, strict=True) if k]
+        limit = self.cfg.tool_x - self.cfg.forget_distance
+        self._fired = [f for f in self._fired if odom_to_base(pose, *f)[0] >= limit]

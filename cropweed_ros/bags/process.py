@@ -9,7 +9,9 @@ directory next to OUT and renamed at the end, so a failed or interrupted run lea
 bag has ground truth (``/ground_truth/label_mask``) the masks are scored with the object-wise metric.
 
 Several bags (or a folder of bags) run in parallel worker processes (``--jobs``); OUT is then a
-folder with one output bag per input. Under ``torchrun`` each rank takes ``bags[RANK::WORLD_SIZE]``.
+folder with one output bag per input. Under ``torchrun`` each rank takes ``bags[RANK::WORLD_SIZE]``
+(and ``--device cuda`` means ``cuda:LOCAL_RANK``). Inputs may be ROS 2 bags or ROS 1 ``.bag`` files;
+see docs/processing.md.
 """
 from __future__ import annotations
 

@@ -251,10 +251,10 @@ def _reason(err: BaseException) -> str:
 
 def _open(path: Path) -> AnyReader:
     if path.is_dir() and not (path / "metadata.yaml").is_file():
-        raise BagError(f"{path}: not a bag: a ROS 2 bag directory needs a metadata.yaml "
+        raise BagError(f"{path}: cannot open bag: not a bag, a ROS 2 bag directory needs a metadata.yaml "
                        f"(found {len(list(path.iterdir()))} other entries)")
     if not path.exists():
-        raise BagError(f"{path}: no such bag")
+        raise BagError(f"{path}: cannot open bag: no such file or directory")
     try:
         reader = AnyReader([path], default_typestore=TYPESTORE)
         reader.open()

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +15,18 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
-from cropweed_ros.bags.process import ProcessOptions, _device, process_bag
-from cropweed_ros.bags.rosbag_io import TYPESTORE, BagTopics, image_to_msg, msg_to_image, read_frames, write_bag
+from cropweed_ros.bags.process import ProcessOptions, _device, find_bags, process_bag
+from cropweed_ros.bags.rosbag_io import (
+    TYPESTORE,
+    BagTopics,
+    camera_info_to_msg,
+    image_to_msg,
+    msg_to_camera_model,
+    msg_to_image,
+    read_frames,
+    stamp_to_msg,
+    write_bag,
+)
 from cropweed_ros.cli import main
 from cropweed_ros.errors import BagError, ConfigError
 from cropweed_ros.model.artifact import ModelMetadata, export_model
@@ -130,7 +141,6 @@ def test_process_ros1_bag_equals_ros2_mcap(tmp_path: Path, model: Path, ros2_bag
 
 
 def test_folder_of_ros1_bags(tmp_path: Path, ros2_bag: Path) -> None:
-    from cropweed_ros.bags.process import find_bags
     src = tmp_path / "sugarbeets"
     src.mkdir()
     for name in ("b.bag", "a.bag"):
@@ -156,7 +166,6 @@ def _cli_error(capsys: pytest.CaptureFixture, argv: list[str], match: str) -> st
 
 
 def test_truncated_mcap(tmp_path: Path, model: Path, ros2_bag: Path, capsys: pytest.CaptureFixture) -> None:
-    import shutil
     bag = tmp_path / "cut"
     shutil.copytree(ros2_bag, bag)
     (mcap,) = bag.glob("*.mcap")
@@ -182,9 +191,9 @@ def test_garbage_and_empty(tmp_path: Path, model: Path, capsys: pytest.CaptureFi
         _cli_error(capsys, ["process", str(tmp_path / name), "--out", str(out), "--model", str(model)],
                    "cannot open bag")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(BagError, match="empty: not a bag: .*metadata.yaml"):
+    with pytest.raises(BagError, match="empty: cannot open bag: not a bag, .*metadata.yaml"):
         process_bag(tmp_path / "empty", out, opts)
-    with pytest.raises(BagError, match="missing: no such bag"):
+    with pytest.raises(BagError, match="missing: cannot open bag: no such file or directory"):
         list(read_frames(tmp_path / "missing"))
     _cli_error(capsys, ["process", str(tmp_path / "empty"), "--out", str(out), "--model", str(model)],
                "neither a bag")
@@ -202,7 +211,6 @@ def test_corrupt_message_names_topic_and_time(tmp_path: Path, model: Path,
     topic, msgtype = "/camera/rgbn/image_raw", "sensor_msgs/msg/Image"
     conn = writer.add_connection(topic, msgtype, typestore=TYPESTORE)
     info = writer.add_connection("/camera/rgbn/camera_info", "sensor_msgs/msg/CameraInfo", typestore=TYPESTORE)
-    from cropweed_ros.bags.rosbag_io import camera_info_to_msg
     for i, f in enumerate(frames):
         ns = int(round(f.stamp * 1e9))
         raw = TYPESTORE.serialize_cdr(image_to_msg(f.image, f.stamp, "camera"), msgtype)
@@ -224,7 +232,6 @@ def test_corrupt_message_names_topic_and_time(tmp_path: Path, model: Path,
 
 
 def test_ros1_camera_info_without_k_is_a_bag_error() -> None:
-    from cropweed_ros.bags.rosbag_io import msg_to_camera_model, stamp_to_msg
     msg = ROS1.types["sensor_msgs/msg/CameraInfo"]
     hdr = ROS1.types["std_msgs/msg/Header"](seq=0, stamp=stamp_to_msg(1.5), frame_id="c")
     roi = ROS1.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
@@ -257,7 +264,6 @@ def test_interrupted_run_leaves_nothing(tmp_path: Path, model: Path, ros2_bag: P
     assert calls[0] == 3
     _no_output(tmp_path, out)
     # several bags through the CLI: staged in a hidden folder, which goes too
-    import shutil
     src = tmp_path / "bags"
     for name in ("a", "b"):
         shutil.copytree(ros2_bag, src / name)
@@ -276,3 +282,23 @@ def test_cuda_under_torchrun_means_the_local_rank(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setenv("LOCAL_RANK", "x")
     with pytest.raises(ConfigError, match="LOCAL_RANK"):
         _device("cuda")
+
+
+def test_storage_failure_mid_read_names_the_last_good_message() -> None:
+    """rosbags raising while iterating (a damaged chunk) -> BagError with the last message read."""
+    import struct
+    from types import SimpleNamespace
+
+    from cropweed_ros.bags.rosbag_io import _messages
+    conn = SimpleNamespace(topic="/odom", msgtype="nav_msgs/msg/Odometry")
+
+    def messages(connections: list[Any]) -> Any:
+        yield conn, 1_500_000_000, b"ok"
+        raise struct.error("unpack requires a buffer of 8 bytes\nat offset 12")
+
+    reader = SimpleNamespace(connections=[conn], messages=messages, deserialize=lambda raw, t: raw)
+    it = _messages(reader, Path("drive"), ["/odom"])  # type: ignore[arg-type]
+    assert next(it) == ("/odom", 1.5, b"ok")
+    with pytest.raises(BagError, match=r"^drive: cannot read past /odom @ 1\.500000000 \(corrupt or truncated "
+                                       r"bag\): error: unpack requires a buffer of 8 bytes at offset 12$"):
+        next(it)

@@ -139,3 +139,27 @@ def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_
     for rc, proc in ((rc_stamper, stamper), (rc_seg, seg)):
         assert rc == 0, proc.output()
         assert "Traceback" not in proc.output(), proc.output()
+
+
+def test_node_parameters_in_process(rclpy_context: object) -> None:
+    from rclpy.parameter import Parameter
+
+    from cropweed_ros.errors import ConfigError
+    from cropweed_ros.ros.stamper import StamperNode
+
+    node = StamperNode(context=rclpy_context, parameter_overrides=[Parameter("tool_offset_x", value=0.5)])
+    try:
+        assert node.scheduler.cfg.tool_offset_x == 0.5
+        desc = node.describe_parameter("tool_radius")
+        assert (desc.floating_point_range[0].from_value, desc.floating_point_range[0].to_value) == (0.001, 0.5)
+        assert node.describe_parameter("markers_topic").read_only
+        ok = node.set_parameters([Parameter("actuation_delay", value=0.2)])[0]
+        assert ok.successful and node.scheduler.cfg.actuation_delay == 0.2
+        bad = node.set_parameters([Parameter("tool_radius", value=0.9)])[0]
+        assert not bad.successful and node.scheduler.cfg.tool_radius == 0.015
+        report = dict(node.diagnostics_report().values)
+        assert report["fired"] == "0" and report["odometry"] == "0"
+    finally:
+        node.destroy_node()
+    with pytest.raises(ConfigError, match="tool_radius"):
+        StamperNode(context=rclpy_context, parameter_overrides=[Parameter("tool_radius", value=0.0)])
