@@ -53,6 +53,7 @@ setup(
         "console_scripts": [
             "cropweed = cropweed_ros.cli:main",
             "segmenter = cropweed_ros.ros.node:main",
+            "stamper = cropweed_ros.ros.stamper:main",
         ],
     },
     zip_safe=False,

@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
     "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),
     "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),
+    "fieldtest": ("cropweed_ros.actuator.commands",
+                  "drive the simulator, stamp the weeds the model finds, score against the true field"),
 }
 
 

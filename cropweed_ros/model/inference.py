@@ -7,6 +7,7 @@ the result equals full recomputation over a sequence of S copies of the current 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -26,6 +27,9 @@ __all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", 
            "to_channels_last"]
 
 
+CHANNELS_LAST_MIN_PIXELS = 256 * 192
+
+
 @dataclass(frozen=True)
 class InferenceOptions:
     """How an artifact is run. ``backend='eager'`` rebuilds the network from the artifact's
@@ -34,7 +38,9 @@ class InferenceOptions:
 
     backend: Literal["eager", "script"] = "eager"
     precision: Literal["fp32", "bf16", "fp16"] = "fp32"
-    channels_last: bool = True
+    #: None: channels_last for inputs of at least CHANNELS_LAST_MIN_PIXELS (measured: it is slower
+    #: at 128x96 and faster from 256x192 on, on this CPU; see `cropweed bench --paths`)
+    channels_last: bool | None = None
 
     def __post_init__(self) -> None:
         if self.backend not in ("eager", "script"):
@@ -42,9 +48,12 @@ class InferenceOptions:
         if self.precision not in ("fp32", "bf16", "fp16"):
             raise ConfigError(f"precision must be 'fp32', 'bf16' or 'fp16' (GPU), got {self.precision!r}")
 
-    @property
-    def name(self) -> str:
-        return f"{self.backend}-{self.precision}" + ("-channels_last" if self.channels_last else "")
+    def resolved(self, meta: ModelMetadata) -> InferenceOptions:
+        """These options with ``channels_last`` decided for ``meta``'s input size."""
+        if self.channels_last is not None:
+            return self
+        big = meta.input_width * meta.input_height >= CHANNELS_LAST_MIN_PIXELS
+        return dataclasses.replace(self, channels_last=big and self.backend == "eager")
 
 
 def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
@@ -98,7 +107,7 @@ class ModelRunner:
 
     def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu",
                  options: InferenceOptions | None = None) -> None:
-        self.options = options or InferenceOptions(backend="script", channels_last=False)
+        self.options = (options or InferenceOptions(backend="script", channels_last=False)).resolved(meta)
         self.module: Any = module.eval()
         self.meta = meta
         self.device = torch.device(device)

@@ -23,7 +23,7 @@ __all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "A
 
 PACKAGE = "cropweed_ros"
 AMENT, PATH, MODULE = "ament index", "console script on PATH", "python -m"
-_MODULES = {"segmenter": "cropweed_ros.ros.node"}
+_MODULES = {"segmenter": "cropweed_ros.ros.node", "stamper": "cropweed_ros.ros.stamper"}
 
 
 @dataclass(frozen=True)

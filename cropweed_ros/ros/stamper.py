@@ -46,10 +46,10 @@ from ..actuator.scheduler import Scheduler, SchedulerConfig, Target, Trigger
 from ..errors import BagError, ConfigError, CropweedError, InputError
 from ..types import CameraMount
 from . import convert
-from .launcher import Executable, NodeProcess, loopback_env, resolve_executable
+from .launcher import NodeProcess, loopback_env, resolve_executable
 
 __all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_markers", "trigger_message",
-           "trigger_from_message", "stamper_executable", "run_nodes_on_bag"]
+           "trigger_from_message", "run_nodes_on_bag"]
 
 NODE_NAME = "stamper"
 LOG_THROTTLE_S = 2.0
@@ -265,15 +265,6 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 # --- running the nodes on a bag ----------------------------------------------------------------------
-def stamper_executable() -> Executable:
-    """``resolve_executable('stamper')``, or ``python -m cropweed_ros.ros.stamper`` before the entry
-    point is installed."""
-    try:
-        return resolve_executable(NODE_NAME)
-    except FileNotFoundError:
-        return Executable((sys.executable, "-m", __name__), "python -m")
-
-
 def stamper_params_for(cfg: SchedulerConfig, **extra: Any) -> dict[str, object]:
     """ROS parameter overrides that make a stamper process use ``cfg``."""
     out: dict[str, object] = {f.name: float(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
@@ -302,7 +293,7 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
                       {"model_path": model, "policy": "lockstep", "camera_height": mount.height,
                        "camera_x": mount.x, "camera_y": mount.y, "camera_yaw": mount.yaw,
                        "publish_overlay": False}, env, workdir / "segmenter.log")
-    stamper = NodeProcess(stamper_executable(), stamper_params_for(cfg, diagnostics_period=0.2), env,
+    stamper = NodeProcess(resolve_executable(NODE_NAME), stamper_params_for(cfg, diagnostics_period=0.2), env,
                           workdir / "stamper.log")
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, domain_id=domain)

@@ -26,7 +26,6 @@ from cropweed_ros.pipeline import WeedTarget  # noqa: E402
 from cropweed_ros.ros import convert  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.stamper import (  # noqa: E402
-    stamper_executable,
     stamper_params_for,
     targets_from_markers,
     trigger_from_message,
@@ -75,7 +74,7 @@ def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_
 
     seg = NodeProcess(resolve_executable("segmenter"), {"model_path": tiny_model, "policy": "lockstep"},
                       ros_env, tmp_path / "segmenter.log")
-    stamper = NodeProcess(stamper_executable(), stamper_params_for(CFG, diagnostics_period=0.1), ros_env,
+    stamper = NodeProcess(resolve_executable("stamper"), stamper_params_for(CFG, diagnostics_period=0.1), ros_env,
                           tmp_path / "stamper.log")
     try:
         seg.wait_ready(40.0)
