@@ -32,7 +32,7 @@ from .model.artifact import read_metadata
 from .model.inference import ModelRunner
 from .pipeline import Pipeline, PipelineConfig, make_overlay
 from .sim.config import preset
-from .sim.simulator import SIM_EXTRAS_KEY, Simulator
+from .sim.simulator import Simulator, sim_info
 from .types import CameraMount, ClassId, Frame, colour_mask
 
 __all__ = ["add_arguments", "run", "DriveResult"]
@@ -67,7 +67,7 @@ def _simulate(args: argparse.Namespace, bag: Path) -> tuple[list[Frame], dict[in
     sim = Simulator(preset(args.preset), seed=args.seed)
     frames = list(sim.frames(args.frames))
     write_bag(bag, frames, sim.odometry(sim.stamp(args.frames - 1) + 0.5))
-    weeds = {p.id: (p.x, p.y) for f in frames for p in f.extras[SIM_EXTRAS_KEY].plants if p.cls == ClassId.WEED}
+    weeds = {p.id: (p.x, p.y) for f in frames for p in sim_info(f).plants if p.cls == ClassId.WEED}
     return frames, weeds
 
 
@@ -163,7 +163,7 @@ def _score(frames: list[Frame], result: DriveResult) -> MetricResult:
     for f in frames:
         pred = result.masks.get(_ns(f.stamp))
         if pred is not None and f.labels is not None:
-            info = f.extras[SIM_EXTRAS_KEY]
+            info = sim_info(f)
             metric.update(pred, f.labels, f.camera.ground_resolution(CameraMount().height),
                           instances=info.instances, intra_row_ids=info.intra_row_ids)
     return metric.result()

@@ -8,6 +8,7 @@ weights of the default architecture (latency does not depend on the weights).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -151,7 +152,7 @@ def compare_paths(model: Path, width: int, height: int, repeats: int) -> list[di
             step = runner.step(im, codes)
             codes = (codes + [step.code])[-(runner.seq_len - 1):] if runner.seq_len > 1 else []
             probs.append(step.probs)
-        ms = _median_ms(lambda r=runner, c=codes: r.step(images[-1], c), repeats)
+        ms = _median_ms(functools.partial(runner.step, images[-1], codes), repeats)
         if not ref_probs:
             ref_probs, base_ms = probs, ms
         diff = max(float(abs(p - q).max()) for p, q in zip(probs, ref_probs, strict=True))

@@ -21,10 +21,18 @@ from .field import Field, Plant
 from .render import GroundRenderer, camera_effects, view_matrix, vignette_map
 from .robot import Odometry, Trajectory
 
-__all__ = ["SimFrameInfo", "Simulator", "SIM_EXTRAS_KEY", "footprint_polygon", "footprints_overlap"]
+__all__ = ["SimFrameInfo", "Simulator", "SIM_EXTRAS_KEY", "sim_info", "footprint_polygon", "footprints_overlap"]
 
 #: key of the SimFrameInfo in ``Frame.extras``
 SIM_EXTRAS_KEY = "sim"
+
+
+def sim_info(frame: Frame) -> SimFrameInfo:
+    """The simulator's ground truth attached to ``frame`` (InputError when it is not simulated)."""
+    info = frame.extras.get(SIM_EXTRAS_KEY)
+    if not isinstance(info, SimFrameInfo):
+        raise InputError("frame carries no simulator ground truth (not from cropweed_ros.sim)")
+    return info
 
 
 @dataclass(frozen=True)
