@@ -245,8 +245,11 @@ def run(args: argparse.Namespace) -> int:
     model = args.model or default_model_path()
     meta = read_metadata(model)
     kind = "sequential" if meta.network.sequential else "baseline"
+    data = meta.training.get("data")
+    trained = (f"SYNTHETIC {data.get('preset')} ({data.get('mode')}), {meta.training.get('total_steps', '?')} steps"
+               if isinstance(data, dict) and data.get("source") == "sim" else str(data or "n/a"))
     print(f"cropweed demo: model {model} ({kind}, {meta.input_width}x{meta.input_height} at "
-          f"{meta.ground_resolution_m * 1000:.1f} mm/px, trained on {meta.training.get('data', 'n/a')})")
+          f"{meta.ground_resolution_m * 1000:.1f} mm/px, trained on {trained})")
     bag = out / "sim_drive"
     if bag.exists():
         import shutil
