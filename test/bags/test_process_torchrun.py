@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -76,7 +77,8 @@ def test_torchrun_two_ranks_process_every_bag_once(tmp_path: Path, model: Path) 
     assert not (tmp_path / "report.json").exists()
     assert sorted(p.name for p in out.iterdir()) == list(BAGS)  # no temp folders left either
     assert all(_mask_count(out / name) == N for name in BAGS)
-    assert res.stdout.count("4 frames") == 3
+    summaries = re.findall(rf"^(b\d): {N} frames ", res.stdout, flags=re.MULTILINE)
+    assert sorted(summaries) == list(BAGS)  # one summary line per bag
 
 
 @pytest.mark.slow
