@@ -54,7 +54,7 @@ def main() -> int:
         ref = None
         for prec in ("fp32", "bf16", "fp16"):
             for cl in (False, True):
-                opts = InferenceOptions(precision=prec, channels_last=cl)  # type: ignore[arg-type]
+                opts = InferenceOptions(backend="eager", precision=prec, channels_last=cl)  # type: ignore[arg-type]
                 if args.model:
                     runner = ModelRunner.from_artifact(args.model, "cuda", options=opts)
                     module = runner.module

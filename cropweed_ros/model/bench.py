@@ -26,17 +26,19 @@ from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters
 from .profile import count_macs
 
-__all__ = ["add_arguments", "run", "measure", "compare_paths", "PATHS", "TOLERANCE"]
+__all__ = ["add_arguments", "run", "measure", "compare_paths", "PATHS", "TOLERANCE", "BF16_MAX_ABS_PROB"]
 
 #: inference paths compared by ``--paths`` (the first is the reference)
 PATHS: dict[str, InferenceOptions] = {
-    "script-fp32": InferenceOptions(backend="script", channels_last=False),
-    "eager-fp32": InferenceOptions(channels_last=False),
-    "eager-fp32-cl": InferenceOptions(channels_last=True),
-    "eager-bf16-cl": InferenceOptions(precision="bf16", channels_last=True),
+    "script-fp32": InferenceOptions(),  # the default
+    "eager-fp32": InferenceOptions(backend="eager"),
+    "eager-fp32-cl": InferenceOptions(backend="eager", channels_last=True),
+    "eager-bf16-cl": InferenceOptions(backend="eager", precision="bf16", channels_last=True),
 }
 #: a path may be a default only within this distance of fp32: max |dp| and label agreement
 TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
+#: the looser bound the opt-in bf16 path is tested against (labels must still agree >= 99.5 %)
+BF16_MAX_ABS_PROB = 0.35
 
 
 def _parse_size(text: str) -> tuple[int, int]:

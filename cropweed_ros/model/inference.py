@@ -7,7 +7,6 @@ the result equals full recomputation over a sequence of S copies of the current 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -27,33 +26,24 @@ __all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", 
            "to_channels_last"]
 
 
-CHANNELS_LAST_MIN_PIXELS = 256 * 192
-
-
 @dataclass(frozen=True)
 class InferenceOptions:
-    """How an artifact is run. ``backend='eager'`` rebuilds the network from the artifact's
-    metadata and weights (needed for channels_last and bf16); ``'script'`` runs the TorchScript
-    graph as saved. See ``cropweed bench`` for what each costs and how far it is from fp32."""
+    """How an artifact is run. ``backend='script'`` (default) runs the TorchScript graph as saved:
+    the fastest exact path on the 2-core development CPU at 128x96, 256x192 and 512x384
+    (``cropweed bench --paths``). ``'eager'`` rebuilds the network from the artifact's metadata
+    and weights, which channels_last and autocast (bf16 on CPU, fp16/bf16 on GPU) need."""
 
-    backend: Literal["eager", "script"] = "eager"
+    backend: Literal["eager", "script"] = "script"
     precision: Literal["fp32", "bf16", "fp16"] = "fp32"
-    #: None: channels_last for inputs of at least CHANNELS_LAST_MIN_PIXELS (measured: it is slower
-    #: at 128x96 and faster from 256x192 on, on this CPU; see `cropweed bench --paths`)
-    channels_last: bool | None = None
+    channels_last: bool = False
 
     def __post_init__(self) -> None:
         if self.backend not in ("eager", "script"):
             raise ConfigError(f"backend must be 'eager' or 'script', got {self.backend!r}")
         if self.precision not in ("fp32", "bf16", "fp16"):
             raise ConfigError(f"precision must be 'fp32', 'bf16' or 'fp16' (GPU), got {self.precision!r}")
-
-    def resolved(self, meta: ModelMetadata) -> InferenceOptions:
-        """These options with ``channels_last`` decided for ``meta``'s input size."""
-        if self.channels_last is not None:
-            return self
-        big = meta.input_width * meta.input_height >= CHANNELS_LAST_MIN_PIXELS
-        return dataclasses.replace(self, channels_last=big and self.backend == "eager")
+        if self.backend == "script" and (self.channels_last or self.precision != "fp32"):
+            raise ConfigError("channels_last and bf16/fp16 need backend 'eager'")
 
 
 def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
@@ -107,7 +97,7 @@ class ModelRunner:
 
     def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu",
                  options: InferenceOptions | None = None) -> None:
-        self.options = (options or InferenceOptions(backend="script", channels_last=False)).resolved(meta)
+        self.options = options or InferenceOptions()
         self.module: Any = module.eval()
         self.meta = meta
         self.device = torch.device(device)
@@ -137,8 +127,6 @@ class ModelRunner:
             except RuntimeError as err:
                 raise ModelLoadError(f"{path}: weights do not fit the architecture in its metadata: {err}") from err
             module = DeployModule(net).to(device)
-        elif opts.channels_last:
-            raise ConfigError("channels_last needs the eager backend")
         return cls(module, meta, device, opts)
 
     @contextlib.contextmanager

@@ -140,11 +140,11 @@ def test_model_input_size_matches_ground_resolution() -> None:
     assert model_input_size(half, 0.85, meta) == (512, 384)
 
 
-@pytest.mark.parametrize("options", [InferenceOptions(), InferenceOptions(channels_last=False),
-                                     InferenceOptions(backend="script", channels_last=False)])
+@pytest.mark.parametrize("options", [InferenceOptions(), InferenceOptions(backend="eager"),
+                                     InferenceOptions(backend="eager", channels_last=True)])
 def test_inference_paths_agree_with_fp32(artifact: tuple[Path, SequentialFCN], options: InferenceOptions) -> None:
     """Every exact path matches the TorchScript fp32 graph; cached codes stay interchangeable."""
-    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(backend="script", channels_last=False))
+    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions())
     run = ModelRunner.from_artifact(artifact[0], options=options)
     rng = np.random.default_rng(3)
     imgs = [rng.integers(0, 256, (48, 64, 4), dtype=np.uint8) for _ in range(5)]
@@ -152,12 +152,19 @@ def test_inference_paths_agree_with_fp32(artifact: tuple[Path, SequentialFCN], o
     np.testing.assert_allclose(run.step(imgs[4], codes).probs, ref.full(imgs), atol=1e-4)
 
 
-def test_bf16_path_within_tolerance(artifact: tuple[Path, SequentialFCN]) -> None:
-    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(channels_last=False))
-    run = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(precision="bf16"))
-    img = np.random.default_rng(4).integers(0, 256, (48, 64, 4), dtype=np.uint8)
-    diff = np.abs(run.step(img, []).probs - ref.step(img, []).probs).max()
-    assert diff < 0.05
+def test_bf16_path_on_the_shipped_model_within_its_bound() -> None:
+    """bf16 autocast is offered (not default): on simulator frames labels agree >= 99.5 % and
+    probabilities move by at most BF16_MAX_ABS_PROB (measured 0.10-0.29, see `cropweed bench --paths`)."""
+    from cropweed_ros.model import default_model_path
+    from cropweed_ros.model.bench import BF16_MAX_ABS_PROB, _frames
+    path = default_model_path()
+    ref = ModelRunner.from_artifact(path)
+    run = ModelRunner.from_artifact(path, options=InferenceOptions(backend="eager", precision="bf16",
+                                                                   channels_last=True))
+    for img in _frames(ref.meta.input_width, ref.meta.input_height, 3):
+        a, b = ref.step(img, []).probs, run.step(img, []).probs
+        assert np.abs(a - b).max() <= BF16_MAX_ABS_PROB
+        assert (a.argmax(0) == b.argmax(0)).mean() >= 0.995
 
 
 def test_inference_options_validation() -> None:
@@ -165,3 +172,5 @@ def test_inference_options_validation() -> None:
         InferenceOptions(precision="fp8")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="backend"):
         InferenceOptions(backend="onnx")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="need backend 'eager'"):
+        InferenceOptions(precision="bf16")
