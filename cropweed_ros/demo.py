@@ -110,8 +110,11 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
                     with lock:
                         diags.append(dict(rep.values))
 
-        node.create_subscription(MarkerArray, "/segmenter/markers", on_markers, keep_all)
+        markers_sub = node.create_subscription(MarkerArray, "/segmenter/markers", on_markers, keep_all)
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, keep_all)
+        end = time.monotonic() + timeout  # the replayer waits for its own topics only
+        while markers_sub.get_publisher_count() == 0 and time.monotonic() < end:
+            time.sleep(0.05)
         replayer = BagReplayer(node, bag, lockstep=True, keep_masks=True, timeout=timeout)
         t0 = time.perf_counter()
         stats = replayer.run()

@@ -127,7 +127,18 @@ class ModelRunner:
             except RuntimeError as err:
                 raise ModelLoadError(f"{path}: weights do not fit the architecture in its metadata: {err}") from err
             module = DeployModule(net).to(device)
-        return cls(module, meta, device, opts)
+        runner = cls(module, meta, device, opts)
+        runner.warm_up()
+        return runner
+
+    def warm_up(self, runs: int = 3) -> None:
+        """Run a few steps on a blank input of the model's size: TorchScript's profiling executor
+        optimises the graph during its first calls, which would otherwise land on the first frames."""
+        blank = np.zeros((self.meta.input_height, self.meta.input_width, self.channels), np.uint8)
+        blank[::7, ::5] = 200  # not constant: keeps the preprocessing's standardisation finite
+        codes: list[torch.Tensor] = []
+        for _ in range(runs):
+            codes.append(self.step(blank, codes).code)
 
     @contextlib.contextmanager
     def _context(self) -> Iterator[None]:
