@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"      {drive['distinct_frames']} distinct frames rendered in {drive['render_s']} s, bag "
               f"{drive['bag_mb']} MB written in {drive['write_s']} s")
 
-        # the model alone, as the node runs it: eager, channels_last, same threads, same resize
+        # the model alone, as the node runs it: default InferenceOptions, same threads, same resize
         runner = ModelRunner.from_artifact(model, expect_channels=4)
         w, h = model_input_size(camera, SegmenterParams().camera_height, meta)
         resized = [cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images]
