@@ -45,6 +45,10 @@ class InferenceOptions:
         if self.backend == "script" and (self.channels_last or self.precision != "fp32"):
             raise ConfigError("channels_last and bf16/fp16 need backend 'eager'")
 
+    @property
+    def name(self) -> str:
+        return f"{self.backend}-{self.precision}" + ("-channels_last" if self.channels_last else "")
+
 
 def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
     """NHWC weights for every 2D layer (3D convs keep their layout)."""
