@@ -142,7 +142,7 @@ class ModelRunner:
         blank[::7, ::5] = 200  # not constant: keeps the preprocessing's standardisation finite
         codes: list[torch.Tensor] = []
         for _ in range(runs):
-            codes.append(self.step(blank, codes).code)
+            codes.append(ModelRunner.step(self, blank, codes).code)  # not an override (tests gate it)
 
     @contextlib.contextmanager
     def _context(self) -> Iterator[None]:

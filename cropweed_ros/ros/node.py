@@ -27,10 +27,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -42,13 +38,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from ..errors import ConfigError, CropweedError, InputError, ModelLoadError
+from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
 from ..model.inference import ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
 from ..types import CameraModel, Frame, Pose2D
 from . import convert
 from .pairing import LatestMailbox, Mailbox, QueueMailbox, StampPairer
+from .parameters import coerce, declare_dataclass
 from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
 from .stats import NodeStats
 
@@ -79,24 +76,6 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
     except OSError as err:  # ament_index_python raises OSError when AMENT_PREFIX_PATH is unset
         raise ModelLoadError(f"shipped model not found ({err}); set the model_path parameter") from err
     return ModelRunner.from_artifact(path, params.device, expect_channels=4)
-
-
-def _descriptor(name: str, default: Any) -> ParameterDescriptor:
-    spec = PARAM_SPECS[name]
-    desc = ParameterDescriptor(name=name, description=spec.description, read_only=spec.read_only)
-    if spec.choices:
-        desc.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if spec.low is not None and spec.high is not None:
-        if isinstance(default, bool):
-            pass
-        elif isinstance(default, int):
-            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
-        else:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                            to_value=float(spec.high), step=0.0)]
-    desc.type = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(default)]
-    return desc
 
 
 class SegmenterNode(Node):
@@ -152,19 +131,7 @@ class SegmenterNode(Node):
     # --- parameters -------------------------------------------------------------------------------
 
     def _declare_parameters(self) -> SegmenterParams:
-        defaults = SegmenterParams()
-        values: dict[str, Any] = {}
-        for f in dataclasses.fields(SegmenterParams):
-            default = getattr(defaults, f.name)
-            try:
-                param = self.declare_parameter(f.name, default, _descriptor(f.name, default))
-            except Exception as err:  # rclpy raises several types for bad overrides
-                raise ConfigError(f"parameter {f.name}: {err}") from err
-            value = param.value
-            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            values[f.name] = value
-        return check_params(SegmenterParams(**values))
+        return check_params(SegmenterParams(**declare_dataclass(self, SegmenterParams, PARAM_SPECS)))
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         changes: dict[str, Any] = {}
@@ -172,9 +139,7 @@ class SegmenterNode(Node):
             value = prm.value
             if prm.name in changes or not hasattr(self.params, prm.name):
                 return SetParametersResult(successful=False, reason=f"unknown parameter {prm.name!r}")
-            if isinstance(getattr(self.params, prm.name), float) and isinstance(value, int) \
-                    and not isinstance(value, bool):
-                value = float(value)
+            value = coerce(getattr(self.params, prm.name), value)
             reason = validate_value(prm.name, value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)

@@ -27,10 +27,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -47,6 +43,7 @@ from ..errors import BagError, ConfigError, CropweedError, InputError
 from ..types import CameraMount
 from . import convert
 from .launcher import NodeProcess, loopback_env, resolve_executable
+from .parameters import coerce, declare_dataclass
 
 __all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_markers", "trigger_message",
            "trigger_from_message", "run_nodes_on_bag"]
@@ -86,20 +83,6 @@ def trigger_from_message(msg: String) -> Trigger:
     return Trigger.from_json(msg.data)
 
 
-def _descriptor(name: str, default: Any) -> ParameterDescriptor:
-    spec = STAMPER_SPECS[name]
-    desc = ParameterDescriptor(name=name, description=spec.description, read_only=spec.read_only)
-    if spec.low is not None and spec.high is not None and not isinstance(default, bool):
-        if isinstance(default, int):
-            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
-        else:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                            to_value=float(spec.high), step=0.0)]
-    desc.type = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(default)]
-    return desc
-
-
 class StamperNode(Node):
     """Schedules one stamp per weed target; see the module docstring."""
 
@@ -131,27 +114,13 @@ class StamperNode(Node):
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> StamperParams:
-        defaults = StamperParams()
-        values: dict[str, Any] = {}
-        for f in dataclasses.fields(StamperParams):
-            default = getattr(defaults, f.name)
-            try:
-                param = self.declare_parameter(f.name, default, _descriptor(f.name, default))
-            except Exception as err:  # rclpy raises several types for bad overrides
-                raise ConfigError(f"parameter {f.name}: {err}") from err
-            value = param.value
-            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            values[f.name] = value
-        return check_stamper_params(StamperParams(**values))
+        return check_stamper_params(StamperParams(**declare_dataclass(self, StamperParams, STAMPER_SPECS)))
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         changes: dict[str, Any] = {}
         for prm in params:
             value = prm.value
-            if isinstance(getattr(StamperParams(), prm.name, None), float) and isinstance(value, int) \
-                    and not isinstance(value, bool):
-                value = float(value)
+            value = coerce(getattr(StamperParams(), prm.name, None), value)
             reason = validate_stamper_value(prm.name, value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)

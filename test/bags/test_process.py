@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from rosbags.highlevel import AnyReader
 
 from cropweed_ros.bags.process import (
@@ -20,9 +19,7 @@ from cropweed_ros.bags.process import (
 from cropweed_ros.bags.rosbag_io import TYPESTORE, msg_to_image, write_bag
 from cropweed_ros.cli import main
 from cropweed_ros.errors import BagError
-from cropweed_ros.model.artifact import ModelMetadata, export_model
 from cropweed_ros.model.inference import ModelRunner
-from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.pipeline import Pipeline, PipelineConfig, WeedTarget
 from cropweed_ros.types import CameraModel, ClassId, Frame, Pose2D
 
@@ -30,12 +27,6 @@ CAMERA = CameraModel(128, 96, 106.25, 106.25, 63.5, 47.5)  # 8 mm/px at 0.85 m
 SPEED, FPS, N = 0.4, 2.0, 6  # 0.2 m per frame: a keyframe every 4th frame
 
 
-@pytest.fixture(scope="module")
-def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    torch.manual_seed(0)
-    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
-    meta = ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
-    return export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 def _frames(seed: int) -> list[Frame]:

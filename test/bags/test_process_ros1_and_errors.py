@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import torch
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import Writer as Ros2Writer
@@ -29,8 +28,6 @@ from cropweed_ros.bags.rosbag_io import (
 )
 from cropweed_ros.cli import main
 from cropweed_ros.errors import BagError, ConfigError
-from cropweed_ros.model.artifact import ModelMetadata, export_model
-from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.pipeline import Pipeline
 from cropweed_ros.sim import Simulator, preset
 from cropweed_ros.types import Frame, Pose2D
@@ -40,12 +37,6 @@ N = 5
 LABELS = "/segmenter/label_mask"
 
 
-@pytest.fixture(scope="module")
-def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    torch.manual_seed(0)
-    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
-    meta = ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
-    return export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 @pytest.fixture(scope="module")

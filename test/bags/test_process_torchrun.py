@@ -10,13 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from rosbags.highlevel import AnyReader
 
 from cropweed_ros.bags.rosbag_io import TYPESTORE, write_bag
 from cropweed_ros.cli import main
-from cropweed_ros.model.artifact import ModelMetadata, export_model
-from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.types import CameraModel, Frame, Pose2D
 
 CAMERA = CameraModel(128, 96, 106.25, 106.25, 63.5, 47.5)
@@ -24,12 +21,6 @@ N = 4
 BAGS = ("b1", "b2", "b3")
 
 
-@pytest.fixture(scope="module")
-def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    torch.manual_seed(0)
-    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
-    meta = ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
-    return export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 def _bag(path: Path, seed: int) -> Path:

@@ -1,0 +1,57 @@
+"""Declaring a parameter dataclass on a node: one descriptor (text, range, read-only) per field.
+
+Both nodes keep their defaults in a frozen dataclass and their ranges in a spec table (ROS-free
+modules); this turns them into declared ROS parameters.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+
+from ..errors import ConfigError
+
+__all__ = ["descriptor", "declare_dataclass", "coerce"]
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+def descriptor(name: str, default: Any, spec: Any) -> ParameterDescriptor:
+    """``spec`` has ``description``, ``low``, ``high``, ``read_only`` and optionally ``choices``."""
+    desc = ParameterDescriptor(name=name, description=spec.description, read_only=spec.read_only)
+    choices = getattr(spec, "choices", ())
+    if choices:
+        desc.additional_constraints = "one of: " + ", ".join(choices)
+    if spec.low is not None and spec.high is not None and not isinstance(default, bool):
+        if isinstance(default, int):
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+    desc.type = _TYPES[type(default)]
+    return desc
+
+
+def coerce(default: Any, value: Any) -> Any:
+    """An integer given for a float parameter (``-p x:=1``) becomes a float."""
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def declare_dataclass(node: Node, cls: type, specs: Mapping[str, Any]) -> dict[str, Any]:
+    """Declare every field of dataclass ``cls`` on ``node``; the values after overrides."""
+    defaults = cls()
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = getattr(defaults, f.name)
+        try:
+            param = node.declare_parameter(f.name, default, descriptor(f.name, default, specs[f.name]))
+        except Exception as err:  # rclpy raises several types for bad overrides
+            raise ConfigError(f"parameter {f.name}: {err}") from err
+        values[f.name] = coerce(default, param.value)
+    return values
