@@ -9,6 +9,8 @@
     device: "cpu"
     # torch intra-op threads [1, 64]
     threads: 1
+    # inference precision: fp32 (TorchScript, exact), bf16 (autocast; CPU with AMX or GPU), fp16 (GPU only); see cropweed bench --paths [fp32 | bf16 | fp16]
+    precision: "fp32"
     # camera height above the ground (m) [0.05, 10]
     camera_height: 0.85
     # camera optical centre forward of base_link (m) [-10, 10]

@@ -40,7 +40,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
-from ..model.inference import ModelRunner, configure_threads
+from ..model.inference import InferenceOptions, ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
 from ..types import CameraModel, Frame, Pose2D
 from . import convert
@@ -75,7 +75,9 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
         path = Path(params.model_path) if params.model_path else default_model_path()
     except OSError as err:  # ament_index_python raises OSError when AMENT_PREFIX_PATH is unset
         raise ModelLoadError(f"shipped model not found ({err}); set the model_path parameter") from err
-    return ModelRunner.from_artifact(path, params.device, expect_channels=4)
+    options = InferenceOptions() if params.precision == "fp32" else InferenceOptions(
+        backend="eager", precision=params.precision)  # type: ignore[arg-type]
+    return ModelRunner.from_artifact(path, params.device, expect_channels=4, options=options)
 
 
 class SegmenterNode(Node):
