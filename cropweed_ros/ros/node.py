@@ -22,18 +22,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -44,6 +41,7 @@ from ..model.inference import InferenceOptions, ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
 from ..types import CameraModel, Frame, Pose2D
 from . import convert
+from .entry import run_node
 from .pairing import LatestMailbox, Mailbox, QueueMailbox, StampPairer
 from .parameters import coerce, declare_dataclass
 from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
@@ -385,30 +383,7 @@ def _arg_parser() -> argparse.ArgumentParser:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run cropweed_ros segmenter``; returns the exit status."""
-    argv = list(sys.argv if args is None else args)
-    _arg_parser().parse_args(remove_ros_args(argv)[1:])  # --help exits here, before rclpy starts
-    rclpy.init(args=argv)
-    node: SegmenterNode | None = None
-    try:
-        node = SegmenterNode()
-    except CropweedError as err:
-        print(f"{NODE_NAME}: fatal: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 130
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, SegmenterNode, _arg_parser(), sys.argv if args is None else args)
 
 
 if __name__ == "__main__":

@@ -29,11 +29,10 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -42,6 +41,7 @@ from ..actuator.scheduler import Scheduler, SchedulerConfig, Target, Trigger
 from ..errors import BagError, ConfigError, CropweedError, InputError
 from ..types import CameraMount
 from . import convert
+from .entry import run_node
 from .launcher import NodeProcess, loopback_env, resolve_executable
 from .parameters import coerce, declare_dataclass
 
@@ -211,26 +211,7 @@ def _arg_parser() -> argparse.ArgumentParser:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run cropweed_ros stamper``; returns the exit status."""
-    argv = list(sys.argv if args is None else args)
-    _arg_parser().parse_args(remove_ros_args(argv)[1:])  # --help exits here, before rclpy starts
-    rclpy.init(args=argv)
-    try:
-        node = StamperNode()
-    except CropweedError as err:
-        print(f"{NODE_NAME}: fatal: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, StamperNode, _arg_parser(), sys.argv if args is None else args)
 
 
 # --- running the nodes on a bag ----------------------------------------------------------------------
