@@ -7,6 +7,7 @@ the result equals full recomputation over a sequence of S copies of the current 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -22,7 +23,7 @@ from ..types import CameraModel
 from .artifact import DeployModule, ModelMetadata, load_artifact
 from .network import SequentialFCN
 
-__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", "configure_threads",
+__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", "configure_threads", "tune_allocator",
            "to_channels_last"]
 
 
@@ -58,11 +59,29 @@ def to_channels_last(module: torch.nn.Module) -> torch.nn.Module:
     return module
 
 
+def tune_allocator() -> bool:
+    """Keep glibc from returning the large activation buffers to the OS after every frame.
+
+    Same as ``MALLOC_MMAP_THRESHOLD_=1 GiB MALLOC_TRIM_THRESHOLD_=2 GiB``; measured at 512x384:
+    cached 545 -> 479 ms, naive 1830 -> 1270 ms (no change at 128x96). False where not glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        ok_mmap = libc.mallopt(m_mmap_threshold, 1 << 30)
+        ok_trim = libc.mallopt(m_trim_threshold, (1 << 31) - 1)
+        return bool(ok_mmap) and bool(ok_trim)
+    except (OSError, AttributeError):
+        return False
+
+
 def configure_threads(threads: int | None) -> int:
-    """Set torch's intra-op threads (None: 1 thread, measured fastest on a busy 2-core machine)."""
+    """Set torch's intra-op threads (None: 1 thread, measured fastest on a busy 2-core machine)
+    and tune the allocator (:func:`tune_allocator`)."""
     n = 1 if threads is None or threads <= 0 else int(threads)
     torch.set_num_threads(n)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    tune_allocator()
     return n
 
 

@@ -174,3 +174,11 @@ def test_inference_options_validation() -> None:
         InferenceOptions(backend="onnx")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="need backend 'eager'"):
         InferenceOptions(precision="bf16")
+
+
+def test_allocator_tuning_on_glibc() -> None:
+    import platform
+
+    from cropweed_ros.model.inference import tune_allocator
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        assert tune_allocator()
