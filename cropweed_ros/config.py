@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
@@ -11,7 +12,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["from_dict", "load_yaml", "to_dict"]
+__all__ = ["from_dict", "load_yaml", "to_dict", "check_value"]
 
 T = TypeVar("T")
 
@@ -107,3 +108,25 @@ def to_dict(obj: Any) -> dict[str, Any]:
             return {k: conv(x) for k, x in v.items()}
         return v
     return conv(dataclasses.asdict(obj))
+
+
+def check_value(name: str, value: Any, default: Any, spec: Any) -> str | None:
+    """The checks every node parameter shares: ``value`` has ``default``'s type (an int is fine
+    for a float), is finite and within ``spec.low``..``spec.high``, is one of ``spec.choices``
+    (when the spec has any), and a ``*_topic`` is not empty. None when fine, else the reason."""
+    want = type(default)
+    if want is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type(value) is not want:
+        return f"{name}: expected {want.__name__}, got {value!r}"
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            return f"{name}: {value} is not finite"
+        if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
+            return f"{name}: {value} outside [{spec.low}, {spec.high}]"
+    choices = getattr(spec, "choices", ())
+    if choices and value not in choices:
+        return f"{name}: {value!r} is not one of {list(choices)}"
+    if name.endswith("_topic") and not value:
+        return f"{name}: empty topic name"
+    return None

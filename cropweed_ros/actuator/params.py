@@ -7,10 +7,10 @@ into ``ParameterDescriptor`` objects.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
+from ..config import check_value
 from ..errors import ConfigError
 from .scheduler import SchedulerConfig
 
@@ -97,20 +97,7 @@ def validate_stamper_value(name: str, value: Any) -> str | None:
     fields = {f.name for f in dataclasses.fields(StamperParams)}
     if name not in fields:
         return f"unknown parameter {name!r}"
-    want = type(getattr(StamperParams(), name))
-    if want is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if type(value) is not want:
-        return f"{name}: expected {want.__name__}, got {value!r}"
-    spec = STAMPER_SPECS[name]
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(value):
-            return f"{name}: {value} is not finite"
-        if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
-            return f"{name}: {value} outside [{spec.low}, {spec.high}]"
-    if name.endswith("_topic") and not value:
-        return f"{name}: empty topic name"
-    return None
+    return check_value(name, value, getattr(StamperParams(), name), STAMPER_SPECS[name])
 
 
 def check_stamper_params(params: StamperParams) -> StamperParams:

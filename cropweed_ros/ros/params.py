@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from ..config import check_value
 from ..errors import ConfigError
 from ..pipeline import PipelineConfig
 from ..types import CameraMount
@@ -125,25 +126,12 @@ def validate_value(name: str, value: Any) -> str | None:
     fields = {f.name: f for f in dataclasses.fields(SegmenterParams)}
     if name not in fields:
         return f"unknown parameter {name!r}"
-    default = getattr(SegmenterParams(), name)
-    spec = PARAM_SPECS[name]
-    want = type(default)
-    if want is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if type(value) is not want:
-        return f"{name}: expected {want.__name__}, got {value!r}"
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(value):
-            return f"{name}: {value} is not finite"
-        if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
-            return f"{name}: {value} outside [{spec.low}, {spec.high}]"
-    if spec.choices and value not in spec.choices:
-        return f"{name}: {value!r} is not one of {list(spec.choices)}"
+    reason = check_value(name, value, getattr(SegmenterParams(), name), PARAM_SPECS[name])
+    if reason:
+        return reason
     if name == "device" and not (value == "cpu" or value == "cuda" or
                                  (value.startswith("cuda:") and value[5:].isdigit())):
         return f"device: {value!r} is not cpu, cuda or cuda:N"
-    if name.endswith("_topic") and not value:
-        return f"{name}: empty topic name"
     return None
 
 

@@ -9,7 +9,7 @@ import argparse
 import math
 import sys
 
-from .config import config_with_overrides, load_train_config
+from .config import cli_overrides, config_with_overrides, load_train_config
 
 __all__ = ["add_arguments", "run", "main"]
 
@@ -27,15 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .loop import train
     cfg = load_train_config(args.config)
-    overrides: dict[str, object] = {}
-    if args.epochs is not None:
-        overrides["epochs"] = args.epochs
-    if args.steps_per_epoch is not None:
-        overrides["steps_per_epoch"] = args.steps_per_epoch
-    if args.device:
-        overrides["device"] = args.device
-    if args.no_progress:
-        overrides["progress"] = False
+    overrides = cli_overrides(args)
     if overrides:
         cfg = config_with_overrides(cfg, overrides)
     res = train(cfg, args.out, resume=args.resume)

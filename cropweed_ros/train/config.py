@@ -9,13 +9,13 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from ..config import from_dict, load_yaml, to_dict
 from ..errors import ConfigError
 from ..model.network import NetworkConfig
 
-__all__ = [
+__all__ = ["cli_overrides",
     "FieldVariation",
     "DataConfig",
     "InputConfig",
@@ -195,6 +195,21 @@ class TrainConfig:
 def load_train_config(path: str | Path) -> TrainConfig:
     """Read a TrainConfig from YAML."""
     return load_yaml(TrainConfig, path)
+
+
+def cli_overrides(args: Any) -> dict[str, object]:
+    """Dotted overrides from the training options the train and experiment commands share
+    (``--epochs``, ``--steps-per-epoch``, ``--device``, and ``--no-progress`` where present)."""
+    overrides: dict[str, object] = {}
+    if args.epochs is not None:
+        overrides["epochs"] = args.epochs
+    if args.steps_per_epoch is not None:
+        overrides["steps_per_epoch"] = args.steps_per_epoch
+    if args.device:
+        overrides["device"] = args.device
+    if getattr(args, "no_progress", False):
+        overrides["progress"] = False
+    return overrides
 
 
 def config_with_overrides(cfg: TrainConfig, overrides: dict[str, object]) -> TrainConfig:

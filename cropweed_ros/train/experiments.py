@@ -24,7 +24,7 @@ from typing import Any
 from ..config import from_dict
 from ..errors import ConfigError
 from ..model.network import NetworkConfig
-from .config import AugmentConfig, DataConfig, InputConfig, TrainConfig, config_with_overrides
+from .config import AugmentConfig, DataConfig, InputConfig, TrainConfig, cli_overrides, config_with_overrides
 from .data import ARRANGEMENT_VARIATION
 
 __all__ = ["EXPERIMENTS", "PAPER", "recipe", "run_experiment", "markdown_table", "add_arguments", "run"]
@@ -191,13 +191,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    overrides: dict[str, object] = {}
-    if args.epochs is not None:
-        overrides["epochs"] = args.epochs
-    if args.steps_per_epoch is not None:
-        overrides["steps_per_epoch"] = args.steps_per_epoch
-    if args.device:
-        overrides["device"] = args.device
+    overrides = cli_overrides(args)
     summary = run_experiment(args.experiment, args.out, quick=args.quick, resume=args.resume,
                              overrides=overrides, sequences=args.sequences, log=print)
     print()
