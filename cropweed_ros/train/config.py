@@ -15,7 +15,8 @@ from ..config import from_dict, load_yaml, to_dict
 from ..errors import ConfigError
 from ..model.network import NetworkConfig
 
-__all__ = ["cli_overrides",
+__all__ = [
+    "cli_overrides",
     "FieldVariation",
     "DataConfig",
     "InputConfig",
