@@ -9,8 +9,10 @@
     device: "cpu"
     # torch intra-op threads [1, 64]
     threads: 1
-    # inference precision: fp32 (TorchScript, exact), bf16 (autocast; CPU with AMX or GPU), fp16 (GPU only); see cropweed bench --paths [fp32 | bf16 | fp16]
+    # inference precision: fp32 (exact), bf16 (autocast; CPU with AMX or GPU), fp16 (GPU only); see cropweed bench --paths [fp32 | bf16 | fp16]
     precision: "fp32"
+    # inference path: auto (fused on the CPU, TorchScript on a GPU, eager for bf16/fp16), fused, script or eager; see cropweed bench --paths [auto | fused | script | eager]
+    backend: "auto"
     # camera height above the ground (m) [0.05, 10]
     camera_height: 0.85
     # camera optical centre forward of base_link (m) [-10, 10]

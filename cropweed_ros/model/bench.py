@@ -1,9 +1,13 @@
-"""``cropweed bench``: latency of naive full recomputation vs cached per-frame inference.
+"""``cropweed bench``: latency of naive full recomputation vs cached per-frame inference, and of
+every inference path side by side (``--paths``).
 
 Naive: the whole sequence of S frames is encoded and segmented for every new frame. Cached: the
 new frame is encoded once and segmented with the S-1 codes kept from earlier frames (what the node
-does). Figures are medians over ``--repeats`` runs after a warm-up, on random He-initialised
-weights of the default architecture (latency does not depend on the weights).
+does). The first table times both for the eager network and the fused path (the CPU default), on
+random He-initialised weights of the default architecture (latency does not depend on the
+weights). ``--paths`` times each path of :data:`PATHS` on a trained model, cached per-frame, with
+its ratio against eager fp32 and its distance from eager fp32 on simulated (synthetic) frames.
+Figures are medians over ``--repeats`` runs after a warm-up.
 """
 from __future__ import annotations
 
@@ -22,18 +26,23 @@ import torch
 
 from .. import __version__
 from ..errors import ConfigError
+from .fused import fuse_network
 from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters
-from .profile import count_macs
+from .profile import count_macs, machine_peaks, roofline_counts
 
-__all__ = ["add_arguments", "run", "measure", "compare_paths", "PATHS", "TOLERANCE", "BF16_MAX_ABS_PROB"]
+__all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "PATHS", "TOLERANCE",
+           "BF16_MAX_ABS_PROB"]
 
-#: inference paths compared by ``--paths`` (the first is the reference)
-PATHS: dict[str, InferenceOptions] = {
-    "script-fp32": InferenceOptions(),  # the default
-    "eager-fp32": InferenceOptions(backend="eager"),
-    "eager-fp32-cl": InferenceOptions(backend="eager", channels_last=True),
-    "eager-bf16-cl": InferenceOptions(backend="eager", precision="bf16", channels_last=True),
+#: inference paths compared by ``--paths``: options and intra-op threads (None: ``--threads``).
+#: The first is the reference every ratio and distance is taken against.
+PATHS: dict[str, tuple[InferenceOptions, int | None]] = {
+    "eager-fp32": (InferenceOptions(backend="eager"), None),
+    "script-fp32": (InferenceOptions(backend="script"), None),
+    "fused-fp32": (InferenceOptions(backend="fused"), None),
+    "eager-fp32-cl": (InferenceOptions(backend="eager", channels_last=True), None),
+    "eager-bf16-cl": (InferenceOptions(backend="eager", precision="bf16", channels_last=True), None),
+    "fused-fp32-2thr": (InferenceOptions(backend="fused"), 2),
 }
 #: a path may be a default only within this distance of fp32: max |dp| and label agreement
 TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
@@ -70,20 +79,28 @@ def _median_ms(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
-def measure(net: SequentialFCN, width: int, height: int, repeats: int) -> dict[str, Any]:
-    """Median latencies (ms) of the cached and naive paths of ``net`` at ``width`` x ``height``."""
+def default_path(device: str = "cpu") -> str:
+    """The :data:`PATHS` name of what ``InferenceOptions()`` runs on ``device``."""
+    backend = InferenceOptions().resolved(device).backend
+    return f"{backend}-fp32"
+
+
+def measure(net: SequentialFCN, width: int, height: int, repeats: int, path: str = "fused") -> dict[str, Any]:
+    """Median latencies (ms) of the cached and naive computation of ``net`` at ``width`` x ``height``
+    on the ``path`` 'eager' (the network as trained) or 'fused' (:mod:`.fused`, the CPU default)."""
     net = net.eval()
+    module: Any = fuse_network(net) if path == "fused" else net
     s, c = net.seq_len, net.cfg.in_channels
     gen = torch.Generator().manual_seed(0)
     frame = torch.rand(1, c, height, width, generator=gen) * 255
     seq = torch.rand(1, s, c, height, width, generator=gen) * 255
     with torch.inference_mode():
-        code = net.encode(frame)[-1]
+        code = module.encode(frame)[-1]
         past = code.unsqueeze(1).expand(1, max(s - 1, 0), *code.shape[1:]).contiguous()
-        cached = _median_ms(lambda: net.segment(net.encode(frame), past), repeats)
-        naive = _median_ms(lambda: net(seq), max(1, repeats // 2)) if s > 1 else cached
+        cached = _median_ms(lambda: module.segment(module.encode(frame), past), repeats)
+        naive = _median_ms(lambda: module(seq), max(1, repeats // 2)) if s > 1 else cached
     macs = count_macs(net, width, height)
-    return {"size": f"{width}x{height}", "cached_ms": cached, "naive_ms": naive,
+    return {"path": path, "size": f"{width}x{height}", "cached_ms": cached, "naive_ms": naive,
             "naive_over_cached": naive / cached, "gmac_cached": macs["cached"] / 1e9,
             "gmac_naive": macs["naive"] / 1e9, "mac_bound_ratio": macs["naive"] / macs["cached"]}
 
@@ -99,33 +116,65 @@ def run(args: argparse.Namespace) -> int:
     for name, cfg in variants:
         net = SequentialFCN(cfg)
         for w, h in sizes:
-            r = measure(net, w, h, args.repeats)
-            r.update(model=name, parameters=count_parameters(net))
-            rows.append(r)
-    print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32 eager, "
+            for path in ("eager", "fused"):
+                r = measure(net, w, h, args.repeats, path)
+                r.update(model=name, parameters=count_parameters(net))
+                rows.append(r)
+    print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32, "
           f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}")
-    print(f"{'model':<11} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
+    print(f"{'model':<11} {'path':<6} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
           f"{'naive/cached':>12} {'MAC bound':>9}")
     for r in rows:
-        print(f"{r['model']:<11} {r['size']:>8} {r['parameters']:>8,} "
+        print(f"{r['model']:<11} {r['path']:<6} {r['size']:>8} {r['parameters']:>8,} "
               f"{r['gmac_cached']:>5.2f}/{r['gmac_naive']:<5.2f} {r['cached_ms']:>10.1f} {r['naive_ms']:>9.1f} "
               f"{r['naive_over_cached']:>11.2f}x {r['mac_bound_ratio']:>8.2f}x")
+    peaks = machine_peaks()
+    roof = []
+    for r in rows:
+        if r["model"] != "sequential" or r["path"] != "fused":
+            continue
+        w, h = _parse_size(r["size"])
+        c = roofline_counts(SequentialFCN(NetworkConfig()), w, h)
+        compute_ms = c["lane_macs"] / 1e9 / peaks["gmac_per_s"] * 1e3
+        memory_ms = c["bytes_min"] / 1e9 / peaks["gb_per_s"] * 1e3
+        roof.append({"size": r["size"], **c, **peaks, "compute_ms": compute_ms, "memory_ms": memory_ms,
+                     "eager_memory_ms": c["bytes_eager"] / 1e9 / peaks["gb_per_s"] * 1e3,
+                     "fused_ms": r["cached_ms"], "bound_ms": max(compute_ms, memory_ms)})
+    print(f"\nroofline (cached step, sequential model; measured here: {peaks['gmac_per_s']:.0f} GMAC/s fp32 GEMM, "
+          f"{peaks['gb_per_s']:.1f} GB/s copy at {threads} thread(s))")
+    print(f"{'size':>8} {'GMAC':>6} {'lane GMAC':>9} {'MB min':>7} {'MB eager':>8} {'compute ms':>10} "
+          f"{'memory ms':>9} {'fused ms':>8} {'of bound':>8}")
+    for q in roof:
+        print(f"{q['size']:>8} {q['macs'] / 1e9:>6.2f} {q['lane_macs'] / 1e9:>9.2f} {q['bytes_min'] / 1e6:>7.0f} "
+              f"{q['bytes_eager'] / 1e6:>8.0f} {q['compute_ms']:>10.1f} {q['memory_ms']:>9.1f} {q['fused_ms']:>8.1f} "
+              f"{q['bound_ms'] / q['fused_ms']:>7.0%}")
+    print("  lane GMAC: output channels rounded up to 16 (AVX-512 kernels vectorise over them; most convs "
+          "here have 4-12). MB min: each conv reads its input and writes its output once.")
     paths: list[dict[str, Any]] = []
     if args.paths:
         from . import default_model_path
         model = Path(args.model) if args.model else default_model_path()
         for w, h in sizes:
-            paths.extend(compare_paths(model, w, h, args.repeats))
-        print(f"\ninference paths on {model.name} (cached per-frame; tolerance vs script-fp32: "
-              f"max |dp| <= {TOLERANCE['max_abs_prob']}, labels >= {TOLERANCE['label_agreement']:.1%})")
-        print(f"{'path':<15} {'size':>8} {'ms':>8} {'speed-up':>9} {'max |dp|':>9} {'labels':>8} {'ok':>4}")
+            paths.extend(compare_paths(model, w, h, args.repeats, threads))
+        ref = next(iter(PATHS))
+        print(f"\ninference paths on {model.name} (cached per-frame; speed-up and tolerance vs {ref}: "
+              f"max |dp| <= {TOLERANCE['max_abs_prob']}, labels >= {TOLERANCE['label_agreement']:.1%} "
+              "on synthetic frames)")
+        print(f"{'path':<16} {'thr':>3} {'size':>8} {'ms':>8} {'speed-up':>9} {'max |dp|':>9} {'labels':>8} "
+              f"{'within':>6}")
         for r in paths:
-            print(f"{r['path']:<15} {r['size']:>8} {r['ms']:>8.1f} {r['speedup']:>8.2f}x "
-                  f"{r['max_abs_prob']:>9.4f} {r['label_agreement']:>7.2%} {'yes' if r['within'] else 'NO':>4}")
+            mark = "  <- default" if r["default"] else ""
+            print(f"{r['path']:<16} {r['threads']:>3} {r['size']:>8} {r['ms']:>8.1f} {r['speedup']:>8.2f}x "
+                  f"{r['max_abs_prob']:>9.2g} {r['label_agreement']:>7.2%} {'yes' if r['within'] else 'NO':>6}{mark}")
+        for size in dict.fromkeys(r["size"] for r in paths):
+            same = [r for r in paths if r["size"] == size and r["within"] and r["threads"] == threads]
+            best = min(same, key=lambda r: r["ms"])
+            print(f"{size}: fastest within tolerance at {threads} thread(s): {best['path']}"
+                  + ("" if best["default"] else f" (the default is {default_path()})"))
     if args.json:
         out = {"package_version": __version__, "torch": torch.__version__, "threads": threads,
                "cpu_count": os.cpu_count(), "machine": platform.machine(), "results": rows,
-               "paths": paths, "tolerance": TOLERANCE}
+               "roofline": roof, "paths": paths, "tolerance": TOLERANCE}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")
@@ -140,13 +189,18 @@ def _frames(width: int, height: int, n: int) -> list[Any]:
     return [f.image for f in Simulator(cfg, seed=11).frames(n)]
 
 
-def compare_paths(model: Path, width: int, height: int, repeats: int) -> list[dict[str, Any]]:
-    """Latency and distance from fp32 of every path in PATHS, cached per-frame, at one size."""
+def compare_paths(model: Path, width: int, height: int, repeats: int, threads: int = 1) -> list[dict[str, Any]]:
+    """Latency and distance from the first path of every path in PATHS, cached per-frame, at one size
+    (paths wanting more threads than the machine has are left out)."""
     images = _frames(width, height, 6)
     rows: list[dict[str, Any]] = []
     ref_probs: list[Any] = []
     base_ms = 0.0
-    for name, opts in PATHS.items():
+    default = default_path()
+    for name, (opts, want) in PATHS.items():
+        n = threads if want is None else want
+        if n > (os.cpu_count() or 1) or (want is not None and want == threads):
+            continue
         runner = ModelRunner.from_artifact(model, options=opts)
         codes: list[torch.Tensor] = []
         probs = []
@@ -154,12 +208,17 @@ def compare_paths(model: Path, width: int, height: int, repeats: int) -> list[di
             step = runner.step(im, codes)
             codes = (codes + [step.code])[-(runner.seq_len - 1):] if runner.seq_len > 1 else []
             probs.append(step.probs)
-        ms = _median_ms(functools.partial(runner.step, images[-1], codes), repeats)
+        torch.set_num_threads(n)
+        try:
+            ms = _median_ms(functools.partial(runner.step, images[-1], codes), repeats)
+        finally:
+            torch.set_num_threads(threads)
         if not ref_probs:
             ref_probs, base_ms = probs, ms
         diff = max(float(abs(p - q).max()) for p, q in zip(probs, ref_probs, strict=True))
         agree = sum(float((p.argmax(0) == q.argmax(0)).mean()) for p, q in zip(probs, ref_probs, strict=True)) / len(probs)
-        rows.append({"path": name, "size": f"{width}x{height}", "ms": ms, "speedup": base_ms / ms,
+        rows.append({"path": name, "threads": n, "default": name == default and n == threads,
+                     "size": f"{width}x{height}", "ms": ms, "speedup": base_ms / ms,
                      "max_abs_prob": diff, "label_agreement": agree,
                      "within": diff <= TOLERANCE["max_abs_prob"] and agree >= TOLERANCE["label_agreement"]})
     return rows

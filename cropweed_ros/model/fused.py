@@ -388,6 +388,7 @@ class FusedFCN(nn.Module):
         lw, lb = _fold_input(last.weight.detach(), last.bias.detach() if last.bias is not None
                              else torch.zeros(last.out_channels), self.merge3b.out_aff)
         self.classify = _Conv1x1(lw, lb, [lw.shape[1]], relu=False)
+        self.requires_grad_(False)
 
     # --- the artifact's interface -------------------------------------------------------------
     def encode(self, x: torch.Tensor) -> list[torch.Tensor]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -21,30 +22,50 @@ import torch
 from ..errors import ConfigError, InputError, ModelLoadError
 from ..types import CameraModel
 from .artifact import DeployModule, ModelMetadata, load_artifact
+from .fused import FusedFCN, fuse_network
 from .network import SequentialFCN
 
-__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "model_input_size", "configure_threads", "tune_allocator",
+__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "BACKENDS", "model_input_size", "configure_threads", "tune_allocator",
            "to_channels_last"]
+
+
+Backend = Literal["auto", "fused", "script", "eager"]
+BACKENDS: tuple[str, ...] = ("auto", "fused", "script", "eager")
 
 
 @dataclass(frozen=True)
 class InferenceOptions:
-    """How an artifact is run. ``backend='script'`` (default) runs the TorchScript graph as saved:
-    the fastest exact path on the 2-core development CPU at 128x96, 256x192 and 512x384
-    (``cropweed bench --paths``). ``'eager'`` rebuilds the network from the artifact's metadata
-    and weights, which channels_last and autocast (bf16 on CPU, fp16/bf16 on GPU) need."""
+    """How an artifact is run.
 
-    backend: Literal["eager", "script"] = "script"
+    ``backend``: ``'fused'`` rebuilds the network from the artifact's metadata and weights and runs
+    the fused rewrite of :mod:`.fused` (BatchNorm folded, no concatenation copies, 1x1 convs as
+    GEMMs): the fastest exact path on the development CPU (``cropweed bench --paths``).
+    ``'script'`` runs the TorchScript graph as saved. ``'eager'`` runs the rebuilt eager network,
+    which channels_last and autocast (bf16 on CPU, fp16/bf16 on GPU) need. ``'auto'`` (default) is
+    ``fused`` for fp32 on the CPU, ``script`` for fp32 on a GPU and ``eager`` otherwise."""
+
+    backend: Backend = "auto"
     precision: Literal["fp32", "bf16", "fp16"] = "fp32"
     channels_last: bool = False
 
     def __post_init__(self) -> None:
-        if self.backend not in ("eager", "script"):
-            raise ConfigError(f"backend must be 'eager' or 'script', got {self.backend!r}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.precision not in ("fp32", "bf16", "fp16"):
             raise ConfigError(f"precision must be 'fp32', 'bf16' or 'fp16' (GPU), got {self.precision!r}")
-        if self.backend == "script" and (self.channels_last or self.precision != "fp32"):
-            raise ConfigError("channels_last and bf16/fp16 need backend 'eager'")
+        if self.backend in ("script", "fused") and (self.channels_last or self.precision != "fp32"):
+            raise ConfigError(f"backend {self.backend!r} runs fp32 only; channels_last and bf16/fp16 "
+                              "need backend 'eager' (or 'auto')")
+
+    def resolved(self, device: str | torch.device) -> InferenceOptions:
+        """These options with ``'auto'`` replaced by the concrete backend for ``device``."""
+        if self.backend != "auto":
+            return self
+        if self.precision != "fp32" or self.channels_last:
+            backend = "eager"
+        else:
+            backend = "fused" if torch.device(device).type == "cpu" else "script"
+        return InferenceOptions(backend, self.precision, self.channels_last)  # type: ignore[arg-type]
 
     @property
     def name(self) -> str:
@@ -120,7 +141,12 @@ class ModelRunner:
 
     def __init__(self, module: torch.nn.Module, meta: ModelMetadata, device: str = "cpu",
                  options: InferenceOptions | None = None) -> None:
-        self.options = options or InferenceOptions()
+        opts = options or InferenceOptions()
+        if opts.backend == "auto":  # name what ``module`` is
+            kind: Backend = ("fused" if isinstance(module, FusedFCN) else
+                    "script" if isinstance(module, torch.jit.ScriptModule) else "eager")
+            opts = dataclasses.replace(opts, backend=kind)
+        self.options = opts
         self.module: Any = module.eval()
         self.meta = meta
         self.device = torch.device(device)
@@ -136,11 +162,11 @@ class ModelRunner:
     @classmethod
     def from_artifact(cls, path: str | Path, device: str = "cpu", expect_channels: int | None = None,
                       options: InferenceOptions | None = None) -> ModelRunner:
-        """Load ``path``; with the eager backend (default) the network is rebuilt from the metadata."""
-        opts = options or InferenceOptions()
+        """Load ``path``; except for the script backend the network is rebuilt from the metadata."""
+        opts = (options or InferenceOptions()).resolved(device)
         module: torch.nn.Module
         module, meta = load_artifact(path, device, expect_channels=expect_channels)
-        if opts.backend == "eager":
+        if opts.backend in ("eager", "fused"):
             net = SequentialFCN(meta.network)
             wanted = net.state_dict().keys()  # TorchScript also lists non-persistent buffers
             state = {k.removeprefix("net."): v for k, v in module.state_dict().items()
@@ -149,7 +175,8 @@ class ModelRunner:
                 net.load_state_dict(state, strict=True)
             except RuntimeError as err:
                 raise ModelLoadError(f"{path}: weights do not fit the architecture in its metadata: {err}") from err
-            module = DeployModule(net).to(device)
+            net = net.to(device).eval()
+            module = fuse_network(net) if opts.backend == "fused" else DeployModule(net)
         runner = cls(module, meta, device, opts)
         runner.warm_up()
         return runner

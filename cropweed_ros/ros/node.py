@@ -73,8 +73,7 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
         path = Path(params.model_path) if params.model_path else default_model_path()
     except OSError as err:  # ament_index_python raises OSError when AMENT_PREFIX_PATH is unset
         raise ModelLoadError(f"shipped model not found ({err}); set the model_path parameter") from err
-    options = InferenceOptions() if params.precision == "fp32" else InferenceOptions(
-        backend="eager", precision=params.precision)  # type: ignore[arg-type]
+    options = InferenceOptions(backend=params.backend, precision=params.precision)  # type: ignore[arg-type]
     return ModelRunner.from_artifact(path, params.device, expect_channels=4, options=options)
 
 

@@ -29,7 +29,8 @@ class SegmenterParams:
     model_path: str = ""                      # '' = the shipped default model
     device: str = "cpu"                       # torch device: cpu, cuda, cuda:N
     threads: int = 1                          # torch intra-op threads on the CPU
-    precision: str = "fp32"                   # fp32 (TorchScript) | bf16 (CPU AMX or GPU) | fp16 (GPU)
+    precision: str = "fp32"                   # fp32 (exact) | bf16 (CPU AMX or GPU) | fp16 (GPU)
+    backend: str = "auto"                     # auto | fused | script | eager (see InferenceOptions)
     camera_height: float = _MOUNT.height      # metres above the ground
     camera_x: float = _MOUNT.x                # optical centre forward of base_link, metres
     camera_y: float = _MOUNT.y                # optical centre left of base_link, metres
@@ -83,8 +84,11 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "model_path": ParamSpec("model artifact (.pt); empty = the model shipped with the package"),
     "device": ParamSpec("torch device: cpu, cuda or cuda:N"),
     "threads": ParamSpec("torch intra-op threads", 1, 64),
-    "precision": ParamSpec("inference precision: fp32 (TorchScript, exact), bf16 (autocast; CPU with AMX or "
+    "precision": ParamSpec("inference precision: fp32 (exact), bf16 (autocast; CPU with AMX or "
                            "GPU), fp16 (GPU only); see cropweed bench --paths", choices=("fp32", "bf16", "fp16")),
+    "backend": ParamSpec("inference path: auto (fused on the CPU, TorchScript on a GPU, eager for bf16/fp16), "
+                         "fused, script or eager; see cropweed bench --paths",
+                         choices=("auto", "fused", "script", "eager")),
     "camera_height": ParamSpec("camera height above the ground (m)", 0.05, 10.0),
     "camera_x": ParamSpec("camera optical centre forward of base_link (m)", -10.0, 10.0),
     "camera_y": ParamSpec("camera optical centre left of base_link (m)", -10.0, 10.0),

@@ -141,10 +141,11 @@ def test_model_input_size_matches_ground_resolution() -> None:
 
 
 @pytest.mark.parametrize("options", [InferenceOptions(), InferenceOptions(backend="eager"),
+                                     InferenceOptions(backend="fused"), InferenceOptions(backend="script"),
                                      InferenceOptions(backend="eager", channels_last=True)])
 def test_inference_paths_agree_with_fp32(artifact: tuple[Path, SequentialFCN], options: InferenceOptions) -> None:
     """Every exact path matches the TorchScript fp32 graph; cached codes stay interchangeable."""
-    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions())
+    ref = ModelRunner.from_artifact(artifact[0], options=InferenceOptions(backend="script"))
     run = ModelRunner.from_artifact(artifact[0], options=options)
     rng = np.random.default_rng(3)
     imgs = [rng.integers(0, 256, (48, 64, 4), dtype=np.uint8) for _ in range(5)]
@@ -172,8 +173,13 @@ def test_inference_options_validation() -> None:
         InferenceOptions(precision="fp8")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="backend"):
         InferenceOptions(backend="onnx")  # type: ignore[arg-type]
-    with pytest.raises(ConfigError, match="need backend 'eager'"):
-        InferenceOptions(precision="bf16")
+    with pytest.raises(ConfigError, match="runs fp32 only"):
+        InferenceOptions(backend="script", precision="bf16")
+    with pytest.raises(ConfigError, match="runs fp32 only"):
+        InferenceOptions(backend="fused", channels_last=True)
+    assert InferenceOptions().resolved("cpu").backend == "fused"
+    assert InferenceOptions().resolved("cuda").backend == "script"
+    assert InferenceOptions(precision="bf16").resolved("cpu").backend == "eager"
 
 
 def test_allocator_tuning_on_glibc() -> None:

@@ -35,6 +35,11 @@ def test_every_parameter_has_a_spec() -> None:
             assert spec.low <= default <= spec.high, name
 
 
+def test_backend_choices_are_the_runners() -> None:
+    from cropweed_ros.model.inference import BACKENDS
+    assert PARAM_SPECS["backend"].choices == BACKENDS
+
+
 def test_pipeline_config_follows_params() -> None:
     p = SegmenterParams(camera_height=0.5, min_target_area=1e-4, withhold_near_crop=False)
     cfg = p.pipeline_config()

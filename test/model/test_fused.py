@@ -1,0 +1,88 @@
+"""The fused CPU path (model/fused.py) computes what the eager network computes."""
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from cropweed_ros.model.fused import FusedFCN, _BorderFix, fuse_network
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+
+SMALL = NetworkConfig(encoder_layers=(2, 3, 2), decoder_layers=(2, 3, 2), code_layers=2)
+ATOL = 1e-5  # probabilities; fp32 rounding of folded weights only
+
+
+def _trained_like(cfg: NetworkConfig, seed: int = 0) -> SequentialFCN:
+    """A network whose BatchNorms are far from identity (large shifts make the border fix matter)."""
+    torch.manual_seed(seed)
+    net = SequentialFCN(cfg).eval()
+    for m in net.modules():
+        if isinstance(m, (torch.nn.BatchNorm2d, torch.nn.BatchNorm3d)):
+            assert m.running_mean is not None and m.running_var is not None
+            m.running_mean.uniform_(-1, 1)
+            m.running_var.uniform_(0.3, 2.0)
+            m.weight.data.uniform_(-1.5, 1.5)
+            m.bias.data.uniform_(-1.0, 1.0)
+    return net
+
+
+def _reference(net: SequentialFCN, x: torch.Tensor, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    feats = net.encode(x)
+    return feats[-1], torch.softmax(net.segment(feats, past), 1)
+
+
+@pytest.mark.parametrize("layer_order", ["paper", "conv_bn_relu"])
+@pytest.mark.parametrize("sequential", [True, False])
+@pytest.mark.parametrize("size", [(64, 32), (48, 80), (16, 16)])
+def test_fused_matches_eager(layer_order: str, sequential: bool, size: tuple[int, int]) -> None:
+    cfg = dataclasses.replace(SMALL, layer_order=layer_order, sequential=sequential)  # type: ignore[arg-type]
+    net = _trained_like(cfg)
+    fused = fuse_network(net)
+    w, h = size
+    x = torch.rand(1, 4, h, w) * 255
+    with torch.inference_mode():
+        code_ref = net.encode(x)[-1]
+        past = torch.randn(1, max(net.seq_len - 1, 0), *code_ref.shape[1:])
+        code, probs = _reference(net, x, past)
+        feats = fused.encode(x)
+        torch.testing.assert_close(feats[-1], code, atol=1e-4, rtol=1e-4)  # codes are true values
+        torch.testing.assert_close(fused.segment(feats, past), probs, atol=ATOL, rtol=0)
+
+
+def test_fused_batches_and_full_recomputation() -> None:
+    net = _trained_like(SMALL, seed=1)
+    fused = fuse_network(net)
+    seq = torch.rand(2, net.seq_len, 4, 32, 48) * 255
+    with torch.inference_mode():
+        torch.testing.assert_close(fused(seq), torch.softmax(net(seq), 1), atol=ATOL, rtol=0)
+        x = seq[:, -1]
+        feats = fused.encode(x)
+        one = fused.encode(x[1:])
+        torch.testing.assert_close(feats[-1][1:], one[-1])
+
+
+def test_border_fix_is_what_makes_the_fold_exact(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the border correction the folded BN shifts leak into the edge pixels."""
+    net = _trained_like(SMALL, seed=2)
+    x = torch.rand(1, 4, 32, 32) * 255
+    with torch.inference_mode():
+        _, ref = _reference(net, x, torch.zeros(1, net.seq_len - 1, *net.encode(x)[-1].shape[1:]))
+        past = torch.zeros(1, net.seq_len - 1, *net.encode(x)[-1].shape[1:])
+        good = fuse_network(net)
+        torch.testing.assert_close(good.segment(good.encode(x), past), ref, atol=ATOL, rtol=0)
+        monkeypatch.setattr(_BorderFix, "apply", lambda self, y, h, w: None)
+        bad = fuse_network(net)
+        err = (bad.segment(bad.encode(x), past) - ref).abs()
+    assert err.max() > 1e-3
+    assert err[..., 4:-4, 4:-4].max() < err.max()  # the damage is at the border
+
+
+def test_fuse_does_not_touch_the_network() -> None:
+    net = _trained_like(SMALL, seed=3)
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    fused = fuse_network(net)
+    assert isinstance(fused, FusedFCN)
+    for k, v in net.state_dict().items():
+        torch.testing.assert_close(v, before[k], atol=0, rtol=0)
+    assert not any(p.requires_grad for p in fused.parameters())
