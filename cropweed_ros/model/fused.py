@@ -10,6 +10,9 @@ copies all earlier features again, and every BatchNorm and ReLU is one more pass
   concatenation is ever copied.
 * **1x1 convs are GEMMs**, and a 1x1 conv over a concatenation (skip + upsampled, visual +
   context) is two accumulated GEMMs over the pieces, so those concatenations are not built either.
+  Each dense buffer carries one constant-1 channel whose weight column is the consumer's bias, so
+  no GEMM needs a separate bias pass. The 2x2 transposed convs are GEMMs too (their taps do not
+  overlap), laid out so that interleaving the taps moves long runs.
 * **BatchNorm is folded into the next conv.** In the paper's order (conv-ReLU-BN) a layer's BN is an
   affine map ``a*r + b`` of the ReLU output ``r``; tensors are kept as ``r`` and the consumer's
   weights and bias absorb ``a`` and ``b``. This is exact for 1x1 convs and transposed convs; for a
@@ -20,7 +23,8 @@ copies all earlier features again, and every BatchNorm and ReLU is one more pass
 
 Only batch 1 takes the fused route per image (larger batches loop over it). Codes returned by
 ``encode`` are true values, identical in meaning to the eager network's; the skips it returns are
-the raw buffers (ReLU outputs before their BatchNorm), only meant for this module's ``segment``.
+the raw buffers (ones channel + ReLU outputs before their BatchNorm), only meant for this module's
+``segment``. Measured with ``cropweed bench --paths``: see the README.
 """
 from __future__ import annotations
 
@@ -86,28 +90,44 @@ def _fold_input(w: torch.Tensor, bias: torch.Tensor, aff: _Affine) -> tuple[torc
     return w * aff.a.view(shape), bias + (w.flatten(2).sum(2) @ aff.b)
 
 
+#: a stored piece: (channels of the original network, index of a constant-1 channel inside or None)
+Piece = tuple[int, int | None]
+
+
+def _stored_width(piece: Piece) -> int:
+    return piece[0] + (piece[1] is not None)
+
+
 class _Conv1x1(nn.Module):
-    """A 1x1 conv over the concatenation of ``pieces`` channels, as accumulated GEMMs, + ReLU.
+    """A 1x1 conv over the concatenation of ``pieces``, as accumulated GEMMs, + ReLU.
 
-    Inputs are NCHW (batch 1). The output is NCHW, or channels-last when ``nhwc`` (the same GEMM
-    with its operands transposed), which is what a following kxk conv runs fastest on."""
+    Each piece is one stored tensor, NCHW or channels-last (batch 1). A piece may carry a channel
+    of ones (the dense buffers do): its weight column is the bias, so the GEMM adds it for free
+    instead of a bias copy + beta=1 pass over the output. The output is NCHW, or channels-last
+    when ``nhwc`` (the same GEMM with its operands transposed), which a following kxk conv runs
+    fastest on."""
 
-    def __init__(self, w: torch.Tensor, bias: torch.Tensor, pieces: list[int], relu: bool,
+    def __init__(self, w: torch.Tensor, bias: torch.Tensor, pieces: list[Piece], relu: bool,
                  nhwc: bool = False) -> None:
         super().__init__()
         w2 = w.flatten(1)
+        cout = w2.shape[0]
         self.weights = nn.ParameterList()
-        start = 0
-        for n in pieces:
-            piece = w2[:, start:start + n]
-            self.weights.append(nn.Parameter((piece.t() if nhwc else piece).contiguous(), requires_grad=False))
+        start, placed = 0, False
+        for n, ones in pieces:
+            cols = w2[:, start:start + n]
+            if ones is not None:
+                col = bias.view(-1, 1) if not placed else torch.zeros(cout, 1, dtype=w2.dtype, device=w2.device)
+                cols = torch.cat([cols[:, :ones], col, cols[:, ones:]], 1)
+                placed = True
+            self.weights.append(nn.Parameter((cols.t() if nhwc else cols).contiguous(), requires_grad=False))
             start += n
         assert start == w2.shape[1], (start, w2.shape)
-        self.bias = nn.Parameter((bias.view(1, -1) if nhwc else bias.view(-1, 1)).contiguous(),
-                                 requires_grad=False)
+        self.bias: nn.Parameter | None = None if placed else nn.Parameter(
+            (bias.view(1, -1) if nhwc else bias.view(-1, 1)).contiguous(), requires_grad=False)
         self.relu = relu
         self.nhwc = nhwc
-        self.out_channels = int(bias.numel())
+        self.out_channels = int(cout)
 
     def forward(self, xs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
         h, w = xs[0].shape[-2:]
@@ -126,10 +146,13 @@ class _Conv1x1(nn.Module):
             else:
                 x2 = x.reshape(x.shape[1], h * w)
                 x2 = x2.t() if self.nhwc else x2
-            if i == 0:
-                torch.addmm(self.bias, *((x2, wt) if self.nhwc else (wt, x2)), out=y2)
+            a, b = (x2, wt) if self.nhwc else (wt, x2)
+            if i > 0:
+                y2.addmm_(a, b)
+            elif self.bias is not None:
+                torch.addmm(self.bias, a, b, out=y2)
             else:
-                y2.addmm_(*((x2, wt) if self.nhwc else (wt, x2)))
+                torch.mm(a, b, out=y2)
         if self.relu:
             y2.clamp_min_(0.0)
         return y
@@ -173,10 +196,17 @@ class _BorderFix:
             self.cache[key] = _Bands(top, bottom, left, right, (got - interior).contiguous())
         return self.cache[key]
 
+    #: below this many output elements one add over the whole map beats four band slices
+    #: (measured: 7 vs 30 us at 4x96x128, 250 vs 85 us at 4x384x512)
+    FULL_ADD_MAX = 150_000
+
     def apply(self, y: torch.Tensor, h: int, w: int) -> None:
         ho, wo = y.shape[-2:]
         bd = self.bands(h, w, ho, wo)
         d = bd.delta
+        if y.numel() <= self.FULL_ADD_MAX:
+            y.add_(d)
+            return
         top, bot, left, right = bd.top, bd.bottom, bd.left, bd.right
         if top:
             y[:, :, :top].add_(d[:, :, :top])
@@ -231,7 +261,7 @@ class _UpConv(nn.Module):
     that interleaving the taps into the fine grid moves runs of 2*Cout floats; the result is
     channels-last, which the following 1x1 GEMM reads without a copy."""
 
-    def __init__(self, up: nn.ConvTranspose2d, in_aff: _Affine) -> None:
+    def __init__(self, up: nn.ConvTranspose2d, in_aff: _Affine, ones: int | None) -> None:
         super().__init__()
         assert tuple(up.kernel_size) == (2, 2) and tuple(up.stride) == (2, 2) and up.groups == 1
         w = up.weight.detach()  # (cin, cout, 2, 2)
@@ -242,26 +272,36 @@ class _UpConv(nn.Module):
         if in_aff.a is not None and in_aff.b is not None:
             cb = cb + in_aff.b @ cols
             cols = cols * in_aff.a.view(-1, 1)
+        self.bias: nn.Parameter | None = None
+        if ones is not None:  # the input's ones channel carries the bias
+            cols = torch.cat([cols[:ones], cb.view(1, -1), cols[ones:]], 0)
+        else:
+            self.bias = nn.Parameter(cb.view(1, -1).contiguous(), requires_grad=False)
         self.weight = nn.Parameter(cols.contiguous(), requires_grad=False)
-        self.bias = nn.Parameter(cb.view(1, -1).contiguous(), requires_grad=False)
         self.out_channels = cout
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
         c = self.out_channels
-        y = torch.addmm(self.bias, x.reshape(x.shape[1], h * w).t(), self.weight)  # (h*w, 4c)
+        xt = x.reshape(x.shape[1], h * w).t()
+        y = torch.mm(xt, self.weight) if self.bias is None else torch.addmm(self.bias, xt, self.weight)  # (h*w, 4c)
         fine = y.view(h, w, 2, 2, c).permute(0, 2, 1, 3, 4).contiguous()  # (h, i, w, j, c)
         return fine.view(1, 2 * h, 2 * w, c).permute(0, 3, 1, 2)
 
 
 class _FusedDense(nn.Module):
-    """A dense block over one buffer: [input | layer 0 | layer 1 | ...]."""
+    """A dense block over one buffer, with a constant-1 channel for the GEMMs' bias:
+    ``[ones | input | layer 0 | layer 1 | ...]`` when the block output keeps its input (encoder),
+    ``[input | ones | layer 0 | ...]`` otherwise (decoder). Either way the block output starts
+    with the ones channel and layer i reads the contiguous prefix up to its own slot."""
 
     def __init__(self, block: DenseBlock, cin: int, in_aff: _Affine) -> None:
         super().__init__()
         self.cin = cin
         self.growth = 0
         self.keep_input = block.keep_input
+        self.ones = 0 if self.keep_input else cin  # index of the ones channel in the buffer
+        self.input_at = 1 if self.keep_input else 0
         self.bottlenecks = nn.ModuleList()
         self.convs = nn.ModuleList()
         affs, sizes = [in_aff], [cin]
@@ -271,67 +311,81 @@ class _FusedDense(nn.Module):
             assert isinstance(l1, ConvLayer) and isinstance(l3, ConvLayer)
             w, bias, a1 = _layer_parts(l1)
             fw, fb = _fold_input(w, bias, _Affine.cat(affs, sizes))
-            self.bottlenecks.append(_Conv1x1(fw, fb, [sum(sizes)], relu=True))
+            self.bottlenecks.append(_Conv1x1(fw, fb, [(sum(sizes), self.ones)], relu=True))
             conv = _ConvKxK(l3, a1)
             self.convs.append(conv)
             self.growth = l3.conv.out_channels
             affs.append(conv.out_aff)
             sizes.append(self.growth)
-        self.total = sum(sizes)
-        self.all_aff = _Affine.cat(affs, sizes)
-        self.out_aff = self.all_aff if self.keep_input else _Affine.cat(affs[1:], sizes[1:])
+        self.total = sum(sizes) + 1
+        self.out_aff = _Affine.cat(affs, sizes) if self.keep_input else _Affine.cat(affs[1:], sizes[1:])
+        #: what the block output is as a piece for a consumer's 1x1 conv: ones first
+        self.out_piece: Piece = (sum(sizes) - (0 if self.keep_input else cin), 0)
 
     def buffer(self, like: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor:
         h, w = size if size is not None else like.shape[-2:]
-        return torch.empty(1, self.total, h, w, dtype=like.dtype, device=like.device)
+        buf = torch.empty(1, self.total, h, w, dtype=like.dtype, device=like.device)
+        buf[:, self.ones].fill_(1.0)
+        return buf
+
+    def input_slot(self, buf: torch.Tensor) -> torch.Tensor:
+        return buf[:, self.input_at:self.input_at + self.cin]
 
     def forward(self, buf: torch.Tensor) -> torch.Tensor:
-        """``buf[:, :cin]`` holds the block input; fills the rest and returns the block output."""
-        c = self.cin
+        """The input slot of ``buf`` holds the block input; fills the rest, returns the block output
+        (ones channel first)."""
+        c = self.cin + 1
         for bott, conv in zip(self.bottlenecks, self.convs, strict=True):
             mid = bott([buf[:, :c]])
             conv(mid, out=buf[:, c:c + self.growth])
             c += self.growth
-        return buf if self.keep_input else buf[:, self.cin:]
+        return buf if self.keep_input else buf[:, self.ones:]
 
 
 class _FusedDecoder(nn.Module):
+    """The visual or spatio-temporal decoder. Input: true values (no ones channel); skips: the
+    encoder's block buffers; output: the last block's output (ones channel first)."""
+
     def __init__(self, dec: Decoder, in_aff: _Affine, skip_affs: list[_Affine] | None,
-                 skip_channels: list[int] | None) -> None:
+                 skip_pieces: list[Piece] | None) -> None:
         super().__init__()
         self.use_skips = skip_affs is not None
         self.ups = nn.ModuleList()
         self.bottlenecks = nn.ModuleList()
         self.blocks = nn.ModuleList()
         aff = in_aff
+        ones: int | None = None
         n = len(dec.ups)
+        self.out_piece: Piece = (0, None)
         for i, (up, fuse) in enumerate(zip(dec.ups, dec.fuse, strict=True)):
             assert isinstance(up, nn.ConvTranspose2d) and isinstance(fuse, nn.Sequential)
-            self.ups.append(_UpConv(up, aff))
+            self.ups.append(_UpConv(up, aff, ones))
             bott_layer, block = fuse[0], fuse[1]
             assert isinstance(bott_layer, ConvLayer) and isinstance(block, DenseBlock)
             w, bias, a_b = _layer_parts(bott_layer)
             up_c = up.out_channels
-            if skip_affs is not None and skip_channels is not None:
+            pieces: list[Piece] = [(up_c, None)]
+            piece_aff = _Affine()
+            if skip_affs is not None and skip_pieces is not None:
                 level = n - 1 - i
-                piece_aff = _Affine.cat([_Affine(), skip_affs[level]], [up_c, skip_channels[level]])
-                pieces = [up_c, skip_channels[level]]
-            else:
-                piece_aff, pieces = _Affine(), [up_c]
+                piece_aff = _Affine.cat([_Affine(), skip_affs[level]], [up_c, skip_pieces[level][0]])
+                pieces.append(skip_pieces[level])
             fw, fb = _fold_input(w, bias, piece_aff)
             self.bottlenecks.append(_Conv1x1(fw, fb, pieces, relu=True))
             fblock = _FusedDense(block, bott_layer.conv.out_channels, a_b)
             self.blocks.append(fblock)
-            aff = fblock.out_aff
+            aff, ones = fblock.out_aff, fblock.out_piece[1]
+            self.out_piece = fblock.out_piece
         self.out_aff = aff
 
     def forward(self, x: torch.Tensor, skips: list[torch.Tensor]) -> torch.Tensor:
         n = len(self.ups)
         for i, (up, bott, block) in enumerate(zip(self.ups, self.bottlenecks, self.blocks, strict=True)):
             u = up(x)
-            buf = cast(_FusedDense, block).buffer(u)
+            fb = cast(_FusedDense, block)
+            buf = fb.buffer(u)
             pieces = [u, skips[n - 1 - i]] if self.use_skips else [u]
-            bott(pieces, out=buf[:, :block.cin])
+            bott(pieces, out=fb.input_slot(buf))
             x = block(buf)
         return x
 
@@ -354,24 +408,26 @@ class FusedFCN(nn.Module):
         self.down1 = nn.ModuleList()
         self.down5 = nn.ModuleList()
         skip_affs: list[_Affine] = []
+        skip_pieces: list[Piece] = []
         for block, down in zip(enc.blocks, enc.downs, strict=True):
             assert isinstance(block, DenseBlock) and isinstance(down, nn.Sequential)
             fb = _FusedDense(block, c, aff)
             self.blocks.append(fb)
             skip_affs.append(fb.out_aff)
+            skip_pieces.append(fb.out_piece)
             l1, l5 = down[0], down[1]
             assert isinstance(l1, ConvLayer) and isinstance(l5, ConvLayer)
             w, bias, a1 = _layer_parts(l1)
             fw, fbias = _fold_input(w, bias, fb.out_aff)
             # channels-last for the 5x5 stride-2 conv: about 2x faster there (measured; not for
             # the dense blocks' 3x3 convs, whose NCHW buffer writes would then be strided)
-            self.down1.append(_Conv1x1(fw, fbias, [fb.total], relu=True, nhwc=True))
+            self.down1.append(_Conv1x1(fw, fbias, [fb.out_piece], relu=True, nhwc=True))
             conv = _ConvKxK(l5, a1, nhwc=True)
             self.down5.append(conv)
             aff, c = conv.out_aff, l5.conv.out_channels
         self.code_block = _FusedDense(enc.code_block, c, aff)
         self.code_aff = self.code_block.out_aff
-        self.visual_decoder = _FusedDecoder(net.visual_decoder, _Affine(), skip_affs, enc.skip_channels)
+        self.visual_decoder = _FusedDecoder(net.visual_decoder, _Affine(), skip_affs, skip_pieces)
         self.context = copy.deepcopy(net.context)  # at code resolution: cheap, run as is
         self.context_decoder = _FusedDecoder(net.context_decoder, _Affine(), None, None)
         m1, m3a, m3b, last = net.merge[0], net.merge[1], net.merge[2], net.merge[3]
@@ -382,12 +438,14 @@ class FusedFCN(nn.Module):
         w, bias, a_m = _layer_parts(m1)
         fw, fbias = _fold_input(w, bias, _Affine.cat([self.visual_decoder.out_aff, self.context_decoder.out_aff],
                                                      [vis_c, ctx_c]))
-        self.merge1 = _Conv1x1(fw, fbias, [vis_c, ctx_c], relu=True)
+        assert self.visual_decoder.out_piece[0] == vis_c and self.context_decoder.out_piece[0] == ctx_c
+        self.merge1 = _Conv1x1(fw, fbias, [self.visual_decoder.out_piece, self.context_decoder.out_piece],
+                               relu=True)
         self.merge3a = _ConvKxK(m3a, a_m)
         self.merge3b = _ConvKxK(m3b, self.merge3a.out_aff)
         lw, lb = _fold_input(last.weight.detach(), last.bias.detach() if last.bias is not None
                              else torch.zeros(last.out_channels), self.merge3b.out_aff)
-        self.classify = _Conv1x1(lw, lb, [lw.shape[1]], relu=False)
+        self.classify = _Conv1x1(lw, lb, [(lw.shape[1], None)], relu=False)
         self.requires_grad_(False)
 
     # --- the artifact's interface -------------------------------------------------------------
@@ -399,7 +457,7 @@ class FusedFCN(nn.Module):
         blocks = [cast(_FusedDense, b) for b in self.blocks]
         fb0 = blocks[0]
         buf = fb0.buffer(x)
-        self.first(x, out=buf[:, :fb0.cin])
+        self.first(x, out=fb0.input_slot(buf))
         skips: list[torch.Tensor] = []
         for i, (block, d1, d5) in enumerate(zip(self.blocks, self.down1, self.down5, strict=True)):
             out = block(buf)
@@ -407,8 +465,8 @@ class FusedFCN(nn.Module):
             mid = d1([out])
             nxt = blocks[i + 1] if i + 1 < len(blocks) else self.code_block
             buf = nxt.buffer(mid, cast(_ConvKxK, d5).out_size(mid.shape[-2], mid.shape[-1]))
-            d5(mid, out=buf[:, :nxt.cin])
-        code = self.code_aff.apply(self.code_block(buf))
+            d5(mid, out=nxt.input_slot(buf))
+        code = self.code_aff.apply(self.code_block(buf)[:, 1:])  # without the ones channel
         return skips + [code.contiguous()]
 
     def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:

@@ -50,6 +50,19 @@ def test_fused_matches_eager(layer_order: str, sequential: bool, size: tuple[int
         torch.testing.assert_close(fused.segment(feats, past), probs, atol=ATOL, rtol=0)
 
 
+@pytest.mark.parametrize("full_add_max", [0, 10**9])
+def test_border_fix_bands_equal_full_add(monkeypatch: pytest.MonkeyPatch, full_add_max: int) -> None:
+    """Both ways of applying the correction (band slices for large maps, one add for small)."""
+    monkeypatch.setattr(_BorderFix, "FULL_ADD_MAX", full_add_max)
+    net = _trained_like(SMALL, seed=4)
+    fused = fuse_network(net)
+    x = torch.rand(1, 4, 48, 64) * 255
+    with torch.inference_mode():
+        past = torch.zeros(1, net.seq_len - 1, *net.encode(x)[-1].shape[1:])
+        _, ref = _reference(net, x, past)
+        torch.testing.assert_close(fused.segment(fused.encode(x), past), ref, atol=ATOL, rtol=0)
+
+
 def test_fused_batches_and_full_recomputation() -> None:
     net = _trained_like(SMALL, seed=1)
     fused = fuse_network(net)
