@@ -318,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'lockstep cycle (mask to mask, per frame)':<42} {_fmt(cycle)}")
     print(f"  node rate (diagnostics): mean {diag['rate'].mean:.2f} Hz; run means since start: model "
           f"{final.get('pipeline.mean_model_ms', 'n/a')} ms, pipeline {final.get('pipeline.mean_total_ms', 'n/a')} ms")
-    print(f"  `cropweed bench` cached at {w}x{h} (eager, contiguous): {bench['cached_ms']:.1f} ms")
+    print(f"  `cropweed bench` cached at {w}x{h} ({bench['path']} path, random weights, no softmax): "
+          f"{bench['cached_ms']:.1f} ms")
     print(f"  overhead end-to-end / model alone: {overhead:.3f} (target <= {TARGET_OVERHEAD:.2f}: "
           f"{'met' if overhead <= TARGET_OVERHEAD else 'NOT met'}); node model / model alone "
           f"{node_model.mean / model_alone.mean:.3f}")
