@@ -1,0 +1,49 @@
+"""`cropweed bench` runs end to end on a tiny model and reports every path with its check."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+
+from cropweed_ros.cli import main
+from cropweed_ros.model.artifact import ModelMetadata, export_model
+from cropweed_ros.model.bench import PATHS, TOLERANCE, default_path
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+from cropweed_ros.model.profile import count_macs, roofline_counts
+
+CFG = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
+
+
+def test_bench_paths_json(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    meta = ModelMetadata(network=CFG, input_width=64, input_height=48, ground_resolution_m=0.004)
+    model = export_model(SequentialFCN(CFG), meta, tmp_path / "m.pt")
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--sizes", "64x48", "--repeats", "1", "--paths", "--model", str(model),
+                 "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert {(r["model"], r["path"]) for r in data["results"]} == {("sequential", "eager"), ("sequential", "fused")}
+    names = [r["path"] for r in data["paths"]]
+    expected = [n for n, (_, thr) in PATHS.items() if thr is None or thr <= (os.cpu_count() or 1)]
+    assert names == expected
+    ref = data["paths"][0]
+    assert ref["speedup"] == 1.0 and ref["max_abs_prob"] == 0.0
+    for r in data["paths"]:
+        ok = r["max_abs_prob"] <= TOLERANCE["max_abs_prob"] and r["label_agreement"] >= TOLERANCE["label_agreement"]
+        assert r["within"] == ok
+        if r["path"].startswith(("fused", "script", "eager-fp32")):  # every exact path passes
+            assert r["within"], r
+    defaults = [r["path"] for r in data["paths"] if r["default"]]
+    assert defaults == [default_path()] == ["fused-fp32"]
+    (roof,) = data["roofline"]
+    assert roof["bytes_min"] < roof["bytes_eager"] and roof["macs"] <= roof["lane_macs"]
+
+
+def test_roofline_counts_agree_with_macs() -> None:
+    net = SequentialFCN(CFG)
+    counts = roofline_counts(net, 64, 48)
+    assert counts["macs"] == count_macs(net, 64, 48)["cached"]
+    # every conv reads and writes at least its output once: bytes grow with the image
+    assert roofline_counts(net, 128, 96)["bytes_min"] > 3.9 * counts["bytes_min"]
