@@ -99,3 +99,24 @@ def test_fuse_does_not_touch_the_network() -> None:
     for k, v in net.state_dict().items():
         torch.testing.assert_close(v, before[k], atol=0, rtol=0)
     assert not any(p.requires_grad for p in fused.parameters())
+
+
+def test_fused_default_on_the_shipped_model_within_tolerance() -> None:
+    """The default CPU path on the shipped model and simulator frames, against eager fp32, with the
+    tolerance `cropweed bench --paths` applies (it is in fact ~1e-6)."""
+    import numpy as np
+
+    from cropweed_ros.model import default_model_path
+    from cropweed_ros.model.bench import TOLERANCE, _frames
+    from cropweed_ros.model.inference import InferenceOptions, ModelRunner
+    path = default_model_path()
+    ref = ModelRunner.from_artifact(path, options=InferenceOptions(backend="eager"))
+    run = ModelRunner.from_artifact(path)
+    assert run.options.backend == "fused"
+    codes_a: list[torch.Tensor] = []
+    codes_b: list[torch.Tensor] = []
+    for img in _frames(ref.meta.input_width, ref.meta.input_height, 4):
+        a, b = ref.step(img, codes_a), run.step(img, codes_b)
+        assert np.abs(a.probs - b.probs).max() <= min(TOLERANCE["max_abs_prob"], 1e-4)
+        assert (a.labels == b.labels).mean() >= TOLERANCE["label_agreement"]
+        codes_a, codes_b = (codes_a + [a.code])[-4:], (codes_b + [b.code])[-4:]
