@@ -128,6 +128,9 @@ class _Conv1x1(nn.Module):
         self.relu = relu
         self.nhwc = nhwc
         self.out_channels = int(cout)
+        # plain-Python aliases of the same tensors: at the shipped model's 128x96 the per-call
+        # overhead of ParameterList/Module attribute lookups is a measurable share of a frame
+        self._fast = (list(self.weights), self.bias)
 
     def forward(self, xs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
         h, w = xs[0].shape[-2:]
@@ -139,7 +142,8 @@ class _Conv1x1(nn.Module):
         else:
             y = out if out is not None else torch.empty(1, cout, h, w, dtype=xs[0].dtype, device=xs[0].device)
             y2 = y.view(cout, h * w)
-        for i, (wt, x) in enumerate(zip(self.weights, xs, strict=True)):
+        weights, bias = self._fast
+        for i, (wt, x) in enumerate(zip(weights, xs, strict=True)):
             if x.dim() == 4 and not x.is_contiguous() and x.is_contiguous(memory_format=torch.channels_last):
                 x2 = x.permute(0, 2, 3, 1).reshape(h * w, x.shape[1])  # a view: (HW, C)
                 x2 = x2 if self.nhwc else x2.t()
@@ -149,8 +153,8 @@ class _Conv1x1(nn.Module):
             a, b = (x2, wt) if self.nhwc else (wt, x2)
             if i > 0:
                 y2.addmm_(a, b)
-            elif self.bias is not None:
-                torch.addmm(self.bias, a, b, out=y2)
+            elif bias is not None:
+                torch.addmm(bias, a, b, out=y2)
             else:
                 torch.mm(a, b, out=y2)
         if self.relu:
@@ -321,6 +325,8 @@ class _FusedDense(nn.Module):
         self.out_aff = _Affine.cat(affs, sizes) if self.keep_input else _Affine.cat(affs[1:], sizes[1:])
         #: what the block output is as a piece for a consumer's 1x1 conv: ones first
         self.out_piece: Piece = (sum(sizes) - (0 if self.keep_input else cin), 0)
+        self._layers = tuple(zip(cast(list[_Conv1x1], list(self.bottlenecks)),
+                                 cast(list[_ConvKxK], list(self.convs)), strict=True))
 
     def buffer(self, like: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor:
         h, w = size if size is not None else like.shape[-2:]
@@ -335,9 +341,9 @@ class _FusedDense(nn.Module):
         """The input slot of ``buf`` holds the block input; fills the rest, returns the block output
         (ones channel first)."""
         c = self.cin + 1
-        for bott, conv in zip(self.bottlenecks, self.convs, strict=True):
-            mid = bott([buf[:, :c]])
-            conv(mid, out=buf[:, c:c + self.growth])
+        for bott, conv in self._layers:
+            mid = bott.forward([buf[:, :c]])
+            conv.forward(mid, out=buf[:, c:c + self.growth])
             c += self.growth
         return buf if self.keep_input else buf[:, self.ones:]
 
@@ -377,16 +383,17 @@ class _FusedDecoder(nn.Module):
             aff, ones = fblock.out_aff, fblock.out_piece[1]
             self.out_piece = fblock.out_piece
         self.out_aff = aff
+        self._levels = tuple(zip(cast(list[_UpConv], list(self.ups)), cast(list[_Conv1x1], list(self.bottlenecks)),
+                                 cast(list[_FusedDense], list(self.blocks)), strict=True))
 
     def forward(self, x: torch.Tensor, skips: list[torch.Tensor]) -> torch.Tensor:
         n = len(self.ups)
-        for i, (up, bott, block) in enumerate(zip(self.ups, self.bottlenecks, self.blocks, strict=True)):
-            u = up(x)
-            fb = cast(_FusedDense, block)
+        for i, (up, bott, fb) in enumerate(self._levels):
+            u = up.forward(x)
             buf = fb.buffer(u)
             pieces = [u, skips[n - 1 - i]] if self.use_skips else [u]
-            bott(pieces, out=fb.input_slot(buf))
-            x = block(buf)
+            bott.forward(pieces, out=fb.input_slot(buf))
+            x = fb.forward(buf)
         return x
 
 
@@ -447,6 +454,8 @@ class FusedFCN(nn.Module):
                              else torch.zeros(last.out_channels), self.merge3b.out_aff)
         self.classify = _Conv1x1(lw, lb, [(lw.shape[1], None)], relu=False)
         self.requires_grad_(False)
+        self._levels = tuple(zip(cast(list[_FusedDense], list(self.blocks)), cast(list[_Conv1x1], list(self.down1)),
+                                 cast(list[_ConvKxK], list(self.down5)), strict=True))
 
     # --- the artifact's interface -------------------------------------------------------------
     def encode(self, x: torch.Tensor) -> list[torch.Tensor]:
@@ -454,19 +463,18 @@ class FusedFCN(nn.Module):
             per = [self.encode(x[i:i + 1]) for i in range(x.shape[0])]
             return [torch.cat([p[j] for p in per], 0) for j in range(len(per[0]))]
         x = self.pre(x)
-        blocks = [cast(_FusedDense, b) for b in self.blocks]
-        fb0 = blocks[0]
+        fb0 = self._levels[0][0]
         buf = fb0.buffer(x)
-        self.first(x, out=fb0.input_slot(buf))
+        self.first.forward(x, out=fb0.input_slot(buf))
         skips: list[torch.Tensor] = []
-        for i, (block, d1, d5) in enumerate(zip(self.blocks, self.down1, self.down5, strict=True)):
-            out = block(buf)
+        for i, (block, d1, d5) in enumerate(self._levels):
+            out = block.forward(buf)
             skips.append(out)
-            mid = d1([out])
-            nxt = blocks[i + 1] if i + 1 < len(blocks) else self.code_block
-            buf = nxt.buffer(mid, cast(_ConvKxK, d5).out_size(mid.shape[-2], mid.shape[-1]))
-            d5(mid, out=nxt.input_slot(buf))
-        code = self.code_aff.apply(self.code_block(buf)[:, 1:])  # without the ones channel
+            mid = d1.forward([out])
+            nxt = self._levels[i + 1][0] if i + 1 < len(self._levels) else self.code_block
+            buf = nxt.buffer(mid, d5.out_size(mid.shape[-2], mid.shape[-1]))
+            d5.forward(mid, out=nxt.input_slot(buf))
+        code = self.code_aff.apply(self.code_block.forward(buf)[:, 1:])  # without the ones channel
         return skips + [code.contiguous()]
 
     def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
@@ -474,16 +482,16 @@ class FusedFCN(nn.Module):
             return torch.cat([self.segment([f[i:i + 1] for f in feats], past_codes[i:i + 1])
                               for i in range(feats[-1].shape[0])], 0)
         code, skips = feats[-1], feats[:-1]
-        visual = self.visual_decoder(code, skips)
+        visual = self.visual_decoder.forward(code, skips)
         if self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)
         else:
             ctx = self.context(code)
-        ctx = self.context_decoder(ctx.contiguous(), skips)
-        m = self.merge1([visual, ctx])
-        m = self.merge3b(self.merge3a(m))
-        return torch.softmax(self.classify([m]), 1)
+        ctx = self.context_decoder.forward(ctx.contiguous(), skips)
+        m = self.merge1.forward([visual, ctx])
+        m = self.merge3b.forward(self.merge3a.forward(m))
+        return torch.softmax(self.classify.forward([m]), 1)
 
     def forward(self, seq: torch.Tensor) -> torch.Tensor:
         b, s = seq.shape[0], seq.shape[1]
