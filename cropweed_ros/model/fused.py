@@ -18,7 +18,7 @@ copies all earlier features again, and every BatchNorm and ReLU is one more pass
   weights and bias absorb ``a`` and ``b``. This is exact for 1x1 convs and transposed convs; for a
   padded kxk conv the zero padding of the BN output is not zero in ``r``'s terms, so the bias is
   wrong on the outermost rows/columns by a fixed amount per output size, which is precomputed once
-  per size and added back on those bands only (:class:`_BorderFix`). In the conv-BN-ReLU order BN
+  per size and added back (:class:`_BorderFix`: on those bands only, or as one add on small maps). In the conv-BN-ReLU order BN
   folds into its own conv as usual.
 
 Only batch 1 takes the fused route per image (larger batches loop over it). Codes returned by
@@ -50,10 +50,11 @@ class _Affine:
 
     @staticmethod
     def cat(parts: list[_Affine], sizes: list[int]) -> _Affine:
-        if all(p.a is None for p in parts):
+        like = next((p.a for p in parts if p.a is not None), None)
+        if like is None:
             return _Affine()
-        a = [p.a if p.a is not None else torch.ones(n) for p, n in zip(parts, sizes, strict=True)]
-        b = [p.b if p.b is not None else torch.zeros(n) for p, n in zip(parts, sizes, strict=True)]
+        a = [p.a if p.a is not None else like.new_ones(n) for p, n in zip(parts, sizes, strict=True)]
+        b = [p.b if p.b is not None else like.new_zeros(n) for p, n in zip(parts, sizes, strict=True)]
         return _Affine(torch.cat(a), torch.cat(b))
 
     def apply(self, r: torch.Tensor) -> torch.Tensor:
@@ -73,7 +74,7 @@ def _layer_parts(layer: ConvLayer) -> tuple[torch.Tensor, torch.Tensor, _Affine]
     """(weight, bias) of the conv with its own BN folded where the order allows, and the affine
     its output still owes (paper order) or identity (conv-BN-ReLU)."""
     w = layer.conv.weight.detach()
-    bias = layer.conv.bias.detach() if layer.conv.bias is not None else torch.zeros(w.shape[0])
+    bias = layer.conv.bias.detach() if layer.conv.bias is not None else w.new_zeros(w.shape[0])
     a, b = _bn_affine(layer.bn)
     if layer.paper_order:
         return w, bias, _Affine(a, b)
@@ -92,10 +93,6 @@ def _fold_input(w: torch.Tensor, bias: torch.Tensor, aff: _Affine) -> tuple[torc
 
 #: a stored piece: (channels of the original network, index of a constant-1 channel inside or None)
 Piece = tuple[int, int | None]
-
-
-def _stored_width(piece: Piece) -> int:
-    return piece[0] + (piece[1] is not None)
 
 
 class _Conv1x1(nn.Module):
@@ -117,7 +114,7 @@ class _Conv1x1(nn.Module):
         for n, ones in pieces:
             cols = w2[:, start:start + n]
             if ones is not None:
-                col = bias.view(-1, 1) if not placed else torch.zeros(cout, 1, dtype=w2.dtype, device=w2.device)
+                col = bias.view(-1, 1) if not placed else w2.new_zeros(cout, 1)
                 cols = torch.cat([cols[:, :ones], col, cols[:, ones:]], 1)
                 placed = True
             self.weights.append(nn.Parameter((cols.t() if nhwc else cols).contiguous(), requires_grad=False))
@@ -164,11 +161,15 @@ class _Conv1x1(nn.Module):
 
 @dataclass
 class _Bands:
+    """The correction for one input size: the four bands' slices of it, and the whole map only
+    for small maps (where one add beats four; kept small so large inputs cost little memory)."""
+
     top: int
     bottom: int
     left: int
     right: int
-    delta: torch.Tensor  # (1, Cout, Ho, Wo), zero away from the bands
+    parts: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]  # top, bottom, left, right
+    full: torch.Tensor | None  # (1, Cout, Ho, Wo), zero away from the bands
 
 
 class _BorderFix:
@@ -191,13 +192,18 @@ class _BorderFix:
     def bands(self, h: int, w: int, ho: int, wo: int) -> _Bands:
         key = (h, w)
         if key not in self.cache:
-            full = self.b_in.view(1, -1, 1, 1).expand(1, self.b_in.numel(), h, w).contiguous()
+            shift = self.b_in.view(1, -1, 1, 1).expand(1, self.b_in.numel(), h, w).contiguous()
             with torch.inference_mode(False), torch.no_grad():
-                got = F.conv2d(full, self.w, None, self.stride, self.padding, self.dilation)
+                got = F.conv2d(shift, self.w, None, self.stride, self.padding, self.dilation)
             interior = (self.w.flatten(2).sum(2) @ self.b_in).view(1, -1, 1, 1)
             top, bottom = self._band(h, ho)
             left, right = self._band(w, wo)
-            self.cache[key] = _Bands(top, bottom, left, right, (got - interior).contiguous())
+            d = got - interior
+            mid = d[:, :, top:ho - bottom]
+            parts = (d[:, :, :top].clone(), d[:, :, ho - bottom:].clone(), mid[..., :left].clone(),
+                     mid[..., wo - right:].clone())
+            full = d.contiguous() if d.numel() <= self.FULL_ADD_MAX else None
+            self.cache[key] = _Bands(top, bottom, left, right, parts, full)
         return self.cache[key]
 
     #: below this many output elements one add over the whole map beats four band slices
@@ -207,19 +213,19 @@ class _BorderFix:
     def apply(self, y: torch.Tensor, h: int, w: int) -> None:
         ho, wo = y.shape[-2:]
         bd = self.bands(h, w, ho, wo)
-        d = bd.delta
-        if y.numel() <= self.FULL_ADD_MAX:
-            y.add_(d)
+        if bd.full is not None:
+            y.add_(bd.full)
             return
         top, bot, left, right = bd.top, bd.bottom, bd.left, bd.right
+        d_top, d_bot, d_left, d_right = bd.parts
         if top:
-            y[:, :, :top].add_(d[:, :, :top])
+            y[:, :, :top].add_(d_top)
         if bot:
-            y[:, :, ho - bot:].add_(d[:, :, ho - bot:])
+            y[:, :, ho - bot:].add_(d_bot)
         if left:
-            y[:, :, top:ho - bot, :left].add_(d[:, :, top:ho - bot, :left])
+            y[:, :, top:ho - bot, :left].add_(d_left)
         if right:
-            y[:, :, top:ho - bot, wo - right:].add_(d[:, :, top:ho - bot, wo - right:])
+            y[:, :, top:ho - bot, wo - right:].add_(d_right)
 
 
 class _ConvKxK(nn.Module):
@@ -270,7 +276,7 @@ class _UpConv(nn.Module):
         assert tuple(up.kernel_size) == (2, 2) and tuple(up.stride) == (2, 2) and up.groups == 1
         w = up.weight.detach()  # (cin, cout, 2, 2)
         cin, cout = w.shape[0], w.shape[1]
-        bias = up.bias.detach() if up.bias is not None else torch.zeros(cout)
+        bias = up.bias.detach() if up.bias is not None else w.new_zeros(cout)
         cols = w.permute(0, 2, 3, 1).reshape(cin, 4 * cout)  # column = (i*2 + j)*cout + o
         cb = bias.repeat(4)
         if in_aff.a is not None and in_aff.b is not None:
@@ -451,7 +457,7 @@ class FusedFCN(nn.Module):
         self.merge3a = _ConvKxK(m3a, a_m)
         self.merge3b = _ConvKxK(m3b, self.merge3a.out_aff)
         lw, lb = _fold_input(last.weight.detach(), last.bias.detach() if last.bias is not None
-                             else torch.zeros(last.out_channels), self.merge3b.out_aff)
+                             else last.weight.new_zeros(last.out_channels), self.merge3b.out_aff)
         self.classify = _Conv1x1(lw, lb, [(lw.shape[1], None)], relu=False)
         self.requires_grad_(False)
         self._levels = tuple(zip(cast(list[_FusedDense], list(self.blocks)), cast(list[_Conv1x1], list(self.down1)),
