@@ -63,6 +63,19 @@ def test_border_fix_bands_equal_full_add(monkeypatch: pytest.MonkeyPatch, full_a
         torch.testing.assert_close(fused.segment(fused.encode(x), past), ref, atol=ATOL, rtol=0)
 
 
+@pytest.mark.parametrize("change", [{"in_channels": 3}, {"in_channels": 1, "seq_len": 3},
+                                    {"growth": 6, "first_filters": 24}, {"dropout": 0.0}])
+def test_fused_follows_the_architecture(change: dict[str, object]) -> None:
+    cfg = dataclasses.replace(SMALL, **change)  # type: ignore[arg-type]
+    net = _trained_like(cfg, seed=5)
+    fused = fuse_network(net)
+    x = torch.rand(1, cfg.in_channels, 32, 48) * 255
+    with torch.inference_mode():
+        past = torch.randn(1, net.seq_len - 1, *net.encode(x)[-1].shape[1:])
+        _, ref = _reference(net, x, past)
+        torch.testing.assert_close(fused.segment(fused.encode(x), past), ref, atol=ATOL, rtol=0)
+
+
 def test_fused_batches_and_full_recomputation() -> None:
     net = _trained_like(SMALL, seed=1)
     fused = fuse_network(net)
