@@ -143,13 +143,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"\nroofline (cached step, sequential model; measured here: {peaks['gmac_per_s']:.0f} GMAC/s fp32 GEMM, "
           f"{peaks['gb_per_s']:.1f} GB/s copy at {threads} thread(s))")
     print(f"{'size':>8} {'GMAC':>6} {'lane GMAC':>9} {'MB min':>7} {'MB eager':>8} {'compute ms':>10} "
-          f"{'memory ms':>9} {'fused ms':>8} {'of bound':>8}")
+          f"{'memory ms':>9} {'fused ms':>8} {'of max':>6} {'of sum':>6}")
     for q in roof:
         print(f"{q['size']:>8} {q['macs'] / 1e9:>6.2f} {q['lane_macs'] / 1e9:>9.2f} {q['bytes_min'] / 1e6:>7.0f} "
               f"{q['bytes_eager'] / 1e6:>8.0f} {q['compute_ms']:>10.1f} {q['memory_ms']:>9.1f} {q['fused_ms']:>8.1f} "
-              f"{q['bound_ms'] / q['fused_ms']:>7.0%}")
+              f"{q['bound_ms'] / q['fused_ms']:>6.0%} {(q['compute_ms'] + q['memory_ms']) / q['fused_ms']:>6.0%}")
     print("  lane GMAC: output channels rounded up to 16 (AVX-512 kernels vectorise over them; most convs "
-          "here have 4-12). MB min: each conv reads its input and writes its output once.")
+          "here have 4-12). MB min: each conv reads its input and writes its output once. of max / of sum: "
+          "the bound max(compute, memory) or compute + memory (phases that do not overlap) over the fused time.")
     paths: list[dict[str, Any]] = []
     if args.paths:
         from . import default_model_path

@@ -25,8 +25,8 @@ from .artifact import DeployModule, ModelMetadata, load_artifact
 from .fused import FusedFCN, fuse_network
 from .network import SequentialFCN
 
-__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "BACKENDS", "model_input_size", "configure_threads", "tune_allocator",
-           "to_channels_last"]
+__all__ = ["ModelRunner", "StepResult", "InferenceOptions", "BACKENDS", "model_input_size", "configure_threads",
+           "tune_allocator", "to_channels_last"]
 
 
 Backend = Literal["auto", "fused", "script", "eager"]
@@ -143,8 +143,8 @@ class ModelRunner:
                  options: InferenceOptions | None = None) -> None:
         opts = options or InferenceOptions()
         if opts.backend == "auto":  # name what ``module`` is
-            kind: Backend = ("fused" if isinstance(module, FusedFCN) else
-                    "script" if isinstance(module, torch.jit.ScriptModule) else "eager")
+            kind: Backend = ("fused" if isinstance(module, FusedFCN)
+                             else "script" if isinstance(module, torch.jit.ScriptModule) else "eager")
             opts = dataclasses.replace(opts, backend=kind)
         self.options = opts
         self.module: Any = module.eval()
