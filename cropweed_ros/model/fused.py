@@ -236,10 +236,11 @@ class _ConvKxK(nn.Module):
         w, bias, self.out_aff = _layer_parts(layer)
         self.nhwc = nhwc
         conv = layer.conv
-        assert isinstance(conv, nn.Conv2d)
-        self.stride = int(conv.stride[0])
+        assert isinstance(conv, nn.Conv2d) and conv.groups == 1
         pad = conv.padding
-        assert isinstance(pad, tuple)
+        assert isinstance(pad, tuple) and len(set(pad)) == 1, "square padding only"
+        assert len(set(conv.stride)) == 1 and len(set(conv.dilation)) == 1 and len(set(conv.kernel_size)) == 1
+        self.stride = int(conv.stride[0])
         self.padding = int(pad[0])
         self.dilation = int(conv.dilation[0])
         fw, fb = _fold_input(w, bias, in_aff)
