@@ -1,24 +1,13 @@
-"""Shared fixtures of the pipeline tests: a known camera and a tiny random sequential model."""
+"""Shared fixtures of the pipeline tests: a tiny random sequential model (helpers: pipeline_helpers)."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
+from pipeline_helpers import tiny_meta
 
-from cropweed_ros.model.artifact import DeployModule, ModelMetadata
+from cropweed_ros.model.artifact import DeployModule
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
-from cropweed_ros.types import CameraModel, CameraMount, Frame, Pose2D
-
-#: 128 x 96 px at 8 mm/px from 0.85 m: footprint 1.024 m across, 0.768 m along
-CAMERA = CameraModel(128, 96, 106.25, 106.25, 63.5, 47.5)
-MOUNT = CameraMount(height=0.85)
-ALONG = CAMERA.footprint(MOUNT.height)[1]
-
-
-def tiny_meta(cfg: NetworkConfig) -> ModelMetadata:
-    # 16 mm/px: the 128 x 96 camera is resized to the 64 x 48 model input
-    return ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
 
 
 @pytest.fixture(scope="session")
@@ -27,13 +16,3 @@ def tiny_runner() -> ModelRunner:
     cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
     net = SequentialFCN(cfg)
     return ModelRunner(DeployModule(net).eval(), tiny_meta(cfg))
-
-
-def random_image(seed: int, camera: CameraModel = CAMERA, channels: int = 4) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return rng.integers(0, 256, (camera.height, camera.width, channels), dtype=np.uint8)
-
-
-def make_frame(seed: int, stamp: float, pose: Pose2D | None, camera: CameraModel = CAMERA,
-               channels: int = 4) -> Frame:
-    return Frame(random_image(seed, camera, channels), stamp, camera, pose)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 import torch
-from conftest import ALONG, CAMERA, MOUNT
+from pipeline_helpers import ALONG, CAMERA, MOUNT
 
 from cropweed_ros.errors import InputError
 from cropweed_ros.pipeline.history import Footprint, HistoryBuffer

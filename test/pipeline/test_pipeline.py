@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from conftest import ALONG, CAMERA, MOUNT, make_frame
+from pipeline_helpers import ALONG, CAMERA, MOUNT, make_frame
 
 from cropweed_ros.config import from_dict
 from cropweed_ros.errors import ConfigError, InputError
