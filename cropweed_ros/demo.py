@@ -75,13 +75,12 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
     """Start the real segmenter process and replay ``bag`` into it in lockstep over Fast DDS."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from visualization_msgs.msg import Marker, MarkerArray
 
     from .ros import convert
     from .ros.launcher import NodeProcess, loopback_env, resolve_executable
-    from .ros.replay import BagReplayer
+    from .ros.replay import BagReplayer, spin_for
 
     env = loopback_env()
     exe = resolve_executable("segmenter")
@@ -120,12 +119,7 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
         stats = replayer.run()
         seconds = time.perf_counter() - t0
         masks = {k: convert.labels_from_image(m) for k, m in replayer.masks.items()}
-        executor = SingleThreadedExecutor(context=ctx)  # one more /diagnostics period, for the summary
-        executor.add_node(node)
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-        executor.shutdown()
+        spin_for(node, ctx, 1.5)  # one more /diagnostics period, for the summary
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

@@ -152,13 +152,12 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
     """Start the node, replay ``bag`` in lockstep, sample its memory, collect diagnostics."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
     from cropweed_ros.ros import convert
     from cropweed_ros.ros.launcher import NodeProcess, resolve_executable
-    from cropweed_ros.ros.replay import DEFAULT_MASK_TOPIC, BagReplayer, header_stamp_ns
+    from cropweed_ros.ros.replay import DEFAULT_MASK_TOPIC, BagReplayer, header_stamp_ns, spin_for
 
     exe = resolve_executable("segmenter")
     print(f"starting the node: {exe.describe()}; DDS on loopback, domain {env['ROS_DOMAIN_ID']}")
@@ -205,12 +204,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
         own_rss.append(read_rss_mb(os.getpid()))
         stats = replayer.run()
         own_rss.append(read_rss_mb(os.getpid()))
-        executor = SingleThreadedExecutor(context=ctx)  # the last /diagnostics period, for the totals
-        executor.add_node(node)
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-        executor.shutdown()
+        spin_for(node, ctx, 1.5)  # the last /diagnostics period, for the totals
         samples = sampler.stop()
         node.destroy_node()
     finally:

@@ -33,7 +33,7 @@ from sensor_msgs.msg import Image
 
 from ..errors import BagError
 
-__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "add_arguments",
+__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for", "add_arguments",
            "run", "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
 
 DEFAULT_MASK_TOPIC = "/segmenter/label_mask"
@@ -251,6 +251,18 @@ class BagReplayer:
             self.node.get_logger().warning(f"no {self.mask_topic} for the image at {stamp_ns * 1e-9:.9f} s "
                                            f"within {self.timeout} s; going on")
         return ok
+
+
+def spin_for(node: Node, context: Any, seconds: float) -> None:
+    """Spin ``node`` alone for ``seconds`` (e.g. to receive one more /diagnostics period)."""
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
