@@ -105,6 +105,16 @@ def measure(net: SequentialFCN, width: int, height: int, repeats: int, path: str
             "gmac_naive": macs["naive"] / 1e9, "mac_bound_ratio": macs["naive"] / macs["cached"]}
 
 
+def _roofline(net: SequentialFCN, width: int, height: int, peaks: dict[str, float], fused_ms: float) -> dict[str, Any]:
+    """Compute and memory bounds of one cached step against the fused path's measured time."""
+    c = roofline_counts(net, width, height)
+    compute_ms = c["lane_macs"] / 1e9 / peaks["gmac_per_s"] * 1e3
+    memory_ms = c["bytes_min"] / 1e9 / peaks["gb_per_s"] * 1e3
+    return {"size": f"{width}x{height}", **c, **peaks, "compute_ms": compute_ms, "memory_ms": memory_ms,
+            "eager_memory_ms": c["bytes_eager"] / 1e9 / peaks["gb_per_s"] * 1e3,
+            "fused_ms": fused_ms, "bound_ms": max(compute_ms, memory_ms)}
+
+
 def run(args: argparse.Namespace) -> int:
     threads = configure_threads(args.threads)
     sizes = [_parse_size(t) for t in args.sizes.split(",") if t.strip()]
@@ -112,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline:
         variants.append(("baseline", NetworkConfig(sequential=False)))
     rows = []
+    roof = []
+    peaks = machine_peaks()
     torch.manual_seed(0)
     for name, cfg in variants:
         net = SequentialFCN(cfg)
@@ -120,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
                 r = measure(net, w, h, args.repeats, path)
                 r.update(model=name, parameters=count_parameters(net))
                 rows.append(r)
+            if name == "sequential":
+                roof.append(_roofline(net, w, h, peaks, rows[-1]["cached_ms"]))
     print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32, "
           f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}")
     print(f"{'model':<11} {'path':<6} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
@@ -128,18 +142,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['model']:<11} {r['path']:<6} {r['size']:>8} {r['parameters']:>8,} "
               f"{r['gmac_cached']:>5.2f}/{r['gmac_naive']:<5.2f} {r['cached_ms']:>10.1f} {r['naive_ms']:>9.1f} "
               f"{r['naive_over_cached']:>11.2f}x {r['mac_bound_ratio']:>8.2f}x")
-    peaks = machine_peaks()
-    roof = []
-    for r in rows:
-        if r["model"] != "sequential" or r["path"] != "fused":
-            continue
-        w, h = _parse_size(r["size"])
-        c = roofline_counts(SequentialFCN(NetworkConfig()), w, h)
-        compute_ms = c["lane_macs"] / 1e9 / peaks["gmac_per_s"] * 1e3
-        memory_ms = c["bytes_min"] / 1e9 / peaks["gb_per_s"] * 1e3
-        roof.append({"size": r["size"], **c, **peaks, "compute_ms": compute_ms, "memory_ms": memory_ms,
-                     "eager_memory_ms": c["bytes_eager"] / 1e9 / peaks["gb_per_s"] * 1e3,
-                     "fused_ms": r["cached_ms"], "bound_ms": max(compute_ms, memory_ms)})
     print(f"\nroofline (cached step, sequential model; measured here: {peaks['gmac_per_s']:.0f} GMAC/s fp32 GEMM, "
           f"{peaks['gb_per_s']:.1f} GB/s copy at {threads} thread(s))")
     print(f"{'size':>8} {'GMAC':>6} {'lane GMAC':>9} {'MB min':>7} {'MB eager':>8} {'compute ms':>10} "

@@ -1,8 +1,10 @@
 """Static cost of a network: parameters and multiply-accumulates per frame, counted with hooks."""
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import torch
@@ -22,6 +24,31 @@ def _conv_macs(mod: nn.Module, out: torch.Tensor) -> int:
     return out.numel() * (mod.in_channels // mod.groups) * k
 
 
+_CONVS = (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d)
+Hook = Callable[[nn.Module, Any, Any], None]
+
+
+@contextlib.contextmanager
+def _hooked(net: SequentialFCN, hooks: list[tuple[type | tuple[type, ...], Hook]]) -> Iterator[None]:
+    """``net`` in eval mode without autograd, with forward hooks on the modules of the given types."""
+    handles = [m.register_forward_hook(fn) for m in net.modules() for types, fn in hooks if isinstance(m, types)]
+    try:
+        with torch.no_grad():
+            net.eval()
+            yield
+    finally:
+        for h in handles:
+            h.remove()
+
+
+def _encode_blank(net: SequentialFCN, width: int, height: int) -> list[torch.Tensor]:
+    return net.encode(torch.zeros(1, net.cfg.in_channels, height, width))
+
+
+def _segment_blank(net: SequentialFCN, feats: list[torch.Tensor]) -> None:
+    net.segment(feats, torch.zeros(1, max(net.seq_len - 1, 0), *feats[-1].shape[1:]))
+
+
 def count_macs(net: SequentialFCN, width: int, height: int) -> dict[str, int]:
     """MACs of one cached step (encode + segment) and of naive recomputation over S frames."""
     total = [0]
@@ -29,24 +56,14 @@ def count_macs(net: SequentialFCN, width: int, height: int) -> dict[str, int]:
     def hook(mod: nn.Module, _inp: object, out: torch.Tensor) -> None:
         total[0] += _conv_macs(mod, out)
 
-    handles = [m.register_forward_hook(hook) for m in net.modules()
-               if isinstance(m, (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d))]
-    c = net.cfg.in_channels
-    try:
-        with torch.no_grad():
-            net.eval()
-            x = torch.zeros(1, c, height, width)
-            feats = net.encode(x)
-            encode = total[0]
-            past = torch.zeros(1, max(net.seq_len - 1, 0), *feats[-1].shape[1:])
-            net.segment(feats, past)
-            cached = total[0]
-            total[0] = 0
-            net(torch.zeros(1, net.seq_len, c, height, width))
-            naive = total[0]
-    finally:
-        for h in handles:
-            h.remove()
+    with _hooked(net, [(_CONVS, hook)]):
+        feats = _encode_blank(net, width, height)
+        encode = total[0]
+        _segment_blank(net, feats)
+        cached = total[0]
+        total[0] = 0
+        net(torch.zeros(1, net.seq_len, net.cfg.in_channels, height, width))
+        naive = total[0]
     return {"encode": encode, "cached": cached, "naive": naive}
 
 
@@ -85,22 +102,8 @@ def roofline_counts(net: SequentialFCN, width: int, height: int) -> dict[str, fl
         copied = sum(c + i * g for i in range(1, len(mod.layers))) + out.shape[1]
         acc["bytes_eager"] += 2 * 4 * per * copied
 
-    handles = []
-    for m in net.modules():
-        if isinstance(m, (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d)):
-            handles.append(m.register_forward_hook(conv_hook))
-        elif isinstance(m, ConvLayer):
-            handles.append(m.register_forward_hook(layer_hook))
-        elif isinstance(m, DenseBlock):
-            handles.append(m.register_forward_hook(block_hook))
-    try:
-        with torch.no_grad():
-            net.eval()
-            feats = net.encode(torch.zeros(1, net.cfg.in_channels, height, width))
-            net.segment(feats, torch.zeros(1, max(net.seq_len - 1, 0), *feats[-1].shape[1:]))
-    finally:
-        for h in handles:
-            h.remove()
+    with _hooked(net, [(_CONVS, conv_hook), (ConvLayer, layer_hook), (DenseBlock, block_hook)]):
+        _segment_blank(net, _encode_blank(net, width, height))
     return {k: float(v) for k, v in acc.items()}
 
 
