@@ -120,16 +120,12 @@ def _compiled(net: torch.nn.Module, x: torch.Tensor, past: torch.Tensor, threads
     return step
 
 
-def _past(runner: ModelRunner, img: np.ndarray) -> torch.Tensor:
-    code = runner.encode(img)[-1]
-    return code.unsqueeze(1).expand(1, runner.seq_len - 1, *code.shape[1:]).contiguous()
-
-
 def measure(model: Path, width: int, height: int, threads: int, repeats: int, with_compile: bool) -> list[dict[str, Any]]:
     frames = _frames(width, height, 4)
     eager = ModelRunner.from_artifact(model, options=InferenceOptions(backend="eager"))
     net = eager.module.net.eval()
-    past = _past(eager, frames[0])
+    code = eager.encode(frames[0])[-1]
+    past = eager.past_tensor([], code)  # the start-up policy: S-1 copies of this frame's code
     x = _tensor(frames[0])
     engines: dict[str, Callable[[], Step]] = {
         "eager-fp32": lambda: _torch_step(eager.module),

@@ -234,7 +234,6 @@ class _ConvKxK(nn.Module):
     def __init__(self, layer: ConvLayer, in_aff: _Affine, nhwc: bool = False) -> None:
         super().__init__()
         w, bias, self.out_aff = _layer_parts(layer)
-        self.nhwc = nhwc
         conv = layer.conv
         assert isinstance(conv, nn.Conv2d) and conv.groups == 1
         pad = conv.padding
