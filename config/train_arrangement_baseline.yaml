@@ -1,6 +1,7 @@
 # Paper Sec. IV-F / Table VI: the single-image baseline on the same data.
-# Paper recipe: weighted CE (1, 10, 10), RMSprop lr 0.01 / 10 after epochs 10 and 25, dropout 1/3,
-# He init, B=2 sequences of S=5. 128x96 = 4 mm/px (same ground footprint as 512x384 at 1 mm/px).
+# Recipe: weighted CE (1, 10, 10), Adam lr 1e-3 with 50 warm-up steps and a cosine decay in
+# steps, gradient clipping 5, no dropout, He init, B=2 sequences of S=5 (the paper's RMSprop
+# 0.01 cut per epoch and dropout 1/3 did not learn here: see docs/experiments.md).
 # cropweed train --config config/train_arrangement_baseline.yaml --out runs/train_arrangement_baseline
 name: arrangement_baseline
 data:
@@ -15,9 +16,9 @@ data:
     row_spacing: [0.3, 0.6]
     intra_row_spacing: [0.15, 0.25]
     weed_pressure: [0.0, 2.0]
-    row_offset: null
+    row_offset: [-0.3, 0.3]
   path: null
-  val_sequences: 16
+  val_sequences: 40
   val_seed: 1000003
   prefetch: 2
 input: {width: 128, height: 96, ground_resolution_m: null}
@@ -28,29 +29,33 @@ network:
   seq_len: 5
   growth: 4
   first_filters: 32
-  encoder_layers: [4, 4, 4, 4]
+  encoder_layers: [4, 4]
   code_layers: 4
-  decoder_layers: [4, 4, 4, 4]
+  decoder_layers: [4, 4]
   seq_filters: 16
   seq_kernels: [5, 7, 9]
   seq_dilations: [1, 2, 4]
   merge_filters: 12
-  dropout: 0.3333333333333333
+  dropout: 0.0
   layer_order: paper
   blur_size: 5
   blur_sigma: 1.0
   clip_sigma: 3.0
 optim:
-  lr: 0.01
+  optimizer: adam
+  lr: 0.001
   alpha: 0.9
   eps: 1.0e-08
   momentum: 0.0
   weight_decay: 0.0
-  milestones: [10, 25]
+  schedule: cosine
+  warmup_steps: 50
+  min_lr_ratio: 0.05
+  milestones: []
   gamma: 0.1
   class_weights: [1.0, 10.0, 10.0]
-  grad_clip: null
-augment: {hflip: true, vflip: true, brightness: 0.0, contrast: 0.0}
+  grad_clip: 5.0
+augment: {hflip: true, vflip: false, brightness: 0.0, contrast: 0.0}
 batch_size: 2
 epochs: 40
 steps_per_epoch: null

@@ -1,6 +1,7 @@
 # Paper Sec. IV-C: sequential FCN trained on the simulated bonn2016 preset (tested on stuttgart, bonn2017).
-# Paper recipe: weighted CE (1, 10, 10), RMSprop lr 0.01 / 10 after epochs 10 and 25, dropout 1/3,
-# He init, B=2 sequences of S=5. 128x96 = 4 mm/px (same ground footprint as 512x384 at 1 mm/px).
+# Recipe: weighted CE (1, 10, 10), Adam lr 1e-3 with 50 warm-up steps and a cosine decay in
+# steps, gradient clipping 5, no dropout, He init, B=2 sequences of S=5 (the paper's RMSprop
+# 0.01 cut per epoch and dropout 1/3 did not learn here: see docs/experiments.md).
 # cropweed train --config config/train_bonn2016.yaml --out runs/train_bonn2016
 name: generalisation_sequential
 data:
@@ -31,21 +32,25 @@ network:
   seq_kernels: [5, 7, 9]
   seq_dilations: [1, 2, 4]
   merge_filters: 12
-  dropout: 0.3333333333333333
+  dropout: 0.0
   layer_order: paper
   blur_size: 5
   blur_sigma: 1.0
   clip_sigma: 3.0
 optim:
-  lr: 0.01
+  optimizer: adam
+  lr: 0.001
   alpha: 0.9
   eps: 1.0e-08
   momentum: 0.0
   weight_decay: 0.0
-  milestones: [10, 25]
+  schedule: cosine
+  warmup_steps: 50
+  min_lr_ratio: 0.05
+  milestones: []
   gamma: 0.1
   class_weights: [1.0, 10.0, 10.0]
-  grad_clip: null
+  grad_clip: 5.0
 augment: {hflip: true, vflip: true, brightness: 15.0, contrast: 0.15}
 batch_size: 2
 epochs: 40

@@ -20,7 +20,7 @@ from .metric import MetricResult, format_table
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Sample", "plot_class_scores", "plot_confusion_matrix", "save_montage", "write_report"]
+__all__ = ["Sample", "plot_learning_curves", "plot_class_scores", "plot_confusion_matrix", "save_montage", "write_report"]
 
 #: (image (H, W, 3|4) uint8 R, G, B[, NIR], predicted labels (H, W), ground-truth labels (H, W))
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -32,6 +32,34 @@ def _figure(**kwargs: Any) -> Figure:
     except ImportError as err:  # pragma: no cover - matplotlib is in the test extras
         raise InputError("reports need matplotlib (pip install matplotlib)") from err
     return Figure(**kwargs)
+
+
+def plot_learning_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: str | Path,
+                         title: str = "validation avg F1 (object-wise)") -> Path:
+    """Validation avg F1 of one or more runs against optimiser steps and against wall time.
+
+    ``runs`` maps a run name to its history rows (``step``, ``wall_s``, ``val.avg_f1``), as the
+    training loop keeps them in its checkpoint.
+    """
+    fig = _figure(figsize=(10, 3.8))
+    ax_step, ax_wall = fig.subplots(1, 2)
+    for name, rows in runs.items():
+        pts = [(r["step"], r.get("wall_s", float("nan")), (r.get("val") or {}).get("avg_f1"))
+               for r in rows]
+        pts = [p for p in pts if p[2] is not None]
+        if not pts:
+            continue
+        steps, walls, f1 = zip(*pts, strict=True)
+        ax_step.plot(steps, f1, marker=".", label=name)
+        ax_wall.plot(np.asarray(walls) / 60.0, f1, marker=".", label=name)
+    for ax, xlabel in ((ax_step, "optimiser step"), (ax_wall, "wall time [min]")):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("val avg F1")
+        ax.set_ylim(0.0, 1.0)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    fig.suptitle(title)
+    return _save(fig, path)
 
 
 def _save(fig: Figure, path: str | Path) -> Path:

@@ -53,7 +53,9 @@ class NetworkConfig:
     seq_kernels: tuple[int, ...] = (5, 7, 9)
     seq_dilations: tuple[int, ...] = (1, 2, 4)
     merge_filters: int = 12
-    dropout: float = 1.0 / 3.0
+    #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
+    #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
+    dropout: float = 0.0
     layer_order: Literal["paper", "conv_bn_relu"] = "paper"
     blur_size: int = 5
     blur_sigma: float = 1.0

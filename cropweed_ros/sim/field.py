@@ -134,14 +134,19 @@ class Field:
         crop_angle = rng.uniform(0, 2 * math.pi, n_crop)
         crop_seed = rng.integers(0, 2**31, n_crop)
 
-        # weeds: pressure x (crops in this tile), stochastically rounded; a fraction on a row line
-        n_weed = int(math.floor(cfg.weed_pressure * n_crop + rng.random()))
-        wx = rng.uniform(x0, x1, n_weed)
-        on_row = rng.random(n_weed) < cfg.intra_row_weed_fraction
-        wy = rng.uniform(lo, hi, n_weed)
+        # weeds: pressure x (crops of this tile on the rows inside the lateral range), stochastically
+        # rounded; a fraction on a row line. Counting the crops of rows outside the range too (as
+        # before) put ~70 % weeds among the visible plants, where "all vegetation is weed" is a
+        # loss minimum.
         row_ids = np.array(list(self.rows))
         row_y = np.array([self.rows[j] for j in row_ids])
         visible_rows = (row_y >= lo) & (row_y <= hi)
+        visible_ids = set(row_ids[visible_rows].tolist())
+        n_crop_in_range = int(sum(1 for j in crop_row if int(j) in visible_ids))
+        n_weed = int(math.floor(cfg.weed_pressure * n_crop_in_range + rng.random()))
+        wx = rng.uniform(x0, x1, n_weed)
+        on_row = rng.random(n_weed) < cfg.intra_row_weed_fraction
+        wy = rng.uniform(lo, hi, n_weed)
         choice_rows = row_y[visible_rows] if visible_rows.any() else row_y
         pick = rng.integers(0, len(choice_rows), n_weed)
         band = 0.95 * cfg.intra_row_band

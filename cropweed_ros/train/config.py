@@ -1,8 +1,10 @@
 """Training configuration: frozen dataclasses loaded from YAML (unknown keys are rejected).
 
-Defaults are the paper's recipe (Sec. IV-B): weighted cross-entropy (soil 1, crop 10, weed 10),
-RMSprop with learning rate 0.01 divided by 10 after epochs 10 and 25, dropout 1/3 and He
-initialisation (network defaults), mini-batches of B=2 sequences of S=5 images.
+Defaults follow the paper (Sec. IV-B) where it learns here: weighted cross-entropy (soil 1, crop
+10, weed 10), He initialisation, mini-batches of B=2 sequences of S=5 images. They depart from it
+where the paper's recipe measurably did not learn (training issue): Adam 1e-3 with warm-up and a
+cosine decay in steps instead of RMSprop 0.01 cut per epoch (``optim.optimizer: rmsprop`` is
+still there), and gradient clipping.
 """
 from __future__ import annotations
 
@@ -109,25 +111,45 @@ class InputConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """Loss, RMSprop and the step schedule (``milestones`` in epochs, lr multiplied by ``gamma``)."""
+    """Loss, optimiser and learning-rate schedule. Every schedule length is in optimiser steps.
 
-    lr: float = 0.01
-    alpha: float = 0.9           # RMS decay (TensorFlow's default 0.9, the paper used TensorFlow)
+    ``optimizer: adam`` (default) or ``rmsprop`` (the paper's; its square average starts at 1 as in
+    TensorFlow 1, not at 0 as in torch, where step 1 moves every weight by about lr whatever its
+    gradient). ``schedule: cosine`` decays from ``lr`` to ``lr * min_lr_ratio`` over the run after
+    ``warmup_steps`` of linear warm-up; ``schedule: step`` multiplies the rate by ``gamma`` at
+    each of ``milestones`` (steps).
+    """
+
+    optimizer: Literal["adam", "rmsprop"] = "adam"
+    lr: float = 1e-3
+    alpha: float = 0.9           # RMSprop decay (TensorFlow's default 0.9, the paper used TensorFlow)
     eps: float = 1e-8
     momentum: float = 0.0
     weight_decay: float = 0.0
-    milestones: tuple[int, ...] = (10, 25)
+    schedule: Literal["cosine", "step"] = "cosine"
+    warmup_steps: int = 50
+    min_lr_ratio: float = 0.05
+    milestones: tuple[int, ...] = ()
     gamma: float = 0.1
     class_weights: tuple[float, ...] = (1.0, 10.0, 10.0)
-    grad_clip: float | None = None
+    grad_clip: float | None = 5.0
 
     def __post_init__(self) -> None:
+        if self.optimizer not in ("adam", "rmsprop"):
+            raise ConfigError(f"optim.optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
+        if self.schedule not in ("cosine", "step"):
+            raise ConfigError(f"optim.schedule must be 'cosine' or 'step', got {self.schedule!r}")
         if not self.lr > 0 or not 0.0 < self.alpha < 1.0 or not self.eps > 0:
             raise ConfigError(f"optim: need lr > 0, 0 < alpha < 1, eps > 0; got {self.lr}, {self.alpha}, {self.eps}")
         if list(self.milestones) != sorted(self.milestones) or any(m < 1 for m in self.milestones):
-            raise ConfigError(f"optim.milestones must be increasing epochs >= 1, got {self.milestones}")
+            raise ConfigError(f"optim.milestones must be increasing steps >= 1, got {self.milestones}")
+        if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
+            raise ConfigError(f"optim: need warmup_steps >= 0 and 0 <= min_lr_ratio <= 1; got "
+                              f"{self.warmup_steps}, {self.min_lr_ratio}")
         if any(w < 0 for w in self.class_weights):
             raise ConfigError(f"optim.class_weights must be >= 0, got {self.class_weights}")
+        if self.grad_clip is not None and not self.grad_clip > 0:
+            raise ConfigError(f"optim.grad_clip must be > 0 or null, got {self.grad_clip}")
 
 
 @dataclass(frozen=True)
@@ -186,8 +208,10 @@ class TrainConfig:
 
     @property
     def seq_len(self) -> int:
-        """Frames per training sequence (the baseline gets the same sequences, uses the last)."""
-        return self.network.seq_len
+        """Frames per training sequence: S for the sequential model, 1 for the baseline (which
+        only ever looks at the last frame; longer sequences would drop a dataset's first S-1
+        frames from its training set and render frames it never sees)."""
+        return self.network.seq_len if self.network.sequential else 1
 
     def to_dict(self) -> dict[str, object]:
         return to_dict(self)

@@ -46,9 +46,11 @@ __all__ = [
 ]
 
 #: The paper's arrangement experiment (Sec. IV-F): intra-row 0.15-0.25 m, inter-row 0.30-0.60 m,
-#: weed pressure 0-200 %.
+#: weed pressure 0-200 % (weeds per crop in view). The row's lateral position is drawn per field
+#: too (over more than one row spacing): with a fixed row, "a blob at the row's image column is a
+#: crop" is a one-frame rule that already beats the paper's baseline.
 ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
-                                       weed_pressure=(0.0, 2.0))
+                                       weed_pressure=(0.0, 2.0), row_offset=(-0.30, 0.30))
 
 
 @dataclass(frozen=True)

@@ -76,12 +76,18 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
         raise ConfigError(f"unknown experiment {experiment!r}; known: {sorted(EXPERIMENTS)}")
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
-    net = NetworkConfig(sequential=variant == "sequential")
     if experiment == "arrangement":
+        # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
+        # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
+        # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
+        net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4),
+                            decoder_layers=(4, 4), dropout=0.0)
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
-                          sequences_per_epoch=200, vary=ARRANGEMENT_VARIATION, val_sequences=16)
-        augment = AugmentConfig(brightness=0.0, contrast=0.0)  # binary images: arrangement only
+                          sequences_per_epoch=200, vary=ARRANGEMENT_VARIATION, val_sequences=40)
+        # binary images: arrangement only; no vertical flip, the drive direction stays image-up
+        augment = AugmentConfig(vflip=False, brightness=0.0, contrast=0.0)
     else:
+        net = NetworkConfig(sequential=variant == "sequential")
         data = DataConfig(mode="realistic", preset="bonn2016", seed=0, sequences_per_field=4,
                           sequences_per_epoch=200, val_sequences=16)
         augment = AugmentConfig()
@@ -122,6 +128,8 @@ def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]
 
     for test in EXPERIMENTS[experiment]:
         for variant in VARIANTS:
+            if variant not in results[test]:
+                continue
             row = _row(results[test][variant])
             lines.append(f"| {test} | {variant} | SYNTHETIC (this run) | "
                          + " | ".join(cell(row[k]) for k, _ in cols) + " |")
@@ -134,8 +142,10 @@ def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]
 
 def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False, resume: bool = False,
                    overrides: dict[str, object] | None = None, sequences: int | None = None,
-                   log: Any = None) -> dict[str, Any]:
-    """Train both variants, evaluate them on the experiment's test sets, write results.json/.md."""
+                   log: Any = None, variants: tuple[str, ...] = VARIANTS) -> dict[str, Any]:
+    """Train the variants (default both), evaluate them on the experiment's test sets, write
+    results.json/.md. Training one variant per process (``variants``) lets two run side by side;
+    a later run with ``resume`` over both finds them trained and only evaluates."""
     from ..eval.commands import DataSpec, evaluate
     from ..model.inference import ModelRunner
     from .loop import train
@@ -146,7 +156,10 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
     runs: dict[str, Any] = {}
     results: dict[str, dict[str, dict[str, Any]]] = {t: {} for t in EXPERIMENTS[experiment]}
     t0 = time.perf_counter()
-    for variant in VARIANTS:
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or not variants:
+        raise ConfigError(f"unknown variant(s) {unknown}; known: {list(VARIANTS)}")
+    for variant in variants:
         cfg = recipe(experiment, variant, quick)
         if overrides:
             cfg = config_with_overrides(cfg, overrides)
@@ -162,17 +175,39 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
             say(f"[{experiment}] {variant} on {ev.data}: avg F1 {_pct(ev.result.avg_f1)} "
                 f"({ev.n_sequences} sequences)")
             results[test][variant] = {**ev.result.to_dict(), "data": ev.data, "n_sequences": ev.n_sequences}
+    curves = _learning_curves(out, experiment, variants)
     table = markdown_table(experiment, results)
     summary = {"experiment": experiment, "synthetic": True, "quick": quick,
                "note": "All results of this run are on SYNTHETIC (simulated) data.",
                "paper": {t: PAPER.get(t, {}) for t in EXPERIMENTS[experiment]},
-               "runs": runs, "results": results, "wall_s": round(time.perf_counter() - t0, 1)}
-    (out / "results.json").write_text(json.dumps(summary, indent=2) + "\n")
+               "runs": runs, "results": results, "learning_curves": curves,
+               "wall_s": round(time.perf_counter() - t0, 1)}
+    name = "results" if tuple(variants) == VARIANTS else "results_" + "_".join(variants)
+    (out / f"{name}.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = (f"# Experiment: {experiment} (SYNTHETIC data)\n\n"
           "Results of this run are on simulated data; the paper's rows are shown for orientation "
           "(Tables II, III, V are on real fields).\n\n" + table + "\n")
-    (out / "results.md").write_text(md)
+    (out / f"{name}.md").write_text(md)
+    summary["files"] = [str(out / f"{name}.json"), str(out / f"{name}.md")]
     return summary
+
+
+def _learning_curves(out: Path, experiment: str, variants: tuple[str, ...]) -> str | None:
+    """One plot of every variant's validation avg F1 against steps and wall time (SYNTHETIC)."""
+    from ..errors import InputError
+    from ..eval.report import plot_learning_curves
+    from .loop import load_checkpoint
+    runs = {}
+    for v in variants:
+        ckpt = out / v / "last.ckpt"
+        if ckpt.is_file():
+            runs[v] = load_checkpoint(ckpt).get("history", [])
+    name = "learning_curves.png" if tuple(variants) == VARIANTS else f"learning_curves_{'_'.join(variants)}.png"
+    try:
+        return str(plot_learning_curves(runs, out / name,
+                                        f"{experiment} (SYNTHETIC): validation avg F1 (object-wise)"))
+    except InputError:  # no matplotlib
+        return None
 
 
 def _pct(v: float) -> str:
@@ -188,13 +223,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps-per-epoch", type=int, help="override the recipe's steps per epoch")
     p.add_argument("--sequences", type=int, help=f"test sequences per test set (default {EVAL_SEQUENCES})")
     p.add_argument("--device", help="training device (auto, cpu, cuda, cuda:N)")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help="comma-separated variants to train and evaluate (default: %(default)s); "
+                        "train one per process to use two cores, then rerun with --resume for the table")
 
 
 def run(args: argparse.Namespace) -> int:
     overrides = cli_overrides(args)
+    variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
     summary = run_experiment(args.experiment, args.out, quick=args.quick, resume=args.resume,
-                             overrides=overrides, sequences=args.sequences, log=print)
+                             overrides=overrides, sequences=args.sequences, log=print, variants=variants)
+    json_path, md_path = summary["files"]
     print()
-    print((Path(args.out) / "results.md").read_text())
-    print(f"wrote {Path(args.out) / 'results.json'} ({summary['wall_s']:.0f} s)")
+    print(Path(md_path).read_text())
+    print(f"wrote {json_path} ({summary['wall_s']:.0f} s)")
     return 0

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from .. import __version__
 from ..config import from_dict
-from ..errors import ConfigError, ModelLoadError
+from ..errors import ConfigError, InputError, ModelLoadError
 from ..eval.metric import MetricResult, ObjectMetric
 from ..model.artifact import ModelMetadata, export_model
 from ..model.network import NetworkConfig, SequentialFCN, count_parameters
@@ -41,7 +41,7 @@ from .data import SeqSample, TrainStream, field_seed, to_batch
 __all__ = ["TrainResult", "train", "make_optimizer", "make_loss", "evaluate_samples", "git_commit",
            "load_checkpoint", "CSV_FIELDS"]
 
-CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds")
+CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds", "wall_s", "steps_per_s")
 
 
 @dataclass(frozen=True)
@@ -59,13 +59,41 @@ class TrainResult:
     world_size: int = 1
 
 
-def make_optimizer(cfg: TrainConfig, params: Any) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.MultiStepLR]:
-    """RMSprop and the step schedule (stepped once per epoch)."""
+def make_optimizer(cfg: TrainConfig, params: Any, total_steps: int | None = None
+                   ) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
+    """The optimiser and its learning-rate schedule, stepped once per optimiser step.
+
+    ``total_steps`` (default: ``epochs`` x ``steps_per_epoch`` or 1,000 when unknown) sets the length
+    of the cosine decay.
+    """
     o = cfg.optim
-    opt = torch.optim.RMSprop(params, lr=o.lr, alpha=o.alpha, eps=o.eps, momentum=o.momentum,
-                              weight_decay=o.weight_decay)
-    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(o.milestones), gamma=o.gamma)
-    return opt, sched
+    plist = list(params)
+    opt: torch.optim.Optimizer
+    if o.optimizer == "adam":
+        opt = torch.optim.Adam(plist, lr=o.lr, eps=o.eps, weight_decay=o.weight_decay)
+    else:
+        opt = torch.optim.RMSprop(plist, lr=o.lr, alpha=o.alpha, eps=o.eps, momentum=o.momentum,
+                                  weight_decay=o.weight_decay)
+        # TensorFlow 1's RMSProp starts its square average at 1; torch's at 0, where the first step
+        # moves every weight by ~lr / sqrt(1 - alpha) whatever its gradient.
+        for group in opt.param_groups:
+            for p in group["params"]:
+                opt.state[p]["step"] = torch.tensor(0.0)
+                opt.state[p]["square_avg"] = torch.ones_like(p, memory_format=torch.preserve_format)
+                if o.momentum > 0:
+                    opt.state[p]["momentum_buffer"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+    total = max(1, total_steps or (cfg.epochs * cfg.steps_per_epoch if cfg.steps_per_epoch else 1000))
+    warm, floor = o.warmup_steps, o.min_lr_ratio
+    milestones = list(o.milestones)
+
+    def factor(step: int) -> float:
+        w = min(1.0, (step + 1) / warm) if warm > 0 else 1.0
+        if o.schedule == "step":
+            return w * o.gamma ** sum(1 for m in milestones if step >= m)
+        t = min(1.0, max(0.0, (step - warm) / max(1, total - warm)))
+        return w * (floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * t)))
+
+    return opt, torch.optim.lr_scheduler.LambdaLR(opt, factor)
 
 
 def make_loss(cfg: TrainConfig, device: str | torch.device = "cpu") -> nn.CrossEntropyLoss:
@@ -147,7 +175,9 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     net = SequentialFCN(cfg.network).to(device)
     stream = TrainStream(cfg, info.rank, info.world_size)
     model = distributed.wrap(net, info)
-    opt, sched = make_optimizer(cfg, model.parameters())
+    steps_per_epoch = stream.steps_per_epoch
+    total_steps = cfg.epochs * steps_per_epoch
+    opt, sched = make_optimizer(cfg, model.parameters(), total_steps)
     loss_fn = make_loss(cfg, device)
 
     start_epoch, step, best, history, prior_s = 0, 0, -math.inf, [], 0.0
@@ -172,8 +202,11 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     if main and (not resume or not csv_path.is_file()):
         with csv_path.open("w", newline="") as fh:
             csv.writer(fh).writerow(CSV_FIELDS)
-    steps_per_epoch = stream.steps_per_epoch
     final_val: dict[str, Any] = history[-1]["val"] if history else {}
+    # one bar over the whole run: tqdm shows steps/s and the ETA; one line per epoch is printed too
+    bar = tqdm(total=total_steps, initial=step, desc=cfg.name, unit="step", dynamic_ncols=True,
+               disable=not (main and cfg.progress), smoothing=0.05)
+    run_t0, run_step0 = time.perf_counter(), step
 
     for epoch in range(start_epoch, cfg.epochs):
         torch.manual_seed(field_seed(cfg.seed, info.rank, epoch, 3))
@@ -181,10 +214,7 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         t0 = time.perf_counter()
         lr = opt.param_groups[0]["lr"]
         losses: list[float] = []
-        bar = tqdm(stream.epoch(epoch), total=steps_per_epoch, desc=f"epoch {epoch + 1}/{cfg.epochs}",
-                   disable=not (main and cfg.progress), leave=False, dynamic_ncols=True)
-        for x, y in bar:
-            ts = time.perf_counter()
+        for x, y in stream.epoch(epoch):
             x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
             loss = loss_fn(model(x), y)
             opt.zero_grad(set_to_none=True)
@@ -192,30 +222,41 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
             if cfg.optim.grad_clip:
                 nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip)
             opt.step()
+            sched.step()
             step += 1
             lv = float(loss.detach())
             if not math.isfinite(lv):
                 raise ConfigError(f"training diverged at epoch {epoch + 1}, step {step}: loss {lv}")
             losses.append(lv)
-            bar.set_postfix(loss=f"{lv:.4f}", s_step=f"{time.perf_counter() - ts:.2f}")
+            bar.update(1)
+            bar.set_postfix(epoch=f"{epoch + 1}/{cfg.epochs}", loss=f"{lv:.4f}",
+                            lr=f"{opt.param_groups[0]['lr']:.2g}")
             if tb is not None:
                 tb.add_scalar("train/loss", lv, step)
-        bar.close()
-        sched.step()
         mean_loss = distributed.all_reduce_mean(float(np.mean(losses)) if losses else math.nan, info)
         if not main:
             continue
+        train_s = time.perf_counter() - t0
+        lr = opt.param_groups[0]["lr"]  # the rate at the epoch's end (the schedule runs per step)
         res = evaluate_samples(net, val, stream.m_per_px, device) if val else None
         val_dict = res.to_dict() if res is not None else {}
         f1 = res.avg_f1 if res is not None else math.nan
         iou = res.mean_iou if res is not None else math.nan
         seconds = time.perf_counter() - t0
+        wall = prior_s + time.perf_counter() - t_start
+        rate = (step - run_step0) / max(1e-9, time.perf_counter() - run_t0)
+        eta = (total_steps - step) / rate if rate > 0 else math.nan
         history.append({"epoch": epoch + 1, "step": step, "loss": mean_loss, "lr": lr, "val": val_dict,
-                        "seconds": seconds})
+                        "seconds": seconds, "wall_s": round(wall, 2),
+                        "steps_per_s": round(len(losses) / max(1e-9, train_s), 4)})
         final_val = val_dict
         with csv_path.open("a", newline="") as fh:
             csv.writer(fh).writerow([epoch + 1, step, f"{mean_loss:.6f}", f"{lr:.3g}", _fmt(f1), _fmt(iou),
-                                     f"{seconds:.2f}"])
+                                     f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}"])
+        if cfg.progress:
+            bar.write(f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
+                      f"{_fmt(f1) or 'n/a'}, {rate:.2f} steps/s, ETA {_duration(eta)} "
+                      f"(wall {_duration(wall)})")
         if tb is not None:
             tb.add_scalar("train/epoch_loss", mean_loss, step)
             tb.add_scalar("train/lr", lr, step)
@@ -231,6 +272,9 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
             _save(ckpt, best_path)
         if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs:
             _save(ckpt, last_path)
+        if history:
+            _learning_curve(history, out / "learning_curve.png", cfg.name)
+    bar.close()
 
     wall = prior_s + time.perf_counter() - t_start
     if tb is not None:
@@ -284,6 +328,22 @@ def _checkpoint(cfg: TrainConfig, net: SequentialFCN, opt: torch.optim.Optimizer
         "rng": {"torch": torch.get_rng_state()},
         "config": cfg.to_dict(),
     }
+
+
+def _duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def _learning_curve(history: list[dict[str, Any]], path: Path, name: str) -> None:
+    """Validation avg F1 against steps and against wall time (PNG); skipped without matplotlib."""
+    from ..eval.report import plot_learning_curves
+    try:
+        plot_learning_curves({name: history}, path, f"{name}: validation avg F1 (object-wise)")
+    except InputError:  # matplotlib not installed: the CSV and checkpoint still hold the curve
+        return
 
 
 def _fmt(v: float) -> str:

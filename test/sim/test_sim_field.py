@@ -42,9 +42,16 @@ def test_missing_plants() -> None:
 
 @pytest.mark.parametrize("pressure", [0.0, 0.5, 2.0])
 def test_weed_pressure(pressure: float) -> None:
-    _, plants = _plants(FieldConfig(weed_pressure=pressure))
-    crops = sum(p.cls == ClassId.CROP for p in plants)
+    """Pressure is weeds per crop *in the lateral range* (crops of rows outside it do not count:
+    counting them put ~70 % weeds among the visible plants)."""
+    field, plants = _plants(FieldConfig(weed_pressure=pressure))
+    lo, hi = field.y_range
+    in_range = {j for j, y in field.rows.items() if lo <= y <= hi}
+    assert len(in_range) < len(field.rows)  # some generated rows lie outside the range
+    crops = sum(p.cls == ClassId.CROP and p.row in in_range for p in plants)
     weeds = sum(p.cls == ClassId.WEED for p in plants)
+    band = FieldConfig().intra_row_band
+    assert all(lo - band <= p.y <= hi + band for p in plants if p.cls == ClassId.WEED)
     assert weeds / crops == pytest.approx(pressure, abs=0.05 * max(pressure, 0.2))
 
 

@@ -32,7 +32,7 @@ def test_yaml_round_trip_and_baseline_switch(tmp_path: Path) -> None:
     p.write_text("name: b\nnetwork:\n  sequential: false\ninput: {width: 64, height: 48}\nepochs: 3\n")
     cfg = load_train_config(p)
     assert not cfg.network.sequential and cfg.input.width == 64 and cfg.epochs == 3
-    assert cfg.seq_len == 5 and cfg.batch_size == 2
+    assert cfg.seq_len == 1 and cfg.network.seq_len == 5 and cfg.batch_size == 2  # the baseline sees one frame
 
 
 @pytest.mark.parametrize("text, match", [
@@ -59,25 +59,54 @@ def test_overrides() -> None:
         config_with_overrides(TrainConfig(), {"optim.nope": 1})
 
 
-def test_lr_schedule_matches_the_paper() -> None:
-    cfg = TrainConfig()
-    opt, sched = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))])
-    assert isinstance(opt, torch.optim.RMSprop)
-    lrs = []
-    for _ in range(30):
-        lrs.append(opt.param_groups[0]["lr"])
+def _lrs(cfg: TrainConfig, steps: int, total: int | None = None) -> list[float]:
+    opt, sched = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))], total)
+    out = []
+    for _ in range(steps):
+        out.append(opt.param_groups[0]["lr"])
         opt.step()
         sched.step()
-    assert lrs[:10] == pytest.approx([0.01] * 10)
-    assert lrs[10:25] == pytest.approx([0.001] * 15)
-    assert lrs[25:] == pytest.approx([0.0001] * 5)
+    return out
+
+
+def test_default_schedule_is_adam_with_warmup_and_cosine_in_steps() -> None:
+    cfg = TrainConfig()
+    opt, _ = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))], 100)
+    assert isinstance(opt, torch.optim.Adam)
+    lrs = _lrs(cfg, 1000, 1000)
+    w = cfg.optim.warmup_steps
+    assert lrs[0] == pytest.approx(1e-3 / w) and lrs[w - 1] == pytest.approx(1e-3)
+    assert all(b <= a + 1e-12 for a, b in zip(lrs[w:], lrs[w + 1:], strict=False))  # decays
+    assert lrs[-1] == pytest.approx(1e-3 * cfg.optim.min_lr_ratio, rel=0.05)
+
+
+def test_step_schedule_milestones_are_steps() -> None:
+    cfg = config_with_overrides(TrainConfig(), {"optim.schedule": "step", "optim.warmup_steps": 0,
+                                                "optim.milestones": [600, 1500]})
+    lrs = _lrs(cfg, 1600)
+    assert lrs[599] == pytest.approx(1e-3) and lrs[600] == pytest.approx(1e-4)
+    assert lrs[1499] == pytest.approx(1e-4) and lrs[1500] == pytest.approx(1e-5)
+
+
+def test_rmsprop_starts_its_square_average_at_one_like_tensorflow() -> None:
+    """torch's RMSprop starts at 0: step 1 moves a weight by ~lr/sqrt(1-alpha) for any gradient."""
+    cfg = config_with_overrides(TrainConfig(), {"optim.optimizer": "rmsprop", "optim.lr": 0.01,
+                                                "optim.warmup_steps": 0})
+    p = torch.nn.Parameter(torch.zeros(1))
+    opt, _ = make_optimizer(cfg, [p])
+    assert isinstance(opt, torch.optim.RMSprop)
+    p.grad = torch.full((1,), 1e-4)
+    opt.step()
+    assert abs(float(p.detach())) < 1e-5  # 0.01 * 1e-4 / sqrt(0.9): tiny, as the gradient
+    with pytest.raises(ConfigError, match="optim.optimizer: 'sgd' is not one of"):
+        config_with_overrides(TrainConfig(), {"optim.optimizer": "sgd"})
 
 
 def test_class_weights_and_dropout_defaults() -> None:
     cfg = TrainConfig()
     loss = make_loss(cfg)
     assert loss.weight is not None and loss.weight.tolist() == [1.0, 10.0, 10.0]
-    assert cfg.network.dropout == pytest.approx(1 / 3)
+    assert cfg.network.dropout == 0.0  # the paper's 1/3 after every conv did not learn here
     # a crop pixel misclassified costs 10x a soil pixel misclassified
     logits = torch.tensor([[[[5.0]], [[0.0]], [[0.0]]]])
     soil = torch.nn.functional.cross_entropy(logits, torch.tensor([[[0]]]), weight=loss.weight, reduction="sum")

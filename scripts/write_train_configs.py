@@ -1,0 +1,44 @@
+"""Write config/train_*.yaml from the experiment recipes (``cropweed_ros.train.experiments.recipe``).
+
+The shipped YAML files are the recipes, so a test can check they agree; rerun this after changing
+a recipe: ``python scripts/write_train_configs.py``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from cropweed_ros.train.experiments import recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMON = ("# Recipe: weighted CE (1, 10, 10), Adam lr 1e-3 with 50 warm-up steps and a cosine decay in\n"
+          "# steps, gradient clipping 5, no dropout, He init, B=2 sequences of S=5 (the paper's RMSprop\n"
+          "# 0.01 cut per epoch and dropout 1/3 did not learn here: see docs/experiments.md).\n")
+FILES = {
+    "train_arrangement": ("arrangement", "sequential",
+                          "# Paper Sec. IV-F / Table VI: sequential FCN on binary blob sequences (arrangement only).\n"
+                          "# 128x96 = 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, as the paper's\n"
+                          "# 512x384 at 1 mm/px with four. Row offset, spacings and weed pressure drawn per field.\n"),
+    "train_arrangement_baseline": ("arrangement", "baseline",
+                                   "# Paper Sec. IV-F / Table VI: the single-image baseline on the same data.\n"),
+    "train_bonn2016": ("generalisation", "sequential",
+                       "# Paper Sec. IV-C: sequential FCN trained on the simulated bonn2016 preset "
+                       "(tested on stuttgart, bonn2017).\n"),
+    "train_bonn2016_baseline": ("generalisation", "baseline",
+                                "# Paper Sec. IV-C: the single-image baseline trained on the simulated "
+                                "bonn2016 preset.\n"),
+}
+
+
+def main() -> None:
+    for name, (experiment, variant, head) in FILES.items():
+        cfg = recipe(experiment, variant)
+        text = (head + COMMON + f"# cropweed train --config config/{name}.yaml --out runs/{name}\n"
+                + yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=None, width=100))
+        (ROOT / "config" / f"{name}.yaml").write_text(text)
+        print(f"wrote config/{name}.yaml")
+
+
+if __name__ == "__main__":
+    main()
