@@ -1,11 +1,10 @@
 """The history buffer: visual codes of the last S-1 non-overlapping keyframes (Sec. III-D).
 
 The sequential model sees the current frame together with S-1 earlier frames that each show new
-ground. Only their visual codes are kept (each frame is encoded exactly once). A frame becomes a
-keyframe when its ground footprint, shrunk by ``1 - overlap_margin``, does not overlap the shrunk
-footprint of ANY kept keyframe (an oriented-rectangle test in the odometry frame, so turns and
-side-slip are handled as well as straight driving: for straight forward driving the condition is
-exactly "travelled >= footprint length * (1 - overlap_margin)").
+ground. Only their visual codes are kept (each frame is encoded exactly once). Keyframes follow
+the package's one rule (:mod:`cropweed_ros.keyframes`, shared with training and evaluation): the
+frame's ground footprint, shrunk by ``1 - overlap_margin``, overlaps the shrunk footprint of none
+of the kept keyframes.
 
 Policies, chosen so that the buffer never holds two codes of the same ground:
 
@@ -18,59 +17,15 @@ Policies, chosen so that the buffer never holds two codes of the same ground:
 """
 from __future__ import annotations
 
-import math
 from collections import deque
-from dataclasses import dataclass
 
-import numpy as np
 import torch
 
 from ..errors import InputError
+from ..keyframes import Footprint, KeyframeSelector
 from ..types import CameraModel, CameraMount, Pose2D
 
 __all__ = ["Footprint", "HistoryBuffer"]
-
-
-@dataclass(frozen=True)
-class Footprint:
-    """A camera's ground rectangle in the odometry frame: centre, image-up direction, extents."""
-
-    cx: float
-    cy: float
-    heading: float  # direction of the image's "up" axis in odom (radians)
-    along: float  # extent along the image's vertical axis (metres)
-    across: float  # extent along the image's horizontal axis (metres)
-
-    @staticmethod
-    def of(pose: Pose2D, camera: CameraModel, mount: CameraMount) -> Footprint:
-        """Ground footprint of ``camera`` on ``mount`` with the robot at ``pose``."""
-        across, along = camera.footprint(mount.height)
-        # the footprint is centred on the image centre, not on the principal point
-        bx, by = mount.pixel_to_base(camera, np.array((camera.width - 1) / 2.0),
-                                     np.array((camera.height - 1) / 2.0))
-        cx, cy = pose.base_to_odom(bx, by)
-        return Footprint(float(cx), float(cy), pose.yaw + mount.yaw, along, across)
-
-    def _corners(self, scale: float) -> np.ndarray:
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        up = np.array([c, s]) * self.along * scale / 2.0
-        right = np.array([s, -c]) * self.across * scale / 2.0
-        ctr = np.array([self.cx, self.cy])
-        return np.stack([ctr + up + right, ctr + up - right, ctr - up - right, ctr - up + right])
-
-    def overlaps(self, other: Footprint, scale: float = 1.0) -> bool:
-        """Whether both rectangles, each shrunk to ``scale`` of its size, overlap (separating axes)."""
-        if scale <= 0:
-            return False
-        a, b = self._corners(scale), other._corners(scale)
-        for heading in (self.heading, other.heading):
-            for axis in (np.array([math.cos(heading), math.sin(heading)]),
-                         np.array([-math.sin(heading), math.cos(heading)])):
-                pa, pb = a @ axis, b @ axis
-                # touching edges (travelled exactly one footprint) count as not overlapping
-                if pa.max() <= pb.min() + 1e-9 or pb.max() <= pa.min() + 1e-9:
-                    return False
-        return True
 
 
 class HistoryBuffer:
@@ -87,6 +42,7 @@ class HistoryBuffer:
         # with S = 1 no code is needed, but one footprint still decides the keyframe flag
         self._keep = max(seq_len - 1, 1)
         self._entries: deque[tuple[Footprint, torch.Tensor]] = deque(maxlen=self._keep)
+        self._selector = KeyframeSelector(self._keep, self.overlap_margin)
         self.keyframes = 0
         self.frames_without_pose = 0
         self.resets: dict[str, int] = {}
@@ -107,11 +63,11 @@ class HistoryBuffer:
     def reset(self, reason: str) -> None:
         """Forget every keyframe; ``reason`` is counted in ``resets``."""
         self._entries.clear()
+        self._selector.clear()
         self.resets[reason] = self.resets.get(reason, 0) + 1
 
     def is_keyframe(self, footprint: Footprint) -> bool:
-        scale = 1.0 - self.overlap_margin
-        return not any(footprint.overlaps(fp, scale) for fp, _ in self._entries)
+        return self._selector.is_keyframe(footprint)
 
     def offer(self, pose: Pose2D | None, code: torch.Tensor, camera: CameraModel) -> bool:
         """Offer the current frame (after it was segmented); returns whether it became a keyframe."""
@@ -121,7 +77,7 @@ class HistoryBuffer:
         if self._entries and self._entries[-1][1].shape != code.shape:
             self.reset("input_size")
         fp = Footprint.of(pose, camera, self.mount)
-        if not self.is_keyframe(fp):
+        if not self._selector.offer(fp):
             return False
         self._entries.append((fp, code.detach()))
         self.keyframes += 1

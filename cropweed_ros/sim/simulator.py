@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..keyframes import Footprint, KeyframeSelector, keep_for
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import SimConfig
 from .field import Field, Plant
@@ -149,28 +150,30 @@ class Simulator:
             yield self.frame(i)
             i += 1
 
-    def non_overlapping_indices(self, start: int = 0) -> Iterator[int]:
-        """Frame indices whose footprint does not overlap the previous one's (from ``start``)."""
-        last = self.footprint(start)
-        yield start
-        i = start + 1
+    def keyframe_indices(self, start: int = 0, seq_len: int = 2) -> Iterator[int]:
+        """Frame indices from ``start`` that the node would take as keyframes (the package's one
+        rule, :mod:`cropweed_ros.keyframes`, on the odometry poses a model of S = ``seq_len`` sees)."""
+        selector = KeyframeSelector(keep_for(seq_len))
+        i = start
         while True:
-            fp = self.footprint(i)
-            if not footprints_overlap(last, fp):
+            if selector.offer(Footprint.of(self.odom.at(self.stamp(i)), self.camera, self.mount)):
                 yield i
-                last = fp
             i += 1
+
+    def non_overlapping_indices(self, start: int = 0) -> Iterator[int]:
+        """Keyframe indices for S = 2 (each frame's footprint disjoint from the previous one's)."""
+        return self.keyframe_indices(start, 2)
 
     def sequences(self, length: int, count: int | None = None, start: int = 0
                   ) -> Iterator[tuple[Frame, ...]]:
-        """Sequences of ``length`` frames, each frame's footprint disjoint from the previous one's.
+        """Sequences of ``length`` consecutive keyframes (as the node keeps them), oldest first.
 
         Only the selected frames are rendered. Consecutive sequences follow each other along
         the drive (and do not overlap either).
         """
         if length < 1:
             raise InputError(f"sequence length must be >= 1, got {length}")
-        indices = self.non_overlapping_indices(start)
+        indices = self.keyframe_indices(start, length)
         n = 0
         while count is None or n < count:
             yield tuple(self.frame(next(indices)) for _ in range(length))
