@@ -17,10 +17,15 @@ data:
     intra_row_spacing: [0.15, 0.25]
     weed_pressure: [0.0, 2.0]
     row_offset: [-0.3, 0.3]
+    crop_size_scale: null
+    weed_size_scale: null
+    appearance: 0.0
   path: null
   val_sequences: 40
   val_seed: 1000003
   prefetch: 2
+  mm_per_px: null
+  val_fraction: null
 input: {width: 128, height: 96, ground_resolution_m: null}
 network:
   in_channels: 4

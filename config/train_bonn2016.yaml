@@ -12,11 +12,20 @@ data:
   sequences_per_field: 4
   sequences_per_epoch: 200
   train_sequences: null
-  vary: {row_spacing: null, intra_row_spacing: null, weed_pressure: null, row_offset: null}
+  vary:
+    row_spacing: [0.3, 0.6]
+    intra_row_spacing: [0.15, 0.25]
+    weed_pressure: [0.3, 1.5]
+    row_offset: [-0.3, 0.3]
+    crop_size_scale: [0.1, 1.5]
+    weed_size_scale: [0.3, 2.0]
+    appearance: 0.6
   path: null
-  val_sequences: 16
+  val_sequences: 40
   val_seed: 1000003
   prefetch: 2
+  mm_per_px: null
+  val_fraction: null
 input: {width: 128, height: 96, ground_resolution_m: null}
 network:
   in_channels: 4
@@ -25,9 +34,9 @@ network:
   seq_len: 5
   growth: 4
   first_filters: 32
-  encoder_layers: [4, 4, 4, 4]
+  encoder_layers: [4, 4]
   code_layers: 4
-  decoder_layers: [4, 4, 4, 4]
+  decoder_layers: [4, 4]
   seq_filters: 16
   seq_kernels: [5, 7, 9]
   seq_dilations: [1, 2, 4]
@@ -36,7 +45,7 @@ network:
   layer_order: paper
   blur_size: 5
   blur_sigma: 1.0
-  clip_sigma: 3.0
+  clip_sigma: 8.0
 optim:
   optimizer: adam
   lr: 0.001
@@ -51,7 +60,7 @@ optim:
   gamma: 0.1
   class_weights: [1.0, 10.0, 10.0]
   grad_clip: 5.0
-augment: {hflip: true, vflip: true, brightness: 15.0, contrast: 0.15}
+augment: {hflip: true, vflip: false, brightness: 15.0, contrast: 0.15}
 batch_size: 2
 epochs: 40
 steps_per_epoch: null

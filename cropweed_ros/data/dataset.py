@@ -1,19 +1,31 @@
-"""Labelled datasets in the Sugar Beets 2016 annotated layout, read into Frames with labels.
+"""Labelled datasets: Sugar Beets 2016 annotated folders, or a flat folder of single images.
 
-Layout (the raw-chunk layout of :mod:`.bonirob` plus colour annotations)::
+Layouts (all but the images optional)::
 
     camera/jai/rgb/rgb_%05d.png, camera/jai/nir/nir_%05d.png, camera/jai/annotations/ann_%05d.png
     camera/jai/timestamp/timestamps.txt, odometry/odom.txt, calibration/jai/jai_camera_rgb.yaml,
-    calibration/extrinsics/extrinsics.yaml          (all but rgb/ optional)
+    calibration/extrinsics/extrinsics.yaml          (the raw-chunk layout of :mod:`.bonirob`)
 
-Flat folders ``rgb/``, ``nir/``, ``annotations/`` (or ``annotation/``, ``labels/``) beside
-``timestamps.txt``, ``odom.txt``, ``camera_info.yaml`` are accepted too. Files are matched by their
-stem with an ``rgb_``/``nir_``/``ann_`` (etc.) prefix removed. Without a NIR folder frames are
+Flat folders ``rgb/`` (or ``images/``), ``nir/``, ``annotations/`` (or ``annotation/``, ``labels/``,
+``masks/``) beside ``timestamps.txt``, ``odom.txt``, ``camera_info.yaml`` are accepted too, and so is
+one folder with images and annotations side by side (``007_image.png`` + ``007_annotation.png``,
+optionally ``007_nir.png``). Files are matched by their stem with a known prefix and/or suffix
+removed, case-insensitively (``rgb_``, ``image_``, ``img_``, ``nir_``, ``ann_``, ``annotation_``,
+``label(s)_``, ``mask_`` and the same words as ``_suffix``). In the folder that holds the images, a
+file tagged NIR or annotation is one (when there is no NIR / annotation folder) and every other PNG
+is an image; in the other folders the tags are only removed. Without NIR images frames are
 3-channel RGB. Annotations are colour PNGs (black soil, (0,255,0) crop, (255,0,0) weed, RGB) or
-1-channel PNGs of class ids. A bad file raises DatasetError naming it; nothing is skipped silently.
+1-channel PNGs of class ids.
+
+Without a timestamps file the folder holds single images (:attr:`LabelledDataset.single_images`):
+each image is a sample of its own, never part of a sequence. The camera comes from the calibration
+file or, without one, from the images' ground resolution (``ground_resolution_m``, m/px, see
+:func:`camera_from_ground_resolution`). A bad file raises DatasetError naming it; nothing is
+skipped silently.
 """
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -22,7 +34,7 @@ import cv2
 import numpy as np
 
 from ..errors import DatasetError, InputError
-from ..types import CLASS_COLOURS, CameraModel, CameraMount, ClassId, Frame, Pose2D, colour_mask
+from ..types import CHANNELS, CLASS_COLOURS, CameraModel, CameraMount, ClassId, Frame, Pose2D, colour_mask
 from .bonirob import (
     CAMERA_YAML,
     DEFAULT_CAMERA_HEIGHT,
@@ -49,7 +61,9 @@ from .bonirob import (
 __all__ = [
     "ANN_DIR",
     "LabelledDataset",
+    "camera_from_ground_resolution",
     "colour_from_labels",
+    "holdout_split",
     "labels_from_colour",
     "read_annotation",
     "write_annotation",
@@ -57,14 +71,19 @@ __all__ = [
 ]
 
 ANN_DIR = "camera/jai/annotations"
-_RGB_DIRS = ("camera/jai/rgb", "rgb")
+_RGB_DIRS = ("camera/jai/rgb", "rgb", "images")
 _NIR_DIRS = ("camera/jai/nir", "nir")
-_ANN_DIRS = (ANN_DIR, "annotations", "annotation", "labels")
+_ANN_DIRS = (ANN_DIR, "annotations", "annotation", "labels", "masks")
 _STAMP_FILES = (TIMESTAMPS_TXT, "timestamps.txt")
 _ODOM_FILES = (ODOM_TXT, "odom.txt")
 _CAMERA_FILES = (CAMERA_YAML, "camera_info.yaml")
 _EXT_FILES = (EXTRINSICS_YAML, "extrinsics.yaml")
-_PREFIX = re.compile(r"^(rgb|nir|ann|annotation|label|labels|mask)_", re.IGNORECASE)
+#: file-name tags -> the role of the file ('rgb' image, 'nir' image, 'ann' annotation)
+_TAGS = {"rgb": "rgb", "image": "rgb", "img": "rgb", "nir": "nir", "ann": "ann", "annotation": "ann",
+         "label": "ann", "labels": "ann", "mask": "ann"}
+_TAG = "|".join(sorted(_TAGS, key=len, reverse=True))
+_PREFIX = re.compile(rf"^({_TAG})[_-](?=.)", re.IGNORECASE)
+_SUFFIX = re.compile(rf"(?<=.)[_-]({_TAG})$", re.IGNORECASE)
 _IMAGE_EXT = (".png",)
 _ASPECT_TOL = 0.01
 
@@ -125,12 +144,66 @@ def write_annotation(labels: np.ndarray, path: str | Path) -> None:
     _write_png(path, cv2.cvtColor(colour_from_labels(labels), cv2.COLOR_RGB2BGR))
 
 
+def camera_from_ground_resolution(width: int, height: int, m_per_px: float,
+                                  camera_height: float = DEFAULT_CAMERA_HEIGHT) -> CameraModel:
+    """The pinhole camera of ``width`` x ``height`` images whose ground resolution at
+    ``camera_height`` (default the nominal :data:`~.bonirob.DEFAULT_CAMERA_HEIGHT`, 0.85 m) is
+    ``m_per_px``: for images of a known scale without a calibration. Everything downstream
+    (input size, object areas, distances) depends on the scale only, not on the nominal height."""
+    if not (math.isfinite(m_per_px) and m_per_px > 0):
+        raise InputError(f"ground resolution must be a finite m/px > 0, got {m_per_px}")
+    if not (math.isfinite(camera_height) and camera_height > 0):
+        raise InputError(f"camera height must be finite and > 0, got {camera_height}")
+    f = camera_height / m_per_px
+    return CameraModel(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
+
+
+def holdout_split(sequences: Sequence[tuple[int, ...]], n_val: int, seed: int, *, source: str = "dataset"
+                  ) -> tuple[list[tuple[int, ...]], list[tuple[int, ...]]]:
+    """Seeded random hold-out: (training, validation) sequences, each list in the input order.
+
+    ``n_val`` sequences (capped to leave one for training) are drawn at random with ``seed``, not
+    the last ones by name. No validation target frame is part of a training sequence, not even as
+    history (such training sequences are dropped); a validation sequence's history frames may be
+    training targets (they are inputs there, their labels are never scored).
+    """
+    n = len(sequences)
+    n_val = max(0, min(int(n_val), n - 1))
+    if n_val == 0:
+        return list(sequences), []
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x5EED])
+    picked = {int(i) for i in rng.choice(n, size=n_val, replace=False)}
+    val = [s for i, s in enumerate(sequences) if i in picked]
+    held = {s[-1] for s in val}
+    train = [s for i, s in enumerate(sequences) if i not in picked and held.isdisjoint(s)]
+    if not train:
+        raise DatasetError(f"{source}: no training sequences left after holding out {n_val} of {n} for "
+                           "validation (each training sequence contains a validation frame); hold out fewer")
+    return train, val
+
+
 def _natural_key(text: str) -> list[object]:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
+def _split_stem(path: Path) -> tuple[str, str | None]:
+    """A file's frame key (its stem without prefix/suffix tags) and the role the tags name."""
+    key, roles = path.stem, set()
+    m = _PREFIX.match(key)
+    if m:
+        roles.add(_TAGS[m.group(1).lower()])
+        key = key[m.end():]
+    m = _SUFFIX.search(key)
+    if m:
+        roles.add(_TAGS[m.group(1).lower()])
+        key = key[:m.start()]
+    if len(roles) > 1:
+        raise DatasetError(f"{path}: the name is tagged as more than one of image/NIR/annotation")
+    return key, roles.pop() if roles else None
+
+
 def _stem_key(path: Path) -> str:
-    return _PREFIX.sub("", path.stem)
+    return _split_stem(path)[0]
 
 
 def _first_existing(root: Path, names: Sequence[str], *, is_dir: bool) -> Path | None:
@@ -141,81 +214,128 @@ def _first_existing(root: Path, names: Sequence[str], *, is_dir: bool) -> Path |
     return None
 
 
+def _pngs(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_EXT and p.is_file())
+
+
+def _add(out: dict[str, Path], key: str, p: Path) -> None:
+    if key in out:
+        raise DatasetError(f"{p}: same frame key {key!r} as {out[key]}")
+    out[key] = p
+
+
 def _by_key(folder: Path) -> dict[str, Path]:
+    """PNGs of a one-role folder by frame key (tags removed, not checked)."""
     out: dict[str, Path] = {}
-    for p in folder.iterdir():
-        if p.suffix.lower() not in _IMAGE_EXT or not p.is_file():
-            continue
-        key = _stem_key(p)
-        if key in out:
-            raise DatasetError(f"{p}: same frame key {key!r} as {out[key]}")
-        out[key] = p
+    for p in _pngs(folder):
+        _add(out, _stem_key(p), p)
+    return out
+
+
+def _by_role(folder: Path) -> dict[str, dict[str, Path]]:
+    """PNGs of the image folder by role ('rgb' also for untagged files), then by frame key."""
+    out: dict[str, dict[str, Path]] = {"rgb": {}, "nir": {}, "ann": {}}
+    for p in _pngs(folder):
+        key, role = _split_stem(p)
+        _add(out[role or "rgb"], key, p)
     return out
 
 
 class LabelledDataset:
     """Random access to the labelled frames of one dataset folder (images are read on access).
 
-    ``camera`` overrides the calibration file (required when there is none); a calibration made
-    for another resolution of the same aspect ratio is rescaled to the image size. ``mount``
-    overrides the extrinsics (whose height is never in the files: ``camera_height``). Frames have
-    ``pose`` interpolated from the odometry at their stamps (None outside its span, see
-    :func:`.bonirob.poses_at`), or None without odometry or timestamps; without timestamps the
-    stamp is the frame index in seconds. ``require_labels=False`` allows frames without an
+    The camera is, in order: ``camera``; a pinhole camera of ground resolution
+    ``ground_resolution_m`` (m/px of the images as stored, at the mount's height, see
+    :func:`camera_from_ground_resolution`; then every image must have the first one's size); the
+    calibration file. A calibration made for another resolution of the same aspect ratio is
+    rescaled to the image size. ``mount`` overrides the extrinsics (whose height is never in the
+    files: ``camera_height``). Frames have ``pose`` interpolated from the odometry at their stamps
+    (None outside its span, see :func:`.bonirob.poses_at`), or None without odometry; without
+    timestamps the folder holds single images (:attr:`single_images`), the stamp is the frame index
+    in seconds and there must be no odometry. ``require_labels=False`` allows frames without an
     annotation (their ``labels`` are None).
     """
 
     def __init__(self, root: str | Path, *, camera: CameraModel | None = None,
+                 ground_resolution_m: float | None = None,
                  mount: CameraMount | None = None, camera_height: float = DEFAULT_CAMERA_HEIGHT,
                  require_labels: bool = True, max_extrapolation: float = 0.0,
                  colours: Mapping[tuple[int, int, int], int] | None = None) -> None:
         self.root = root = Path(root)
         self._colours = colours
-        rgb_dir = _first_existing(root, _RGB_DIRS, is_dir=True)
-        if rgb_dir is None:
-            raise DatasetError(f"{root}: no RGB folder (looked for {', '.join(_RGB_DIRS)})")
-        rgb = _by_key(rgb_dir)
+        if camera is not None and ground_resolution_m is not None:
+            raise InputError(f"{root}: give camera= or ground_resolution_m=, not both")
+        img_dir = _first_existing(root, _RGB_DIRS, is_dir=True)
+        side = _by_role(img_dir if img_dir is not None else root)
+        rgb = side["rgb"]
         if not rgb:
-            raise DatasetError(f"{rgb_dir}: no PNG images")
+            if img_dir is not None:
+                raise DatasetError(f"{img_dir}: no PNG images")
+            raise DatasetError(f"{root}: no RGB folder (looked for {', '.join(_RGB_DIRS)}) and no PNG images "
+                               "in it (e.g. 007_image.png beside 007_annotation.png)")
+        self._img_dir = img_dir if img_dir is not None else root
         self.keys: tuple[str, ...] = tuple(sorted(rgb, key=_natural_key))
         self._rgb = tuple(rgb[k] for k in self.keys)
-        self._nir = self._match(root, _NIR_DIRS, "NIR image", required=True)
-        self._ann = self._match(root, _ANN_DIRS, "annotation", required=require_labels)
+        self._nir = self._match(root, _NIR_DIRS, side["nir"], "NIR image", required=True)
+        self._ann = self._match(root, _ANN_DIRS, side["ann"], "annotation", required=require_labels)
         if require_labels and all(p is None for p in self._ann):
-            raise DatasetError(f"{root}: no annotation folder (looked for {', '.join(_ANN_DIRS)})")
+            raise DatasetError(f"{root}: no annotation folder (looked for {', '.join(_ANN_DIRS)}) and no "
+                               f"annotations beside the images in {self._img_dir} (e.g. 007_annotation.png)")
 
-        cam_path = _first_existing(root, _CAMERA_FILES, is_dir=False)
-        if camera is None and cam_path is None:
-            raise DatasetError(f"{root}: no calibration ({' or '.join(_CAMERA_FILES)}); pass camera=")
-        self.camera: CameraModel = camera if camera is not None else parse_camera_info_yaml(cam_path)  # type: ignore[arg-type]
         self.mount = mount if mount is not None else self._read_mount(root, camera_height)
+        self._fixed_size = ground_resolution_m is not None
+        if camera is not None:
+            self.camera: CameraModel = camera
+        elif ground_resolution_m is not None:
+            h, w = _read_png(self._rgb[0], cv2.IMREAD_UNCHANGED).shape[:2]
+            try:
+                self.camera = camera_from_ground_resolution(w, h, ground_resolution_m, self.mount.height)
+            except InputError as err:
+                raise DatasetError(f"{root}: {err}") from err
+        else:
+            cam_path = _first_existing(root, _CAMERA_FILES, is_dir=False)
+            if cam_path is None:
+                raise DatasetError(
+                    f"{root}: no calibration ({' or '.join(_CAMERA_FILES)}) and no ground resolution: give "
+                    "the images' scale in mm/px (--mm-per-px; data.mm_per_px in a training config; "
+                    "ground_resolution_m= here) or add a calibration file")
+            self.camera = parse_camera_info_yaml(cam_path)
 
         stamp_path = _first_existing(root, _STAMP_FILES, is_dir=False)
+        odom_path = _first_existing(root, _ODOM_FILES, is_dir=False)
+        #: True without a timestamps file: every image is a sample of its own (no sequences).
+        self.single_images = stamp_path is None
         if stamp_path is not None:
             stamps = read_timestamps_txt(stamp_path)
             if len(stamps) != len(self.keys):
                 raise DatasetError(f"{stamp_path}: {len(stamps)} stamps for {len(self.keys)} images")
         else:
+            if odom_path is not None:
+                raise DatasetError(f"{odom_path}: odometry but no timestamps ({' or '.join(_STAMP_FILES)}) "
+                                   "to place the images on it")
             stamps = [float(i) for i in range(len(self.keys))]
         self.stamps: tuple[float, ...] = tuple(stamps)
-        odom_path = _first_existing(root, _ODOM_FILES, is_dir=False)
         self.odometry: tuple[Pose2D, ...] = tuple(read_odom_txt(odom_path)) if odom_path else ()
         if stamp_path is None or not self.odometry:
             self.poses: tuple[Pose2D | None, ...] = (None,) * len(self.keys)
         else:
             self.poses = tuple(poses_at(self.odometry, self.stamps, max_extrapolation=max_extrapolation))
 
-    def _match(self, root: Path, names: Sequence[str], what: str, *, required: bool
+    def _match(self, root: Path, names: Sequence[str], beside: dict[str, Path], what: str, *, required: bool
                ) -> tuple[Path | None, ...]:
         folder = _first_existing(root, names, is_dir=True)
-        if folder is None:
+        if folder is not None and beside:
+            first = next(iter(beside.values()))
+            raise DatasetError(f"{first}: {what}s both in {folder} and beside the images ({len(beside)} files)")
+        if folder is None and not beside:
             return (None,) * len(self.keys)
-        found = _by_key(folder)
+        found = _by_key(folder) if folder is not None else beside
+        where = folder if folder is not None else self._img_dir
         out = tuple(found.get(k) for k in self.keys)
         if required:
-            for key, path in zip(self.keys, out, strict=True):
+            for i, (key, path) in enumerate(zip(self.keys, out, strict=True)):
                 if path is None:
-                    raise DatasetError(f"{folder}: no {what} for frame {key!r} ({self._rgb[self.keys.index(key)]})")
+                    raise DatasetError(f"{where}: no {what} for frame {key!r} ({self._rgb[i]})")
         extra = sorted(set(found) - set(self.keys))
         if extra:
             raise DatasetError(f"{found[extra[0]]}: {what} without an RGB image ({len(extra)} such files)")
@@ -238,6 +358,24 @@ class LabelledDataset:
     def has_nir(self) -> bool:
         """True when frames are 4-channel R, G, B, NIR (else 3-channel RGB)."""
         return self._nir[0] is not None
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Channel names of the frames: R, G, B, NIR or R, G, B."""
+        return CHANNELS if self.has_nir else CHANNELS[:3]
+
+    def check_channels(self, channels: int, what: str = "the model") -> None:
+        """DatasetError unless the frames have ``channels`` channels (``what`` names the consumer)."""
+        have = len(self.channels)
+        if channels == have:
+            return
+        if channels == len(CHANNELS) and not self.has_nir:
+            raise DatasetError(
+                f"{self.root}: no NIR folder (looked for {', '.join(_NIR_DIRS)}, or *_nir.png beside the "
+                f"images in {self._img_dir}) but {what} takes {channels} channels ({', '.join(CHANNELS)}); "
+                "for RGB-only data use a 3-channel model (network.in_channels: 3)")
+        raise DatasetError(f"{self.root}: frames have {have} channels ({', '.join(self.channels)}) but {what} "
+                           f"takes {channels}")
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -267,6 +405,9 @@ class LabelledDataset:
         cam = self.camera
         if (cam.width, cam.height) == (width, height):
             return cam
+        if self._fixed_size:
+            raise DatasetError(f"{path}: image is {width}x{height} but {self._rgb[0]} is {cam.width}x"
+                               f"{cam.height}; one ground resolution (mm/px) needs images of one size")
         if abs(cam.width / cam.height - width / height) > _ASPECT_TOL * width / height:
             raise DatasetError(f"{path}: image is {width}x{height} but the calibration is "
                                f"{cam.width}x{cam.height} (different aspect ratio)")

@@ -3,12 +3,20 @@
     cropweed evaluate --model run/model.pt --data path/to/sugarbeets_folder --json out.json
     cropweed evaluate --model run/model.pt --data sim:stuttgart:40:7 --json out.json --report out/
 
-``--data`` is a folder in the Sugar Beets layout or ``sim:NAME[:N[:SEED]]``: N sequences (default
-20) of simulated drives with seed SEED (default 12345); NAME is a simulator preset (bonn2016,
-stuttgart, bonn2017: realistic images) or ``arrangement`` (binary blobs, the paper's Sec. IV-F,
-field layout drawn per drive). Inference is cached (each frame encoded once) over sequences of
-non-overlapping keyframes (:func:`~cropweed_ros.data.sequences.build_sequences`); frames are
-resized to the model's ground resolution (INTER_AREA images, nearest labels).
+``--data`` is a labelled dataset folder (any layout :class:`~cropweed_ros.data.dataset.LabelledDataset`
+reads; ``--mm-per-px`` gives its scale when it has no calibration) or ``sim:NAME[:N[:SEED]]``: N
+sequences (default 20) of simulated drives with seed SEED (default 12345); NAME is a simulator
+preset (bonn2016, stuttgart, bonn2017: realistic images) or ``arrangement`` (binary blobs, the
+paper's Sec. IV-F, field layout drawn per drive). Inference is cached (each frame encoded once)
+over sequences of non-overlapping keyframes (:func:`~cropweed_ros.data.sequences.build_sequences`);
+frames are resized to the model's ground resolution (INTER_AREA images, nearest labels).
+
+What is scored, never a silent subset. A dataset folder: every labelled keyframe. Those with fewer
+than ``seq_len - 1`` earlier keyframes are padded (their earliest history frame repeated, see
+``build_sequences(pad=True)``) and counted as ``n_padded``; ``--no-pad`` leaves them out instead,
+counted as ``n_left_out``. A folder of single images (no timestamps): every image, on its own (a
+sequential model sees no history: the runner's start-up policy; ``--no-pad`` is refused). Simulated
+drives are rendered long enough for full histories (no padding unless ``--pad``).
 """
 from __future__ import annotations
 
@@ -48,18 +56,28 @@ class DataSpec:
     name: str = ""            # sim: preset name or 'arrangement'
     count: int = DEFAULT_SIM_SEQUENCES
     seed: int = DEFAULT_SIM_SEED
+    mm_per_px: float | None = None  # dataset: the images' ground resolution (no calibration)
+
+    def __post_init__(self) -> None:
+        if self.mm_per_px is not None:
+            if self.kind != "dataset":
+                raise ConfigError(f"{self.label}: mm/px applies to dataset folders only")
+            if not (math.isfinite(self.mm_per_px) and self.mm_per_px > 0):
+                raise ConfigError(f"{self.label}: mm/px must be > 0, got {self.mm_per_px}")
 
     @property
     def label(self) -> str:
         return self.path if self.kind == "dataset" else f"sim:{self.name}:{self.count}:{self.seed}"
 
 
-def parse_data_spec(text: str) -> DataSpec:
-    """``sim:NAME[:N[:SEED]]`` or a folder path."""
+def parse_data_spec(text: str, mm_per_px: float | None = None) -> DataSpec:
+    """``sim:NAME[:N[:SEED]]`` or a folder path (``mm_per_px``: its images' scale)."""
     if not text.startswith("sim:"):
         if not Path(text).is_dir():
             raise DatasetError(f"{text}: no such dataset folder (or use sim:PRESET[:N[:SEED]])")
-        return DataSpec("dataset", path=text)
+        return DataSpec("dataset", path=text, mm_per_px=mm_per_px)
+    if mm_per_px is not None:
+        raise ConfigError(f"{text}: --mm-per-px applies to dataset folders only")
     from ..sim.config import PRESETS
     parts = text.split(":")[1:]
     if not 1 <= len(parts) <= 3 or not parts[0]:
@@ -88,18 +106,39 @@ class Evaluation:
     input_size: tuple[int, int]
     m_per_px: float
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list, repr=False)
+    n_padded: int = 0          # scored with a shorter history (padded)
+    n_left_out: int = 0        # labelled keyframes not scored for want of history (pad=False)
+    single_images: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {"data": self.data, "synthetic": self.synthetic, "n_sequences": self.n_sequences,
+                "n_padded": self.n_padded, "n_left_out": self.n_left_out, "single_images": self.single_images,
                 "input_size": list(self.input_size), "m_per_px": self.m_per_px,
                 "metrics": self.result.to_dict()}
 
+    def coverage(self, seq_len: int | None = None) -> str:
+        """One line on what was scored: padded and left-out frames, or single images."""
+        if self.single_images:
+            return f"{self.n_sequences} single images, each scored on its own (no history)"
+        need = f" (fewer than {seq_len - 1} earlier keyframes)" if seq_len else ""
+        parts = [f"{self.n_sequences} targets scored"]
+        if self.n_padded:
+            parts.append(f"{self.n_padded} of them padded{need}")
+        if self.n_left_out:
+            parts.append(f"{self.n_left_out} labelled keyframes left out{need}; --pad scores them")
+        return ", ".join(parts)
 
-def _drives(spec: DataSpec, width: int, height: int, seq_len: int) -> Iterator[tuple[Any, int]]:
-    """(drive, max sequences to take from it) until the spec's sequences are covered."""
+
+def _drives(spec: DataSpec, width: int, height: int, seq_len: int, channels: int
+            ) -> Iterator[tuple[Any, int, bool]]:
+    """(drive, max sequences to take from it, single images?) until the spec's sequences are covered."""
+    from ..data.dataset import LabelledDataset
     from ..train.data import ARRANGEMENT_VARIATION, dataset_drive, field_seed, sim_drive
     if spec.kind == "dataset":
-        yield dataset_drive(spec.path), -1
+        res = None if spec.mm_per_px is None else spec.mm_per_px / 1000.0
+        ds = LabelledDataset(spec.path, ground_resolution_m=res)
+        ds.check_channels(channels)
+        yield dataset_drive(ds), -1, ds.single_images
         return
     mode = "arrangement" if spec.name == "arrangement" else "realistic"
     preset = "bonn2016" if spec.name == "arrangement" else spec.name
@@ -108,7 +147,7 @@ def _drives(spec: DataSpec, width: int, height: int, seq_len: int) -> Iterator[t
     while left > 0:
         take = min(SEQUENCES_PER_DRIVE, left)
         seed = field_seed(spec.seed, 0xE7A1, k)
-        yield sim_drive(mode, preset, width, height, vary, seed, (take + seq_len + 2) * 4), take
+        yield sim_drive(mode, preset, width, height, vary, seed, (take + seq_len + 2) * 4), take, False
         left -= take
         k += 1
 
@@ -142,13 +181,15 @@ class _DriveCache:
         return self.codes[i]
 
 
-def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool = False,
+def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool | None = None,
              max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None
              ) -> Evaluation:
     """Cached inference over keyframe sequences of ``data`` and the object-wise metric.
 
     Targets are the frames ending sequences of ``seq_len`` (default max(5, the model's S))
     non-overlapping keyframes, so a baseline and a sequential model are scored on the same frames.
+    ``pad`` (default: True for a dataset folder, False for simulated drives) scores targets with a
+    shorter history too; the result counts what was padded or left out (module docstring).
     """
     from ..train.data import drive_sequences
     spec = parse_data_spec(data) if isinstance(data, str) else data
@@ -157,10 +198,24 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
     metric = ObjectMetric() if min_area_m2 is None else ObjectMetric(min_area_m2)
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     n_seq, size, res = 0, (meta.input_width, meta.input_height), math.nan
-    for drive, take in _drives(spec, meta.input_width, meta.input_height, length):
-        seqs = drive_sequences(drive, length, pad=pad)
-        if take >= 0:
-            seqs = seqs[:take]
+    n_padded = n_left_out = 0
+    single = False
+    for drive, take, single in _drives(spec, meta.input_width, meta.input_height, length, runner.channels):
+        if single:
+            if pad is False:
+                raise ConfigError(f"{spec.label}: single images have no history, so pad=False (--no-pad) "
+                                  "would leave every image out; leave it unset")
+            seqs: list[tuple[int, ...]] = [(i,) for i in range(len(drive.poses))]
+        else:
+            every = drive_sequences(drive, length, pad=True)
+            full = [s for s in every if len(set(s)) == len(s)]  # padding repeats a frame
+            use_pad = pad if pad is not None else take < 0
+            seqs = every if use_pad else full
+            if take >= 0:
+                seqs = seqs[:take]
+            else:
+                n_padded += len(every) - len(full) if use_pad else 0
+                n_left_out += 0 if use_pad else len(every) - len(full)
         if max_sequences is not None:
             seqs = seqs[:max(0, max_sequences - n_seq)]
         if not seqs:
@@ -187,18 +242,25 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
         hint = "" if pad else " (try --pad to evaluate frames with a shorter history)"
         raise DatasetError(f"{spec.label}: no sequences of {length} non-overlapping labelled frames{hint}")
     return Evaluation(metric.result(), spec.label, spec.kind == "sim", n_seq, (int(size[0]), int(size[1])),
-                      float(res), samples)
+                      float(res), samples, n_padded=n_padded, n_left_out=n_left_out,
+                      single_images=single and spec.kind == "dataset")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", required=True, help="model artifact (.pt)")
-    p.add_argument("--data", required=True, help="dataset folder (Sugar Beets layout) or sim:NAME[:N[:SEED]]")
+    p.add_argument("--data", required=True, help="labelled dataset folder or sim:NAME[:N[:SEED]]")
+    p.add_argument("--mm-per-px", type=float,
+                   help="ground resolution of the dataset's images (mm per pixel), for a folder without "
+                        "a calibration file (overrides one it has)")
     p.add_argument("--json", required=True, help="write the metrics JSON here")
     p.add_argument("--report", help="also write table.txt, metrics.json and PNG plots into this folder")
     p.add_argument("--name", help="row name in the table (default: the model file's stem)")
     p.add_argument("--seq-len", type=int, help="keyframes per evaluation sequence (default max(5, model's S))")
     p.add_argument("--max-sequences", type=int, help="evaluate at most this many sequences")
-    p.add_argument("--pad", action="store_true", help="also evaluate targets with fewer earlier keyframes")
+    p.add_argument("--pad", action=argparse.BooleanOptionalAction, default=None,
+                   help="score targets with fewer earlier keyframes too, their history padded (default: "
+                        "yes for a dataset folder, no for simulated drives); --no-pad leaves them out "
+                        "and says how many")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
 
@@ -206,11 +268,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..model.inference import configure_threads
     configure_threads(args.threads)
+    spec = parse_data_spec(args.data, getattr(args, "mm_per_px", None))
     runner = ModelRunner.from_artifact(args.model, args.device)
-    ev = evaluate(runner, args.data, seq_len=args.seq_len, pad=args.pad, max_sequences=args.max_sequences)
+    length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
+    ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences)
     name = args.name or Path(args.model).stem
     print(f"{'SYNTHETIC data: ' if ev.synthetic else ''}{ev.data}: {ev.n_sequences} sequences at "
           f"{ev.input_size[0]}x{ev.input_size[1]} ({1000 * ev.m_per_px:.2f} mm/px)")
+    if not ev.synthetic:
+        print(ev.coverage(length))
     print(format_table({name: ev.result}))
     if ev.result.intra_weed is not None:
         r = ev.result.intra_weed.recall

@@ -25,17 +25,28 @@ from ..errors import ConfigError, MetadataMismatchError, ModelLoadError
 from ..types import CHANNELS, CLASS_COLOURS, CLASS_NAMES
 from .network import NetworkConfig, SequentialFCN
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "ModelMetadata", "DeployModule", "export_model", "load_artifact",
-           "read_metadata"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "ModelMetadata", "DeployModule", "channels_for", "export_model",
+           "load_artifact", "read_metadata"]
 
 FORMAT = "cropweed_ros.model"
 FORMAT_VERSION = 1
 _META_NAME = "metadata.json"
 
 
+def channels_for(in_channels: int) -> tuple[str, ...]:
+    """Channel names of an ``in_channels`` input: 4 R, G, B, NIR; 3 R, G, B; 1 NIR (the mono
+    NIR topic's channel)."""
+    names = {4: CHANNELS, 3: CHANNELS[:3], 1: CHANNELS[3:]}
+    if in_channels not in names:
+        raise ConfigError(f"no channel names for in_channels {in_channels} (known: 1, 3, 4)")
+    return names[in_channels]
+
+
 @dataclass(frozen=True)
 class ModelMetadata:
-    """Everything a user of the artifact needs to feed it correctly and to trust its output."""
+    """Everything a user of the artifact needs to feed it correctly and to trust its output.
+
+    ``channels`` defaults to the names for ``network.in_channels`` (:func:`channels_for`)."""
 
     network: NetworkConfig
     input_width: int
@@ -43,7 +54,7 @@ class ModelMetadata:
     ground_resolution_m: float  # metres per pixel at input_width x input_height
     classes: tuple[str, ...] = CLASS_NAMES
     class_colours: tuple[tuple[int, int, int], ...] = CLASS_COLOURS
-    channels: tuple[str, ...] = CHANNELS
+    channels: tuple[str, ...] = ()  # empty: channels_for(network.in_channels)
     preprocessing: str = ("per image and channel: 5x5 Gaussian blur (sigma 1), standardise by own "
                           "mean/std, clamp(z / clip_sigma, -1, 1); inside the graph, input is uint8-range")
     training: dict[str, Any] = field(default_factory=dict)
@@ -59,6 +70,8 @@ class ModelMetadata:
                               f"multiples of {stride}")
         if not self.ground_resolution_m > 0:
             raise ConfigError(f"ground_resolution_m must be > 0, got {self.ground_resolution_m}")
+        if not self.channels:
+            object.__setattr__(self, "channels", channels_for(self.network.in_channels))
         if len(self.channels) != self.network.in_channels:
             raise ConfigError(f"channels {self.channels} do not match in_channels {self.network.in_channels}")
         if len(self.classes) != self.network.num_classes or len(self.class_colours) != len(self.classes):

@@ -1,7 +1,15 @@
 """``cropweed train``: train a model from a YAML config (single process, or one rank under torchrun).
 
     cropweed train --config config/train_bonn2016.yaml --out runs/bonn2016
+    cropweed train --config config/train_bonn2016_baseline.yaml --data my_images/ --mm-per-px 1.0 \
+        --in-channels 3 --out runs/mine
     torchrun --nproc-per-node 4 -m cropweed_ros.train.commands --config CFG.yaml --out RUN
+
+``--data``, ``--mm-per-px``, ``--val-fraction`` and ``--in-channels`` override ``data.source``
+(``dataset``) / ``data.path``, ``data.mm_per_px``, ``data.val_fraction`` and
+``network.in_channels`` of the config: a labelled folder of one's own (single RGB images without a
+calibration included, see :class:`~cropweed_ros.data.dataset.LabelledDataset`) trains without
+editing a config.
 """
 from __future__ import annotations
 
@@ -11,7 +19,7 @@ import sys
 
 from .config import cli_overrides, config_with_overrides, load_train_config
 
-__all__ = ["add_arguments", "run", "main"]
+__all__ = ["add_arguments", "data_overrides", "run", "main"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,12 +30,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps-per-epoch", type=int, help="override the config's steps per epoch")
     p.add_argument("--device", help="override the config's device (auto, cpu, cuda, cuda:N)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--data", metavar="PATH", help="train on this labelled dataset folder (data.source: dataset)")
+    p.add_argument("--mm-per-px", type=float,
+                   help="ground resolution of the dataset's images in mm per pixel (needed without a "
+                        "calibration file; overrides one)")
+    p.add_argument("--val-fraction", type=float, help="hold out this fraction of the dataset for validation")
+    p.add_argument("--in-channels", type=int, choices=(1, 3, 4),
+                   help="network input channels: 4 R,G,B,NIR; 3 RGB only (a folder without NIR images)")
+
+
+def data_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """Dotted overrides from ``--data``, ``--mm-per-px``, ``--val-fraction`` and ``--in-channels``."""
+    overrides: dict[str, object] = {}
+    if getattr(args, "data", None):
+        overrides["data.source"] = "dataset"
+        overrides["data.path"] = args.data
+    for opt, key in (("mm_per_px", "data.mm_per_px"), ("val_fraction", "data.val_fraction"),
+                     ("in_channels", "network.in_channels")):
+        value = getattr(args, opt, None)
+        if value is not None:
+            overrides[key] = value
+    return overrides
 
 
 def run(args: argparse.Namespace) -> int:
     from .loop import train
     cfg = load_train_config(args.config)
-    overrides = cli_overrides(args)
+    overrides = {**cli_overrides(args), **data_overrides(args)}
     if overrides:
         cfg = config_with_overrides(cfg, overrides)
     res = train(cfg, args.out, resume=args.resume)

@@ -9,6 +9,7 @@ still there), and gradient clipping.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -34,22 +35,45 @@ Range = tuple[float, float]
 
 @dataclass(frozen=True)
 class FieldVariation:
-    """Per-field random draws of the field layout (uniform in [min, max]; None keeps the preset's).
+    """Per-field random draws (uniform in [min, max]; None keeps the preset's value).
 
-    The paper's arrangement experiment varies the intra-row distance (0.15-0.25 m), the inter-row
-    distance (0.30-0.60 m) and the weed pressure (0-200 % of the crops).
+    Layout: the paper's arrangement experiment varies the intra-row distance (0.15-0.25 m), the
+    inter-row distance (0.30-0.60 m) and the weed pressure (0-200 % of the crops in view); the
+    row's lateral position (``row_offset``, m) is drawn too so that no image column means "crop".
+    Plant sizes: ``crop_size_scale`` / ``weed_size_scale`` multiply the preset's area ranges (drawn
+    log-uniform), so size alone cannot tell crop from weed on every field. Look (realistic mode):
+    ``appearance`` > 0 draws soil and plant colours, NIR levels, soil texture, light colour and
+    noise per field around the preset's, with log-spread ``appearance`` for the soil (half of it
+    for plants); 0 keeps the preset's look.
     """
 
     row_spacing: Range | None = None
     intra_row_spacing: Range | None = None
     weed_pressure: Range | None = None
     row_offset: Range | None = None
+    crop_size_scale: Range | None = None
+    weed_size_scale: Range | None = None
+    appearance: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             r = getattr(self, f.name)
-            if r is not None and not (0.0 <= r[0] <= r[1] if f.name != "row_offset" else r[0] <= r[1]):
+            if f.name == "appearance":
+                if not 0.0 <= r <= 1.5:
+                    raise ConfigError(f"data.vary.appearance: expected 0 <= value <= 1.5, got {r}")
+                continue
+            if r is None:
+                continue
+            ok = r[0] <= r[1] if f.name == "row_offset" else 0.0 <= r[0] <= r[1]
+            if f.name.endswith("_scale"):
+                ok = ok and r[0] > 0
+            if not ok:
                 raise ConfigError(f"data.vary.{f.name}: expected min <= max, got {r}")
+
+    @property
+    def empty(self) -> bool:
+        return self.appearance == 0.0 and all(
+            getattr(self, f.name) is None for f in dataclasses.fields(self) if f.name != "appearance")
 
 
 @dataclass(frozen=True)
@@ -59,8 +83,12 @@ class DataConfig:
     ``source: sim``: the simulator (``mode``, ``preset``), one field per ``sequences_per_field``
     sequences, field seeds drawn from ``seed`` (and the process rank). ``train_sequences`` renders
     a fixed pool once and reuses it every epoch (like a dataset); without it every step gets fresh
-    sequences. ``source: dataset``: a Sugar Beets layout folder at ``path``; the last
-    ``val_sequences`` of its sequences are held out for validation.
+    sequences. ``source: dataset``: a labelled folder at ``path`` (any layout
+    :class:`~cropweed_ros.data.dataset.LabelledDataset` reads); ``mm_per_px`` gives the images'
+    ground resolution when the folder has no calibration (it overrides one that it has).
+    Validation holds out a seeded random draw (``val_seed``) of ``val_sequences`` of its
+    sequences, or ``val_fraction`` of them when set (at least one, always one left for training);
+    ``val_sequences: 0`` turns validation off.
     """
 
     source: Literal["sim", "dataset"] = "sim"
@@ -75,6 +103,8 @@ class DataConfig:
     val_sequences: int = 16
     val_seed: int = 1_000_003
     prefetch: int = 2
+    mm_per_px: float | None = None
+    val_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if self.source == "dataset" and not self.path:
@@ -91,6 +121,12 @@ class DataConfig:
             raise ConfigError("data.val_sequences and data.prefetch must be >= 0")
         if self.val_seed == self.seed:
             raise ConfigError(f"data.val_seed must differ from data.seed ({self.seed})")
+        if self.source != "dataset" and (self.mm_per_px is not None or self.val_fraction is not None):
+            raise ConfigError("data.mm_per_px and data.val_fraction apply to data.source 'dataset' only")
+        if self.mm_per_px is not None and not (math.isfinite(self.mm_per_px) and self.mm_per_px > 0):
+            raise ConfigError(f"data.mm_per_px must be > 0 (millimetres per image pixel), got {self.mm_per_px}")
+        if self.val_fraction is not None and not 0.0 < self.val_fraction < 1.0:
+            raise ConfigError(f"data.val_fraction must be in (0, 1) or null, got {self.val_fraction}")
 
 
 @dataclass(frozen=True)

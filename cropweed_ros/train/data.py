@@ -27,6 +27,9 @@ from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
+    from ..data.dataset import LabelledDataset
     from ..sim.config import SimConfig
 
 __all__ = [
@@ -43,6 +46,7 @@ __all__ = [
     "TrainStream",
     "prefetch",
     "ARRANGEMENT_VARIATION",
+    "GENERALISATION_VARIATION",
 ]
 
 #: The paper's arrangement experiment (Sec. IV-F): intra-row 0.15-0.25 m, inter-row 0.30-0.60 m,
@@ -51,6 +55,13 @@ __all__ = [
 #: crop" is a one-frame rule that already beats the paper's baseline.
 ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
                                        weed_pressure=(0.0, 2.0), row_offset=(-0.30, 0.30))
+#: Training fields of the generalisation experiment (realistic bonn2016 look, varied per field):
+#: layout as above (weed pressure 30-150 %), crop areas x 0.1-1.5 and weed areas x 0.3-2 of the
+#: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's.
+GENERALISATION_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
+                                          weed_pressure=(0.3, 1.5), row_offset=(-0.30, 0.30),
+                                          crop_size_scale=(0.1, 1.5), weed_size_scale=(0.3, 2.0),
+                                          appearance=0.6)
 
 
 @dataclass(frozen=True)
@@ -70,24 +81,59 @@ def field_seed(*key: int) -> int:
 
 def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
                    seed: int) -> SimConfig:
-    """The SimConfig of one field: the preset at ``width`` x ``height``, layout drawn from ``vary``."""
+    """The SimConfig of one field: the preset at ``width`` x ``height``, layout, plant sizes and
+    look drawn from ``vary`` (deterministic in ``seed``)."""
     from ..sim.config import preset as sim_preset
     cfg = sim_preset(preset, mode)  # type: ignore[arg-type]  # mode is checked by DataConfig
     cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, width=width, height=height))
-    if vary is None:
+    if vary is None or vary.empty:
         return cfg
     rng = np.random.default_rng([seed, 77])
     changes: dict[str, Any] = {}
-    for f in dataclasses.fields(vary):
-        r = getattr(vary, f.name)
+    for name in ("row_spacing", "intra_row_spacing", "weed_pressure", "row_offset"):
+        r = getattr(vary, name)
         if r is not None:
-            changes[f.name] = float(rng.uniform(r[0], r[1]))
-    if changes:
-        fld = dataclasses.replace(cfg.field, **changes)
-        if fld.intra_row_band >= fld.row_spacing / 2:
-            fld = dataclasses.replace(fld, intra_row_band=0.4 * fld.row_spacing)
-        cfg = dataclasses.replace(cfg, field=fld)
+            changes[name] = float(rng.uniform(r[0], r[1]))
+    fld = dataclasses.replace(cfg.field, **changes)
+    for name, area in (("crop_size_scale", "crop_area_cm2"), ("weed_size_scale", "weed_area_cm2")):
+        r = getattr(vary, name)
+        if r is not None:
+            k = float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))
+            lo, hi = getattr(fld, area)
+            fld = dataclasses.replace(fld, **{area: (max(0.05, lo * k), max(0.06, hi * k))})
+    if fld.intra_row_band >= fld.row_spacing / 2:
+        fld = dataclasses.replace(fld, intra_row_band=0.4 * fld.row_spacing)
+    cfg = dataclasses.replace(cfg, field=fld)
+    if vary.appearance > 0:
+        cfg = dataclasses.replace(cfg, render=_vary_render(cfg.render, vary.appearance, rng))
     return cfg
+
+
+def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
+    """A field's look drawn around the preset's: a log-uniform brightness factor (+-``spread``) and
+    per-channel colour factors (+-``spread``/2) on the soil, half of both on the plants, NIR levels
+    (plants keep at least 40 grey values more NIR than soil), texture, light colour and noise."""
+    def log_u(s: float) -> float:
+        return float(np.exp(rng.uniform(-s, s)))
+
+    def colour(values: tuple[float, ...], s: float) -> tuple[float, ...]:
+        common = log_u(s)
+        return tuple(float(np.clip(v * common * log_u(s / 2), 5.0, 250.0)) for v in values)
+
+    soil_rgb = colour(r.soil_rgb, spread)
+    soil_nir = float(np.clip(r.soil_nir * log_u(spread), 5.0, 200.0))
+    plant_rgb = colour(r.plant_rgb, spread / 2)
+    plant_nir = float(np.clip(max(r.plant_nir * log_u(spread / 3), soil_nir + 40.0), 0.0, 250.0))
+    return dataclasses.replace(
+        r, soil_rgb=soil_rgb, soil_nir=soil_nir, plant_rgb=plant_rgb, plant_nir=plant_nir,
+        soil_contrast=float(r.soil_contrast * log_u(spread / 2)),
+        clod_density=float(r.clod_density * log_u(spread / 2)),
+        clod_size=float(r.clod_size * log_u(spread / 3)),
+        moisture=float(np.clip(r.moisture + rng.uniform(-0.2, 0.2), 0.0, 1.0)),
+        stone_density=float(r.stone_density * log_u(spread)),
+        light_rgb=tuple(float(v * log_u(0.08)) for v in r.light_rgb),
+        sensor_noise=float(r.sensor_noise * log_u(spread / 2)),
+        vignetting=float(np.clip(r.vignetting + rng.uniform(-0.1, 0.1), 0.0, 0.5)))
 
 
 def _sample_from_frames(frames: Sequence[Frame]) -> SeqSample:
@@ -135,11 +181,20 @@ def sim_drive(mode: str, preset: str, width: int, height: int, vary: FieldVariat
     return Drive(poses, sim.camera, sim.mount, sim.frame, f"sim:{preset}:{mode}:{seed}", True)
 
 
-def dataset_drive(root: str) -> Drive:
-    """A Sugar Beets layout folder as a drive (images read on access)."""
+def dataset_drive(root: str | Path | LabelledDataset, *, mm_per_px: float | None = None) -> Drive:
+    """A labelled dataset folder (or an opened one) as a drive (images read on access).
+
+    ``mm_per_px``: the images' ground resolution when the folder has no calibration. A folder of
+    single images has no poses; its frames are never sequences (see :func:`dataset_sequences`).
+    """
     from ..data.dataset import LabelledDataset
-    ds = LabelledDataset(root)
-    return Drive(tuple(ds.poses), ds.camera, ds.mount, ds.__getitem__, str(root), False)
+    if isinstance(root, LabelledDataset):
+        if mm_per_px is not None:
+            raise InputError(f"{root.root}: mm_per_px applies when opening a folder, not to an opened dataset")
+        ds = root
+    else:
+        ds = LabelledDataset(root, ground_resolution_m=None if mm_per_px is None else mm_per_px / 1000.0)
+    return Drive(tuple(ds.poses), ds.camera, ds.mount, ds.__getitem__, str(ds.root), False)
 
 
 def drive_sequences(drive: Drive, seq_len: int, *, pad: bool = False) -> list[tuple[int, ...]]:
@@ -161,14 +216,32 @@ def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, heigh
     return img, lab, ext
 
 
-def dataset_sequences(root: str, seq_len: int, width: int, height: int
+def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_per_px: float | None = None,
+                      channels: int | None = None
                       ) -> tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample], float]:
-    """Index sequences of a dataset folder, a loader to SeqSample at the input size, and m/px."""
-    drive = dataset_drive(root)
-    seqs = drive_sequences(drive, seq_len)
+    """Index sequences of a dataset folder, a loader to SeqSample at the input size, and m/px.
+
+    Single images (no timestamps) give one sample per image and refuse ``seq_len`` > 1 (a
+    sequential model has nothing to learn from unrelated images). ``channels``: what the network
+    takes (a clear DatasetError, e.g. "no NIR folder", when the frames differ).
+    """
+    from ..data.dataset import LabelledDataset
+    ds = LabelledDataset(root, ground_resolution_m=None if mm_per_px is None else mm_per_px / 1000.0)
+    if channels is not None:
+        ds.check_channels(channels, f"the network (network.in_channels {channels})")
+    drive = dataset_drive(ds)
+    if ds.single_images:
+        if seq_len > 1:
+            raise DatasetError(f"{root}: {len(ds)} single images (no timestamps file) make no sequences for a "
+                               f"sequential model (seq_len {seq_len}); train a baseline "
+                               "(network.sequential: false), or add timestamps and odometry")
+        seqs: list[tuple[int, ...]] = [(i,) for i in range(len(ds))]
+    else:
+        seqs = drive_sequences(drive, seq_len)
     if not seqs:
         raise DatasetError(f"{root}: no sequences of {seq_len} non-overlapping frames")
     cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+    capacity = max(4 * seq_len, 256)  # resized frames at the input size: a few MB
 
     def frame(i: int) -> tuple[np.ndarray, np.ndarray]:
         if i in cache:
@@ -178,7 +251,7 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int
         img, lab, _ = resize_frame(f.image, f.labels, width, height)
         assert lab is not None
         cache[i] = (img, lab)
-        if len(cache) > 4 * seq_len:
+        if len(cache) > capacity:
             cache.popitem(last=False)
         return img, lab
 
@@ -227,13 +300,16 @@ class TrainStream:
         w, h = cfg.input.width, cfg.input.height
         self._pool: list[SeqSample] | None = None
         self._dataset: tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample]] | None = None
-        self._vary = None if _empty(d.vary) else d.vary
+        self._vary = None if d.vary.empty else d.vary
         if d.source == "dataset":
+            from ..data.dataset import holdout_split
             assert d.path is not None
-            seqs, load, self.m_per_px = dataset_sequences(d.path, cfg.seq_len, w, h)
-            n_val = min(d.val_sequences, len(seqs) - 1)
-            train = seqs[:len(seqs) - n_val] if n_val > 0 else seqs
-            self.val_index = seqs[len(seqs) - n_val:] if n_val > 0 else []
+            seqs, load, self.m_per_px = dataset_sequences(d.path, cfg.seq_len, w, h, mm_per_px=d.mm_per_px,
+                                                          channels=cfg.network.in_channels)
+            n_val = d.val_sequences
+            if d.val_fraction is not None and n_val > 0:
+                n_val = max(1, round(d.val_fraction * len(seqs)))
+            train, self.val_index = holdout_split(seqs, n_val, d.val_seed, source=d.path)
             self._dataset = (train[rank::world] or train, load)
             self.sequences_per_epoch = len(train)
         else:
@@ -300,10 +376,6 @@ class TrainStream:
             for _ in range(self.steps_per_epoch):
                 yield to_batch([augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)])
         return prefetch(batches(), d.prefetch)
-
-
-def _empty(v: FieldVariation) -> bool:
-    return all(getattr(v, f.name) is None for f in dataclasses.fields(v))
 
 
 _END = object()

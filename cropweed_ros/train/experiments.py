@@ -25,7 +25,7 @@ from ..config import from_dict
 from ..errors import ConfigError
 from ..model.network import NetworkConfig
 from .config import AugmentConfig, DataConfig, InputConfig, TrainConfig, cli_overrides, config_with_overrides
-from .data import ARRANGEMENT_VARIATION
+from .data import ARRANGEMENT_VARIATION, GENERALISATION_VARIATION
 
 __all__ = ["EXPERIMENTS", "PAPER", "recipe", "run_experiment", "markdown_table", "add_arguments", "run"]
 
@@ -87,10 +87,15 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
         # binary images: arrangement only; no vertical flip, the drive direction stays image-up
         augment = AugmentConfig(vflip=False, brightness=0.0, contrast=0.0)
     else:
-        net = NetworkConfig(sequential=variant == "sequential")
+        # Same code grid as above; the clamp at 8 sigma keeps NIR linear on plants (at 3 sigma it
+        # saturated ~90 % of the vegetation pixels of a bonn2016 frame). Layout, plant sizes and the
+        # look are drawn per field so that neither an image column, nor size, nor colour alone
+        # tells crop from weed: the row arrangement is the cue that holds on a new field.
+        net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4),
+                            decoder_layers=(4, 4), dropout=0.0, clip_sigma=8.0)
         data = DataConfig(mode="realistic", preset="bonn2016", seed=0, sequences_per_field=4,
-                          sequences_per_epoch=200, val_sequences=16)
-        augment = AugmentConfig()
+                          sequences_per_epoch=200, vary=GENERALISATION_VARIATION, val_sequences=40)
+        augment = AugmentConfig(vflip=False)
     cfg = TrainConfig(name=f"{experiment}_{variant}", data=data, input=InputConfig(128, 96), network=net,
                       augment=augment, epochs=40)
     if quick:
