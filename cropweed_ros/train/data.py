@@ -100,7 +100,8 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
         if r is not None:
             k = float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))
             lo, hi = getattr(fld, area)
-            fld = dataclasses.replace(fld, **{area: (max(0.05, lo * k), max(0.06, hi * k))})
+            scaled: dict[str, Any] = {area: (max(0.05, lo * k), max(0.06, hi * k))}
+            fld = dataclasses.replace(fld, **scaled)
     if fld.intra_row_band >= fld.row_spacing / 2:
         fld = dataclasses.replace(fld, intra_row_band=0.4 * fld.row_spacing)
     cfg = dataclasses.replace(cfg, field=fld)

@@ -4,11 +4,10 @@ from __future__ import annotations
 import math
 
 import pytest
+import torch
 
 from cropweed_ros.data.bonirob import read_bonirob_chunk
 from cropweed_ros.data.samples import bonirob_sample_dir
-import torch
-
 from cropweed_ros.data.sequences import build_sequences, select_keyframes
 from cropweed_ros.errors import InputError
 from cropweed_ros.pipeline.history import HistoryBuffer
