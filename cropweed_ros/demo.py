@@ -243,7 +243,9 @@ def run(args: argparse.Namespace) -> int:
     meta = read_metadata(model)
     kind = "sequential" if meta.network.sequential else "baseline"
     data = meta.training.get("data")
-    trained = (f"SYNTHETIC {data.get('preset')} ({data.get('mode')}), {meta.training.get('total_steps', '?')} steps"
+    t = meta.training
+    weights = f", weights of step {t['steps']}" if "steps" in t and t.get("steps") != t.get("total_steps") else ""
+    trained = (f"SYNTHETIC {data.get('preset')} ({data.get('mode')}), {t.get('total_steps', '?')} steps{weights}"
                if isinstance(data, dict) and data.get("source") == "sim" else str(data or "n/a"))
     print(f"cropweed demo: model {model} ({kind}, {meta.input_width}x{meta.input_height} at "
           f"{meta.ground_resolution_m * 1000:.1f} mm/px, trained on {trained})")

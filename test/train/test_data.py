@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from cropweed_ros.errors import ConfigError
 from cropweed_ros.train.config import AugmentConfig, TrainConfig
 from cropweed_ros.train.data import SeqSample, TrainStream, augment, prefetch, sim_config_for
 
@@ -86,6 +87,30 @@ def test_arrangement_layout_is_drawn_per_field() -> None:
     b = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 2)
     assert a.field.row_spacing != b.field.row_spacing
     assert 0.15 <= a.field.intra_row_spacing <= 0.25 and 0.3 <= a.field.row_spacing <= 0.6
+    # the row's lateral position moves too: no image column means "crop"
+    offsets = {sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, k).field.row_offset
+               for k in range(20)}
+    assert len(offsets) == 20 and min(offsets) < -0.1 and max(offsets) > 0.1
+
+
+def test_generalisation_draws_sizes_and_look_per_field() -> None:
+    from cropweed_ros.train.config import FieldVariation
+    from cropweed_ros.train.data import GENERALISATION_VARIATION as V
+    base = sim_config_for("realistic", "bonn2016", 64, 48, None, 3)
+    a = sim_config_for("realistic", "bonn2016", 64, 48, V, 3)
+    assert a == sim_config_for("realistic", "bonn2016", 64, 48, V, 3)  # deterministic in the seed
+    b = sim_config_for("realistic", "bonn2016", 64, 48, V, 4)
+    assert a.render.soil_rgb != b.render.soil_rgb and a.render != base.render
+    k = a.field.crop_area_cm2[1] / base.field.crop_area_cm2[1]
+    assert 0.1 <= k <= 1.5 and a.field.crop_area_cm2[0] == pytest.approx(base.field.crop_area_cm2[0] * k)
+    for c in (a, b):  # plants stay brighter than soil in NIR, light gains stay near 1
+        assert c.render.plant_nir >= c.render.soil_nir + 40 - 1e-9
+        assert all(0.9 < g < 1.1 for g in c.render.light_rgb)
+    with pytest.raises(ConfigError, match="data.vary.crop_size_scale: expected min <= max"):
+        FieldVariation(crop_size_scale=(0.0, 1.0))
+    with pytest.raises(ConfigError, match="data.vary.appearance"):
+        FieldVariation(appearance=3.0)
+    assert FieldVariation().empty and not FieldVariation(appearance=0.5).empty
 
 
 def test_prefetch_passes_items_and_errors() -> None:
