@@ -34,7 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
-    parser = argparse.ArgumentParser(prog="cropweed", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="cropweed", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--version", action="version", version=f"cropweed_ros {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, helptext) in COMMANDS.items():
@@ -55,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as err:
         print(f"cropweed {name}: not available ({err})", file=sys.stderr)
         return 2
-    sub = argparse.ArgumentParser(prog=f"cropweed {name}", description=helptext)
+    # no abbreviations: ``--frame 5`` must not silently mean ``--frames 5``
+    sub = argparse.ArgumentParser(prog=f"cropweed {name}", description=helptext, allow_abbrev=False)
     module.add_arguments(sub)
     args = sub.parse_args(rest)
     try:

@@ -84,3 +84,10 @@ def test_simulate_to_bag(tmp_path: Path) -> None:
 def test_simulate_rejects_bad_arguments(tmp_path: Path, capsys) -> None:
     assert _simulate(tmp_path / "x", "--speed", "-1") == 1
     assert "robot.speed" in capsys.readouterr().err
+
+
+def test_options_are_never_abbreviated(tmp_path: Path, capsys) -> None:
+    """``--frame 5`` must not be taken as ``--frames 5``."""
+    with pytest.raises(SystemExit):
+        main(["simulate", "--frame", "5", "--out", str(tmp_path / "y")])
+    assert "unrecognized arguments: --frame" in capsys.readouterr().err
