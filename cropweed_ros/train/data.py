@@ -64,6 +64,10 @@ GENERALISATION_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_sp
                                           appearance=0.6)
 
 
+#: training sequences of a simulated field start at a random one of its first frames (2 fps: 40 s)
+START_SPREAD_FRAMES = 80
+
+
 @dataclass(frozen=True)
 class SeqSample:
     """One sequence, oldest first: images (S, H, W, C) uint8, labels of the last frame (H, W),
@@ -149,13 +153,20 @@ def _sample_from_frames(frames: Sequence[Frame]) -> SeqSample:
 
 def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
                   seq_len: int, per_field: int, key: Sequence[int]) -> Iterator[SeqSample]:
-    """Endless training sequences: field k has seed ``field_seed(*key, k)``."""
+    """Endless training sequences: field k has seed ``field_seed(*key, k)``.
+
+    Each field's sequences start at a random frame of the first ``START_SPREAD_FRAMES``: starting
+    every field at frame 0 showed the model one phase of the robot's steering and speed wander
+    only, and a model at 0.89 validation avg F1 that way scored 0.785 on sequences from anywhere
+    along a drive (the evaluation's, and the node's).
+    """
     from ..sim.simulator import Simulator
     k = 0
     while True:
         seed = field_seed(*key, k)
         sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
-        for frames in sim.sequences(seq_len, count=per_field):
+        start = int(np.random.default_rng([seed, 79]).integers(0, START_SPREAD_FRAMES))
+        for frames in sim.sequences(seq_len, count=per_field, start=start):
             yield _sample_from_frames(frames)
         k += 1
 
