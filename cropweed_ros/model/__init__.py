@@ -6,11 +6,13 @@ from pathlib import Path
 from ..errors import ModelLoadError
 from ..resources import find_resource
 
-__all__ = ["DEFAULT_MODEL_NAME", "ARRANGEMENT_MODEL_NAME", "BASELINE_MODEL_NAME", "default_model_path"]
+__all__ = ["DEFAULT_MODEL_NAME", "ARRANGEMENT_MODEL_NAME", "ARRANGEMENT_BASELINE_MODEL_NAME", "BASELINE_MODEL_NAME",
+           "default_model_path"]
 
 DEFAULT_MODEL_NAME = "cropweed_bonn2016_seq.pt"
 BASELINE_MODEL_NAME = "cropweed_bonn2016_baseline.pt"
 ARRANGEMENT_MODEL_NAME = "cropweed_arrangement_seq.pt"
+ARRANGEMENT_BASELINE_MODEL_NAME = "cropweed_arrangement_baseline.pt"
 
 
 def default_model_path(name: str = DEFAULT_MODEL_NAME) -> Path:
