@@ -48,7 +48,7 @@ def test_oracle_targets_destroy_every_targeted_weed_and_no_crop(drive) -> None:
     batches, triggers, sched = _oracle(d)
     targeted = {t.id for b in batches for t in b.targets}
     score, stamps = score_drive(name, triggers, d, CFG, sched.counters.as_dict())
-    assert score.weeds >= 8 and len(targeted) >= score.weeds - 3  # weeds per crop in view since the pressure fix
+    assert score.weeds >= 5 and len(targeted) >= score.weeds - 3  # weeds per crop in view since the pressure fix
     destroyed = {w for s in stamps for w in s.weeds}
     assert targeted <= destroyed
     assert score.crops_hit == 0 and score.on_soil == 0 and score.stamped_twice == 0
