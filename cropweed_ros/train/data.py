@@ -157,8 +157,8 @@ def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVa
 
     Each field's sequences start at a random frame of the first ``START_SPREAD_FRAMES``: starting
     every field at frame 0 showed the model one phase of the robot's steering and speed wander
-    only, and a model at 0.89 validation avg F1 that way scored 0.785 on sequences from anywhere
-    along a drive (the evaluation's, and the node's).
+    only: the arrangement model trained that way scored 85.9 avg F1 on 60 such sequences and 82.2
+    on 60 that start anywhere in a drive's first 40 s.
     """
     from ..sim.simulator import Simulator
     k = 0
