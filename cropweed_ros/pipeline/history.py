@@ -41,28 +41,29 @@ class HistoryBuffer:
         self.overlap_margin = float(overlap_margin)
         # with S = 1 no code is needed, but one footprint still decides the keyframe flag
         self._keep = max(seq_len - 1, 1)
-        self._entries: deque[tuple[Footprint, torch.Tensor]] = deque(maxlen=self._keep)
+        # the selector holds the keyframes' footprints; the codes sit beside them, in step
         self._selector = KeyframeSelector(self._keep, self.overlap_margin)
+        self._codes: deque[torch.Tensor] = deque(maxlen=self._keep)
         self.keyframes = 0
         self.frames_without_pose = 0
         self.resets: dict[str, int] = {}
 
     def __len__(self) -> int:
-        return len(self._entries) if self.seq_len > 1 else 0
+        return len(self._codes) if self.seq_len > 1 else 0
 
     @property
     def footprints(self) -> list[Footprint]:
-        return [fp for fp, _ in self._entries]
+        return list(self._selector.footprints)
 
     def past_codes(self) -> list[torch.Tensor]:
         """Codes of the kept keyframes, oldest first (never the current frame)."""
         if self.seq_len <= 1:
             return []
-        return [code for _, code in self._entries][-(self.seq_len - 1):]
+        return list(self._codes)[-(self.seq_len - 1):]
 
     def reset(self, reason: str) -> None:
         """Forget every keyframe; ``reason`` is counted in ``resets``."""
-        self._entries.clear()
+        self._codes.clear()
         self._selector.clear()
         self.resets[reason] = self.resets.get(reason, 0) + 1
 
@@ -74,11 +75,11 @@ class HistoryBuffer:
         if pose is None:
             self.frames_without_pose += 1
             return False
-        if self._entries and self._entries[-1][1].shape != code.shape:
+        if self._codes and self._codes[-1].shape != code.shape:
             self.reset("input_size")
         fp = Footprint.of(pose, camera, self.mount)
         if not self._selector.offer(fp):
             return False
-        self._entries.append((fp, code.detach()))
+        self._codes.append(code.detach())
         self.keyframes += 1
         return True

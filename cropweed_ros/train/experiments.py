@@ -76,23 +76,22 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
         raise ConfigError(f"unknown experiment {experiment!r}; known: {sorted(EXPERIMENTS)}")
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
+    # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
+    # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
+    # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
+    net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
+                        dropout=0.0)
     if experiment == "arrangement":
-        # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
-        # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
-        # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
-        net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4),
-                            decoder_layers=(4, 4), dropout=0.0)
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
                           sequences_per_epoch=200, vary=ARRANGEMENT_VARIATION, val_sequences=40)
         # binary images: arrangement only; no vertical flip, the drive direction stays image-up
         augment = AugmentConfig(vflip=False, brightness=0.0, contrast=0.0)
     else:
-        # Same code grid as above; the clamp at 8 sigma keeps NIR linear on plants (at 3 sigma it
-        # saturated ~90 % of the vegetation pixels of a bonn2016 frame). Layout, plant sizes and the
-        # look are drawn per field so that neither an image column, nor size, nor colour alone
-        # tells crop from weed: the row arrangement is the cue that holds on a new field.
-        net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4),
-                            decoder_layers=(4, 4), dropout=0.0, clip_sigma=8.0)
+        # The clamp at 8 sigma keeps NIR linear on plants (at 3 sigma it saturated ~90 % of the
+        # vegetation pixels of a bonn2016 frame). Layout, plant sizes and the look are drawn per
+        # field so that neither an image column, nor size, nor colour alone tells crop from weed:
+        # the row arrangement is the cue that holds on a new field.
+        net = dataclasses.replace(net, clip_sigma=8.0)
         data = DataConfig(mode="realistic", preset="bonn2016", seed=0, sequences_per_field=4,
                           sequences_per_epoch=200, vary=GENERALISATION_VARIATION, val_sequences=40)
         augment = AugmentConfig(vflip=False)
@@ -180,14 +179,15 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
             say(f"[{experiment}] {variant} on {ev.data}: avg F1 {_pct(ev.result.avg_f1)} "
                 f"({ev.n_sequences} sequences)")
             results[test][variant] = {**ev.result.to_dict(), "data": ev.data, "n_sequences": ev.n_sequences}
-    curves = _learning_curves(out, experiment, variants)
+    suffix = "" if tuple(variants) == VARIANTS else "_" + "_".join(variants)
+    curves = _learning_curves(out, experiment, variants, suffix)
     table = markdown_table(experiment, results)
     summary = {"experiment": experiment, "synthetic": True, "quick": quick,
                "note": "All results of this run are on SYNTHETIC (simulated) data.",
                "paper": {t: PAPER.get(t, {}) for t in EXPERIMENTS[experiment]},
                "runs": runs, "results": results, "learning_curves": curves,
                "wall_s": round(time.perf_counter() - t0, 1)}
-    name = "results" if tuple(variants) == VARIANTS else "results_" + "_".join(variants)
+    name = f"results{suffix}"
     (out / f"{name}.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = (f"# Experiment: {experiment} (SYNTHETIC data)\n\n"
           "Results of this run are on simulated data; the paper's rows are shown for orientation "
@@ -197,7 +197,7 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
     return summary
 
 
-def _learning_curves(out: Path, experiment: str, variants: tuple[str, ...]) -> str | None:
+def _learning_curves(out: Path, experiment: str, variants: tuple[str, ...], suffix: str) -> str | None:
     """One plot of every variant's validation avg F1 against steps and wall time (SYNTHETIC)."""
     from ..errors import InputError
     from ..eval.report import plot_learning_curves
@@ -207,9 +207,8 @@ def _learning_curves(out: Path, experiment: str, variants: tuple[str, ...]) -> s
         ckpt = out / v / "last.ckpt"
         if ckpt.is_file():
             runs[v] = load_checkpoint(ckpt).get("history", [])
-    name = "learning_curves.png" if tuple(variants) == VARIANTS else f"learning_curves_{'_'.join(variants)}.png"
     try:
-        return str(plot_learning_curves(runs, out / name,
+        return str(plot_learning_curves(runs, out / f"learning_curves{suffix}.png",
                                         f"{experiment} (SYNTHETIC): validation avg F1 (object-wise)"))
     except InputError:  # no matplotlib
         return None

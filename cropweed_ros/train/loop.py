@@ -212,7 +212,6 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         torch.manual_seed(field_seed(cfg.seed, info.rank, epoch, 3))
         model.train()
         t0 = time.perf_counter()
-        lr = opt.param_groups[0]["lr"]
         losses: list[float] = []
         for x, y in stream.epoch(epoch):
             x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
