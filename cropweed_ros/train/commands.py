@@ -29,6 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, help="override the config's epochs")
     p.add_argument("--steps-per-epoch", type=int, help="override the config's steps per epoch")
     p.add_argument("--device", help="override the config's device (auto, cpu, cuda, cuda:N)")
+    p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
+    p.add_argument("--init-from", metavar="WEIGHTS",
+                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
+                        "optimiser, schedule and best score start fresh (fine-tuning)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--data", metavar="PATH", help="train on this labelled dataset folder (data.source: dataset)")
     p.add_argument("--mm-per-px", type=float,

@@ -226,6 +226,9 @@ class TrainConfig:
     checkpoint_every: int = 1            # epochs
     export: Literal["best", "last"] = "best"
     progress: bool = True
+    #: start from these weights (a run's .ckpt or a model artifact .pt with the same network);
+    #: optimiser, schedule, best score and history start fresh (fine-tuning, adaptation)
+    init_from: str | None = None
 
     def __post_init__(self) -> None:
         stride = self.network.stride
@@ -260,8 +263,13 @@ def load_train_config(path: str | Path) -> TrainConfig:
 
 def cli_overrides(args: Any) -> dict[str, object]:
     """Dotted overrides from the training options the train and experiment commands share
-    (``--epochs``, ``--steps-per-epoch``, ``--device``, and ``--no-progress`` where present)."""
+    (``--epochs``, ``--steps-per-epoch``, ``--device``, ``--lr``, ``--init-from``, and
+    ``--no-progress`` where present)."""
     overrides: dict[str, object] = {}
+    if getattr(args, "lr", None) is not None:
+        overrides["optim.lr"] = args.lr
+    if getattr(args, "init_from", None):
+        overrides["init_from"] = args.init_from
     if args.epochs is not None:
         overrides["epochs"] = args.epochs
     if args.steps_per_epoch is not None:

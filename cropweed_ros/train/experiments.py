@@ -227,6 +227,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps-per-epoch", type=int, help="override the recipe's steps per epoch")
     p.add_argument("--sequences", type=int, help=f"test sequences per test set (default {EVAL_SEQUENCES})")
     p.add_argument("--device", help="training device (auto, cpu, cuda, cuda:N)")
+    p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
+    p.add_argument("--init-from", metavar="WEIGHTS",
+                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
+                        "optimiser, schedule and best score start fresh (fine-tuning)")
     p.add_argument("--variants", default=",".join(VARIANTS),
                    help="comma-separated variants to train and evaluate (default: %(default)s); "
                         "train one per process to use two cores, then rerun with --resume for the table")

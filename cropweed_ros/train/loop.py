@@ -150,6 +150,30 @@ def _save(obj: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
+def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
+    """The state dict of a run's checkpoint (.ckpt) or of a model artifact (.pt), checked to be of
+    the same ``network``."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"init_from: {p}: no such checkpoint or model file")
+    if p.suffix == ".ckpt":
+        ckpt = load_checkpoint(p)
+        theirs, weights = ckpt["network"], ckpt["model"]
+    else:
+        from ..model.artifact import load_artifact
+        module, meta = load_artifact(p)
+        theirs = dataclasses.asdict(meta.network)
+        # the artifact also holds export-time buffers (e.g. preprocessing kernels): keep the network's
+        keys = set(SequentialFCN(from_dict(NetworkConfig, theirs)).state_dict())
+        weights = {k.removeprefix("net."): v for k, v in module.state_dict().items()
+                   if k.removeprefix("net.") in keys}
+    ours = dataclasses.asdict(network)
+    diff = sorted(k for k in ours if ours[k] != theirs.get(k))
+    if diff:
+        raise ConfigError(f"init_from: {p}: its network differs from the config's in {', '.join(diff)}")
+    return weights
+
+
 def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False) -> TrainResult:
     """Train ``cfg`` into ``out_dir`` (see the module docstring); under torchrun, one rank of many."""
     out = Path(out_dir)
@@ -181,6 +205,8 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     loss_fn = make_loss(cfg, device)
 
     start_epoch, step, best, history, prior_s = 0, 0, -math.inf, [], 0.0
+    if cfg.init_from and not resume:
+        net.load_state_dict(initial_weights(cfg.init_from, cfg.network), strict=True)
     if resume:
         if not last_path.is_file():
             raise ConfigError(f"{last_path}: no checkpoint to resume from")

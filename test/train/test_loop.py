@@ -134,3 +134,31 @@ def test_evaluate_cached_inference_equals_full_recomputation(trained: Path) -> N
     for (_, pred, _), seq in zip(ev.samples, drive_sequences(drive, 5)[:3], strict=True):
         full = runner.full([drive.get(i).image for i in seq]).argmax(0)
         assert np.mean(full == pred) > 0.999
+
+
+@pytest.mark.parametrize("source", ["last.ckpt", "model.pt"])
+def test_init_from_starts_with_the_given_weights(trained: Path, tiny_config: Callable[..., TrainConfig],
+                                                 tmp_path: Path, source: str) -> None:
+    """Fine-tuning: the weights of a checkpoint or an artifact, a fresh optimiser, schedule and history."""
+    from cropweed_ros.model.network import SequentialFCN
+    from cropweed_ros.train.loop import initial_weights
+    cfg = tiny_config(epochs=1, steps_per_epoch=1, init_from=str(trained / source))
+    weights = initial_weights(cfg.init_from, cfg.network)
+    ref = load_checkpoint(trained / "last.ckpt")["model"] if source == "last.ckpt" else None
+    net = SequentialFCN(cfg.network)
+    net.load_state_dict(weights, strict=True)  # every key of the network, nothing else
+    if ref is not None:
+        for k, v in ref.items():
+            torch.testing.assert_close(weights[k], v, msg=k)
+    res = train(cfg, tmp_path)
+    ckpt = load_checkpoint(tmp_path / "last.ckpt")
+    assert res.steps == 1 and [h["epoch"] for h in ckpt["history"]] == [1]
+
+
+def test_init_from_errors(trained: Path, tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
+    from cropweed_ros.model.network import NetworkConfig
+    with pytest.raises(ConfigError, match="no such checkpoint"):
+        train(tiny_config(init_from=str(tmp_path / "nope.ckpt")), tmp_path / "a")
+    other = NetworkConfig(encoder_layers=(1, 1), decoder_layers=(1, 1), code_layers=1)
+    with pytest.raises(ConfigError, match="network differs from the config's in"):
+        train(tiny_config(network=other, init_from=str(trained / "model.pt")), tmp_path / "b")
