@@ -34,10 +34,12 @@ import torch
 
 from ..errors import ConfigError, DatasetError
 from ..model.inference import ModelRunner, model_input_size
-from ..types import Frame
+from ..types import CameraMount, Frame, Pose2D
 from .metric import MetricResult, ObjectMetric, format_table
+from .weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
 
-__all__ = ["DataSpec", "Evaluation", "parse_data_spec", "evaluate", "add_arguments", "run",
+__all__ = ["DataSpec", "Evaluation", "parse_data_spec", "evaluate", "evaluate_weak", "weak_frames",
+           "add_arguments", "run",
            "DEFAULT_SIM_SEQUENCES", "DEFAULT_SIM_SEED", "SEQUENCES_PER_DRIVE"]
 
 DEFAULT_SIM_SEQUENCES = 20
@@ -51,7 +53,7 @@ _MIN_EVAL_LEN = 5
 class DataSpec:
     """A parsed ``--data`` value."""
 
-    kind: str                 # 'dataset' | 'sim'
+    kind: str                 # 'dataset' | 'sim' | 'bonirob' (raw chunk, unlabelled) | 'bag' (unlabelled)
     path: str = ""
     name: str = ""            # sim: preset name or 'arrangement'
     count: int = DEFAULT_SIM_SEQUENCES
@@ -67,14 +69,34 @@ class DataSpec:
 
     @property
     def label(self) -> str:
-        return self.path if self.kind == "dataset" else f"sim:{self.name}:{self.count}:{self.seed}"
+        return self.path if self.kind != "sim" else f"sim:{self.name}:{self.count}:{self.seed}"
+
+    @property
+    def weak(self) -> bool:
+        """Unlabelled real data, scored against weak truth."""
+        return self.kind in ("bonirob", "bag")
 
 
 def parse_data_spec(text: str, mm_per_px: float | None = None) -> DataSpec:
-    """``sim:NAME[:N[:SEED]]`` or a folder path (``mm_per_px``: its images' scale)."""
+    """``sim:NAME[:N[:SEED]]``, ``sample:bonirob``, a bag, a BoniRob raw chunk or a labelled folder
+    (``mm_per_px``: its images' scale)."""
+    if text == "sample:bonirob":
+        from ..data.samples import bonirob_sample_dir
+        return DataSpec("bonirob", path=str(bonirob_sample_dir()))
+    if text.startswith("sample:"):
+        raise ConfigError(f"{text!r}: unknown sample; known: sample:bonirob")
     if not text.startswith("sim:"):
-        if not Path(text).is_dir():
-            raise DatasetError(f"{text}: no such dataset folder (or use sim:PRESET[:N[:SEED]])")
+        from ..bags.process import _is_bag
+        p = Path(text)
+        if _is_bag(p):
+            return DataSpec("bag", path=text)
+        if not p.is_dir():
+            raise DatasetError(f"{text}: no such dataset folder or bag (or use sim:PRESET[:N[:SEED]], "
+                               "sample:bonirob)")
+        from ..data.bonirob import RGB_DIR
+        from ..data.dataset import _ANN_DIRS
+        if (p / RGB_DIR).is_dir() and not any((p / d).is_dir() for d in _ANN_DIRS):
+            return DataSpec("bonirob", path=text)  # a raw chunk without annotations: weak truth
         return DataSpec("dataset", path=text, mm_per_px=mm_per_px)
     if mm_per_px is not None:
         raise ConfigError(f"{text}: --mm-per-px applies to dataset folders only")
@@ -246,9 +268,64 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
                       single_images=single and spec.kind == "dataset")
 
 
+def weak_frames(spec: DataSpec, mount: CameraMount | None = None
+                ) -> tuple[Iterator[Frame], CameraMount, list[Pose2D] | None, int | None]:
+    """(frames in order, mount, odometry to feed in lockstep or None, frame count or None) of an
+    unlabelled bag or BoniRob chunk."""
+    if spec.kind == "bonirob":
+        from ..data.bonirob import read_bonirob_chunk
+        chunk = read_bonirob_chunk(spec.path)
+        return iter(chunk.frames), mount or chunk.mount, None, len(chunk.frames)
+    if spec.kind == "bag":
+        from ..bags.process import _count_images
+        from ..bags.rosbag_io import BagTopics, read_frames, read_odometry
+        bag = Path(spec.path)
+        frames = read_frames(bag, BagTopics(), with_labels=False)
+        return frames, mount or CameraMount(), read_odometry(bag), _count_images(bag, BagTopics())
+    raise ConfigError(f"{spec.label}: not unlabelled real data (a bag or a BoniRob raw chunk)")
+
+
+def evaluate_weak(runner: ModelRunner, data: str | DataSpec, *, mount: CameraMount | None = None,
+                  cfg: WeakTruthConfig | None = None, progress: bool = False, max_frames: int | None = None,
+                  n_samples: int = 4) -> tuple[WeakTruthResult, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Run the node's pipeline over an unlabelled drive, in order, and score it against weak truth.
+    Returns the result and a few (image, weak vegetation mask, predicted labels) samples."""
+    from tqdm import tqdm
+
+    from ..bags.process import lockstep
+    from ..pipeline import Pipeline, PipelineConfig
+    spec = parse_data_spec(data) if isinstance(data, str) else data
+    frames, mnt, odometry, total = weak_frames(spec, mount)
+    pipe = Pipeline(runner, PipelineConfig(mount=mnt))
+    metric = WeakTruthMetric(mnt, cfg)
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    pairs = lockstep(frames, odometry, pipe) if odometry is not None else ((f, pipe.process(f)) for f in frames)
+    bar = tqdm(total=total if max_frames is None else min(total or max_frames, max_frames), unit="frame",
+               desc="weak truth", disable=not progress, dynamic_ncols=True)
+    try:
+        for n, (frame, res) in enumerate(pairs):
+            if max_frames is not None and n >= max_frames:
+                break
+            if frame.image.ndim != 3 or frame.image.shape[2] < 4:
+                raise DatasetError(f"{spec.label}: weak truth needs NIR (R, G, B, NIR frames); "
+                                   f"frame at {frame.stamp:.3f} s has shape {frame.image.shape}")
+            metric.update(frame, res.labels)
+            if len(samples) < n_samples:
+                res_m = frame.camera.ground_resolution(mnt.height)
+                samples.append((frame.image, vegetation_mask(frame.image, res_m, metric.cfg), res.labels))
+            bar.update()
+    finally:
+        bar.close()
+    if not metric.frames:
+        raise DatasetError(f"{spec.label}: no frames")
+    return metric.result(), samples
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", required=True, help="model artifact (.pt)")
-    p.add_argument("--data", required=True, help="labelled dataset folder or sim:NAME[:N[:SEED]]")
+    p.add_argument("--data", required=True,
+                   help="labelled dataset folder, sim:NAME[:N[:SEED]], or unlabelled real data scored against "
+                        "weak truth: a bag, a BoniRob raw chunk, or sample:bonirob (the shipped real frames)")
     p.add_argument("--mm-per-px", type=float,
                    help="ground resolution of the dataset's images (mm per pixel), for a folder without "
                         "a calibration file (overrides one it has)")
@@ -270,6 +347,8 @@ def run(args: argparse.Namespace) -> int:
     configure_threads(args.threads)
     spec = parse_data_spec(args.data, getattr(args, "mm_per_px", None))
     runner = ModelRunner.from_artifact(args.model, args.device)
+    if spec.weak:
+        return _run_weak(args, spec, runner)
     length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
     ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences)
     name = args.name or Path(args.model).stem
@@ -288,6 +367,26 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         from .report import write_report
         write_report(args.report, {name: ev.result}, samples=ev.samples)
+        print(f"wrote {path} and the report in {args.report}")
+    else:
+        print(f"wrote {path}")
+    return 0
+
+
+def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> int:
+    """``cropweed evaluate`` on unlabelled real data: weak-truth figures, JSON and an optional report."""
+    result, samples = evaluate_weak(runner, spec, progress=True, max_frames=args.max_sequences)
+    name = args.name or Path(args.model).stem
+    print(f"{spec.label}: {name} on real, unlabelled frames")
+    print("\n".join(result.lines()))
+    out = {"model": str(args.model), "name": name, "data": spec.label, "synthetic": False,
+           "truth": "weak truth", "weak_truth": result.to_dict()}
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    if args.report:
+        from .report import write_weak_report
+        write_weak_report(args.report, name, result, samples)
         print(f"wrote {path} and the report in {args.report}")
     else:
         print(f"wrote {path}")

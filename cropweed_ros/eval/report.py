@@ -20,7 +20,8 @@ from .metric import MetricResult, format_table
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Sample", "plot_learning_curves", "plot_class_scores", "plot_confusion_matrix", "save_montage", "write_report"]
+__all__ = ["Sample", "plot_learning_curves", "plot_class_scores", "plot_confusion_matrix", "save_montage",
+           "write_report", "class_legend", "write_weak_report"]
 
 #: (image (H, W, 3|4) uint8 R, G, B[, NIR], predicted labels (H, W), ground-truth labels (H, W))
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -169,6 +170,46 @@ def write_report(out_dir: str | Path, results: MetricResult | Mapping[str, Metri
     paths["scores"] = plot_class_scores(named, out / "precision_recall.png")
     if samples:
         paths["montage"] = save_montage(samples, out / "montage.png")
+    return paths
+
+
+def class_legend(ax: Any, extra: Sequence[tuple[str, tuple[int, int, int]]] = (), **kwargs: Any) -> None:
+    """A colour legend of the label masks (soil, crop, weed; plus ``extra`` (name, RGB) entries)."""
+    from matplotlib.patches import Patch
+
+    from ..types import CLASS_COLOURS
+    entries = [*zip(CLASS_NAMES, CLASS_COLOURS, strict=True), *extra]
+    handles = [Patch(facecolor=(c[0] / 255.0, c[1] / 255.0, c[2] / 255.0), edgecolor="grey", label=n) for n, c in entries]
+    ax.legend(handles=handles, **{"loc": "upper center", "ncol": len(handles), "fontsize": 8, **kwargs})
+
+
+def write_weak_report(out_dir: str | Path, name: str, result: Any,
+                      samples: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] = ()) -> dict[str, Path]:
+    """metrics.json, summary.txt and montage.png (image | NDVI vegetation | prediction, with a
+    legend) of a weak-truth evaluation (:class:`~cropweed_ros.eval.weaktruth.WeakTruthResult`);
+    ``samples`` are (image, weak vegetation mask, predicted labels)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"metrics": out / "metrics.json", "summary": out / "summary.txt"}
+    paths["metrics"].write_text(json.dumps({name: result.to_dict()}, indent=2) + "\n")
+    paths["summary"].write_text(f"{name}\n" + "\n".join(result.lines()) + "\n")
+    if samples:
+        fig = _figure(figsize=(10.0, 2.6 * len(samples) + 0.6))
+        axes = fig.subplots(len(samples), 3, squeeze=False)
+        thr = result.config.ndvi_threshold
+        for row, (image, veg, pred) in zip(axes, samples, strict=True):
+            panels = (_fit(np.ascontiguousarray(image[..., :3]), 400, False),
+                      _fit(np.where(veg[..., None], np.uint8(255), np.uint8(0)).repeat(3, 2), 400, True),
+                      _fit(colour_mask(pred), 400, True))
+            titles = ("image (real)", f"weak truth: NDVI > {thr:g} (white)", f"{name}: prediction")
+            for ax, panel, title in zip(row, panels, titles, strict=True):
+                ax.imshow(panel)
+                ax.set_title(title, fontsize=9)
+                ax.set_axis_off()
+        class_legend(fig, [("vegetation (weak truth)", (255, 255, 255))], loc="lower center",
+                     bbox_to_anchor=(0.5, 0.0))
+        fig.suptitle(f"{name} on real frames, WEAK TRUTH", fontsize=10)
+        paths["montage"] = _save(fig, out / "montage.png")
     return paths
 
 

@@ -1,0 +1,149 @@
+"""Weak truth for unlabelled RGB+NIR frames: NDVI vegetation, rows from odometry, the metrics."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from cropweed_ros.errors import ConfigError, InputError
+from cropweed_ros.eval.commands import DataSpec, parse_data_spec
+from cropweed_ros.eval.weaktruth import (
+    WeakTruthConfig,
+    WeakTruthMetric,
+    find_rows,
+    ndvi,
+    vegetation_mask,
+    weak_frame,
+)
+from cropweed_ros.types import CameraModel, CameraMount, ClassId, Frame, Pose2D
+
+# 200x150 px at 2 mm/px (0.4 x 0.3 m), camera at 0.85 m
+CAM = CameraModel(200, 150, 425.0, 425.0, 99.5, 74.5)
+MOUNT = CameraMount(height=0.85)
+M_PER_PX = CAM.ground_resolution(MOUNT.height)
+
+
+def _soil() -> np.ndarray:
+    img = np.zeros((CAM.height, CAM.width, 4), np.uint8)
+    img[..., :3] = (90, 70, 50)
+    img[..., 3] = 60          # soil: NDVI (60 - 90) / 150 < 0
+    return img
+
+
+def _plant(img: np.ndarray, u: int, v: int, r: int) -> None:
+    cv2.circle(img, (u, v), r, (40, 120, 30, 150), -1)  # R 40, NIR 150: NDVI 0.58
+
+
+def test_ndvi_and_vegetation_mask_drop_specks() -> None:
+    img = _soil()
+    _plant(img, 50, 50, 8)                 # ~2 cm^2: a plant
+    img[100, 150] = (40, 120, 30, 150)     # one pixel (0.04 cm^2): noise
+    assert ndvi(img)[50, 50] == pytest.approx((150 - 40) / 190, abs=1e-6)
+    assert ndvi(img)[0, 0] < 0
+    veg = vegetation_mask(img, M_PER_PX)
+    assert veg[50, 50] and not veg[100, 150] and not veg[0, 0]
+    with pytest.raises(InputError, match="NIR"):
+        ndvi(img[..., :3])
+
+
+def test_find_rows_finds_two_rows_across_the_heading() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 3, 60)
+    y = np.concatenate([np.full(30, 0.10), np.full(30, 0.60)]) + rng.normal(0, 0.01, 60)
+    weeds = np.c_[rng.uniform(0, 3, 10), rng.uniform(-0.2, 0.9, 10)]
+    pts = np.r_[np.c_[x, y], weeds]
+    rows = find_rows(pts, np.ones(len(pts)), heading=0.0)
+    assert rows == pytest.approx([0.10, 0.60], abs=0.02)
+    # the same field driven along +y: lateral is -x
+    rows_y = find_rows(pts[:, ::-1], np.ones(len(pts)), heading=math.pi / 2)
+    assert sorted(-rows_y) == pytest.approx([0.10, 0.60], abs=0.02)
+
+
+def _drive(phantom: bool) -> WeakTruthMetric:
+    """Five frames along +x, a row 5 cm left of the robot (image column ~88), one off-row plant per
+    frame; a 'model' that labels exactly that (and, with ``phantom``, a weed blob on soil)."""
+    metric = WeakTruthMetric(MOUNT)
+    for k in range(5):
+        img = _soil()
+        labels = np.zeros(img.shape[:2], np.uint8)
+        row_u = int(round(CAM.cx - 0.05 / M_PER_PX))   # left of the optical axis
+        for v in (30, 110):
+            _plant(img, row_u, v, 8)
+            cv2.circle(labels, (row_u, v), 8, int(ClassId.CROP), -1)
+        _plant(img, 170, 60 + 5 * k, 6)
+        cv2.circle(labels, (170, 60 + 5 * k), 6, int(ClassId.WEED), -1)
+        if phantom:
+            cv2.circle(labels, (30, 130), 6, int(ClassId.WEED), -1)
+        pose = Pose2D(float(k), 0.4 * k, 0.0, 0.0)
+        metric.update(Frame(image=img, stamp=float(k), camera=CAM, pose=pose), labels)
+    return metric
+
+
+def test_metric_on_a_perfect_model() -> None:
+    res = _drive(phantom=False).result()
+    assert res.frames == res.placed_frames == 5
+    assert res.rows_lateral_m == pytest.approx((0.05,), abs=0.01)
+    assert res.row_plants == 10 and res.row_crop_share == 1.0
+    assert res.off_row_plants == 5 and res.off_row_weed_share == 1.0
+    assert res.vegetation_recall > 0.95 and res.soil_fp_rate == 0.0 and res.phantom_weeds == 0
+    d = res.to_dict()
+    assert d["truth"] == "weak truth" and json.dumps(d)
+    assert all("WEAK TRUTH" in line or line.startswith("  ") for line in res.lines())
+
+
+def test_metric_counts_phantom_weeds_and_soil_false_positives() -> None:
+    res = _drive(phantom=True).result()
+    assert res.phantom_weeds == 5 and res.phantom_weeds_per_frame == 1.0
+    assert res.soil_fp_rate > 0.0
+    assert res.row_crop_share == 1.0
+
+
+def test_frame_without_pose_is_scored_but_not_placed() -> None:
+    img = _soil()
+    _plant(img, 60, 60, 8)
+    labels = np.zeros(img.shape[:2], np.uint8)
+    wf = weak_frame(Frame(image=img, stamp=0.0, camera=CAM), labels, MOUNT)
+    assert not wf.placed and len(wf.plants) == 1 and math.isnan(wf.plants[0].x)
+    assert wf.plants[0].predicted == ClassId.SOIL and wf.vegetation_hit_px == 0
+    with pytest.raises(InputError, match="do not match"):
+        weak_frame(Frame(image=img, stamp=0.0, camera=CAM), labels[:10], MOUNT)
+
+
+def test_config_is_checked() -> None:
+    with pytest.raises(InputError):
+        WeakTruthConfig(ndvi_threshold=1.5)
+    with pytest.raises(InputError):
+        WeakTruthConfig(row_band_m=0.0)
+
+
+def test_data_specs_for_unlabelled_real_data(tmp_path: Path) -> None:
+    spec = parse_data_spec("sample:bonirob")
+    assert spec.kind == "bonirob" and spec.weak
+    with pytest.raises(ConfigError, match="unknown sample"):
+        parse_data_spec("sample:nope")
+    (tmp_path / "camera" / "jai" / "rgb").mkdir(parents=True)
+    assert parse_data_spec(str(tmp_path)).kind == "bonirob"
+    (tmp_path / "camera" / "jai" / "annotations").mkdir()
+    assert parse_data_spec(str(tmp_path)).kind == "dataset"
+    assert not DataSpec("sim", name="bonn2016").weak
+
+
+def test_evaluate_command_on_the_shipped_real_frames(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cropweed_ros.cli import main
+    out = tmp_path / "weak.json"
+    from cropweed_ros.model import default_model_path
+    rc = main(["evaluate", "--model", str(default_model_path()), "--data", "sample:bonirob",
+               "--json", str(out), "--report", str(tmp_path / "rep")])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "WEAK TRUTH" in text and "phantom weeds" in text
+    doc = json.loads(out.read_text())
+    assert doc["truth"] == "weak truth" and doc["synthetic"] is False
+    w = doc["weak_truth"]
+    assert w["frames"] == 6 and w["placed_frames"] == 5 and len(w["rows_lateral_m"]) == 1
+    assert w["row_plants"] >= 6 and 0.0 <= w["soil_fp_rate"] <= 1.0
+    assert (tmp_path / "rep" / "montage.png").is_file() and (tmp_path / "rep" / "summary.txt").is_file()
