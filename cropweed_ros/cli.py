@@ -24,6 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("cropweed_ros.sim.commands", "generate a synthetic field drive (dataset or bag)"),
     "train": ("cropweed_ros.train.commands", "train a model from a YAML config"),
     "evaluate": ("cropweed_ros.eval.commands", "object-wise evaluation of a model on a dataset"),
+    "adapt": ("cropweed_ros.train.adapt",
+              "adapt a model to a new field from unlabelled drives (NDVI + row pseudo-labels, weak truth)"),
     "experiment": ("cropweed_ros.train.experiments", "rerun one of the paper's experiments on simulated data"),
     "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
     "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),

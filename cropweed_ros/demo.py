@@ -211,20 +211,26 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     from .data.bonirob import read_bonirob_chunk
     from .data.samples import bonirob_sample_dir
 
+    from .eval.weaktruth import WeakTruthMetric
+
     chunk = read_bonirob_chunk(bonirob_sample_dir())
     pipe = Pipeline(runner, PipelineConfig(mount=chunk.mount))
+    weak = WeakTruthMetric(chunk.mount)
     rows, weeds, crops = [], 0, 0
     for f in chunk.frames:
         res = pipe.process(f)
+        weak.update(f, res.labels)
         weeds += len(res.targets) + res.withheld
         crops += int((res.labels == ClassId.CROP).sum())
         nir = np.repeat(f.image[..., 3:4], 3, axis=2)
         rows.append(_tile([f.image[..., :3], nir, make_overlay(f.image, res.labels, res.targets)],
                           [f"RGB real {f.stamp:.0f}", "NIR", "overlay"], 360))
     _save_rgb(out / "bonirob_overlay.png", np.concatenate(rows, axis=0))
+    result = weak.result()
     return {"frames": len(chunk.frames), "keyframes": pipe.counters.keyframes,
             "weed_detections": weeds, "crop_pixels": crops,
-            "mean_model_ms": round(pipe.counters.mean_model_ms, 1)}
+            "mean_model_ms": round(pipe.counters.mean_model_ms, 1),
+            "weak_truth": result.to_dict(), "weak_truth_lines": result.lines()}
 
 
 def _ros_available() -> bool:
@@ -280,7 +286,8 @@ def run(args: argparse.Namespace) -> int:
     print("  object-wise metric on the SYNTHETIC drive (%):")
     print("  " + format_table({"demo drive": metric}).replace("\n", "\n  "))
     print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections, "
-          f"model {real['mean_model_ms']} ms/frame (no ground truth: look at the picture)")
+          f"model {real['mean_model_ms']} ms/frame; scored against weak truth (unlabelled frames):")
+    print("  " + "\n  ".join(real.pop("weak_truth_lines")))
     print(f"pictures: {out / 'sim_drive.png'}, {out / 'bonirob_overlay.png'}")
     summary = {"model": str(model), "front_end": result.front_end, "frames": n, "masks": got,
                "seconds": round(result.seconds, 2), "details": result.details,

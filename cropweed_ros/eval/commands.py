@@ -287,9 +287,11 @@ def weak_frames(spec: DataSpec, mount: CameraMount | None = None
 
 def evaluate_weak(runner: ModelRunner, data: str | DataSpec, *, mount: CameraMount | None = None,
                   cfg: WeakTruthConfig | None = None, progress: bool = False, max_frames: int | None = None,
-                  n_samples: int = 4) -> tuple[WeakTruthResult, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+                  first_frame: int = 0, n_samples: int = 4) -> tuple[WeakTruthResult, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
     """Run the node's pipeline over an unlabelled drive, in order, and score it against weak truth.
-    Returns the result and a few (image, weak vegetation mask, predicted labels) samples."""
+    Frames before ``first_frame`` run through the pipeline (history) but are not scored; at most
+    ``max_frames`` frames are scored. Returns the result and a few (image, weak vegetation mask,
+    predicted labels) samples."""
     from tqdm import tqdm
 
     from ..bags.process import lockstep
@@ -300,11 +302,14 @@ def evaluate_weak(runner: ModelRunner, data: str | DataSpec, *, mount: CameraMou
     metric = WeakTruthMetric(mnt, cfg)
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     pairs = lockstep(frames, odometry, pipe) if odometry is not None else ((f, pipe.process(f)) for f in frames)
+    total = None if total is None else max(0, total - first_frame)
     bar = tqdm(total=total if max_frames is None else min(total or max_frames, max_frames), unit="frame",
                desc="weak truth", disable=not progress, dynamic_ncols=True)
     try:
         for n, (frame, res) in enumerate(pairs):
-            if max_frames is not None and n >= max_frames:
+            if n < first_frame:
+                continue
+            if max_frames is not None and n - first_frame >= max_frames:
                 break
             if frame.image.ndim != 3 or frame.image.shape[2] < 4:
                 raise DatasetError(f"{spec.label}: weak truth needs NIR (R, G, B, NIR frames); "

@@ -1,0 +1,427 @@
+"""``cropweed adapt``: self-supervised adaptation of a model to a new field, from unlabelled drives.
+
+    cropweed adapt field_bag/ --model models/cropweed_bonn2016_seq.pt --out adapted.pt
+
+The idea of Lottes et al. (IROS 2017, semi-supervised online crop/weed classification): the field
+labels itself, weakly. Per drive (a bag or an unpacked BoniRob chunk, frames with odometry):
+
+1. **Vegetation** from NDVI (:mod:`~cropweed_ros.eval.weaktruth`); soil is what lies farther than a
+   margin from any plant: pseudo-label *soil*.
+2. **Rows** from the vegetation of all frames placed with odometry; a plant whose centre lies within
+   ``row_band_m`` of a row line is pseudo-labelled *crop*, one farther than ``weed_min_distance_m``
+   from every row line *weed*. Plants in between, plant edges, and plants of frames without a pose
+   are not labelled (ignored by the loss): only confident pixels teach.
+3. **Fine-tune** the model on sequences of the drive's keyframes (the node's history rule) with these
+   pseudo-labels: Adam, a short cosine schedule, weighted cross-entropy, horizontal flips and a
+   brightness jitter. BatchNorm runs in training mode, so its statistics move to the new field.
+   When the model was trained on the simulator, every step also replays ``replay_sequences``
+   labelled simulated sequences of its own training recipe: a sample of a sown field has few weeds
+   (the shipped six frames have none), and pseudo-labels alone would teach "every plant is crop".
+4. **Report**: the weak-truth metrics of the model before and after on the same drives, printed and
+   written to ``--report`` (JSON and a picture), and the adaptation's provenance in the artifact
+   (``training.adaptation``).
+
+Weak truth is what it is: an intra-row weed is pseudo-labelled crop, a crop that grew off the line
+weed. The figures say "weak truth"; ground-truth comparisons need labelled data
+(``cropweed evaluate --data FOLDER`` or ``sim:PRESET``).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..errors import ConfigError, DatasetError
+from ..eval.weaktruth import WeakTruthConfig, WeakTruthMetric, _lateral, _mean_heading, find_rows, vegetation_mask
+from ..types import CameraMount, ClassId, Frame, Pose2D
+
+__all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]
+
+#: label value the loss ignores
+IGNORE = 255
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """How ``cropweed adapt`` labels and fine-tunes."""
+
+    steps: int = 300
+    lr: float = 2e-4
+    batch_size: int = 2
+    warmup_steps: int = 20
+    class_weights: tuple[float, float, float] = (1.0, 10.0, 10.0)
+    weed_min_distance_m: float = 0.08   # off-row plants at least this far from every row line -> weed
+    hflip: bool = True
+    brightness: float = 15.0            # +- this many grey values per sequence
+    #: simulated sequences of the model's own training recipe per step (0: none), so that what it
+    #: learned there (crop vs weed by look and arrangement) is kept while soil and light adapt
+    replay_sequences: int = 1
+    replay_weight: float = 1.0
+    seed: int = 0
+    threads: int = 1
+    max_frames: int | None = None       # per drive
+    #: the last this many frames of each drive are not adapted on; the report scores them apart
+    holdout_frames: int = 0
+    weak: WeakTruthConfig = field(default_factory=WeakTruthConfig)
+
+    def __post_init__(self) -> None:
+        if self.holdout_frames < 0:
+            raise ConfigError(f"adapt: holdout_frames must be >= 0, got {self.holdout_frames}")
+        if self.steps < 1 or self.batch_size < 1 or self.warmup_steps < 0:
+            raise ConfigError("adapt: steps and batch_size must be >= 1, warmup_steps >= 0")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ConfigError(f"adapt: lr must be > 0, got {self.lr}")
+        if self.weed_min_distance_m <= self.weak.row_band_m:
+            raise ConfigError(f"adapt: weed_min_distance_m ({self.weed_min_distance_m}) must exceed the row "
+                              f"band ({self.weak.row_band_m})")
+
+
+@dataclass
+class PseudoLabelled:
+    """One drive at the model's input size: images (N, h, w, C) uint8, pseudo-labels (N, h, w) uint8
+    (soil, crop, weed or IGNORE), poses, and what was labelled."""
+
+    name: str
+    images: np.ndarray
+    labels: np.ndarray
+    poses: list[Pose2D | None]
+    camera: Any
+    mount: CameraMount
+    rows_lateral_m: tuple[float, ...]
+    counts: dict[str, int]
+
+
+def _drive_frames(path: str, max_frames: int | None) -> tuple[list[Frame], CameraMount]:
+    from ..eval.commands import parse_data_spec, weak_frames
+    spec = parse_data_spec(path)
+    if not spec.weak:
+        raise DatasetError(f"{path}: adapt needs an unlabelled drive with odometry (a bag or a BoniRob "
+                           "raw chunk)")
+    frames, mount, odometry, _ = weak_frames(spec)
+    out: list[Frame] = []
+    for f in frames:
+        if max_frames is not None and len(out) >= max_frames:
+            break
+        out.append(f)
+    if not out:
+        raise DatasetError(f"{path}: no frames")
+    return out, mount
+
+
+def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, size: tuple[int, int],
+                       cfg: AdaptConfig) -> PseudoLabelled:
+    """Pseudo-labels of one drive's frames at ``size`` (w, h) (module docstring, steps 1-2)."""
+    w, h = size
+    wk = cfg.weak
+    per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float, float]]]] = []
+    placed_pts: list[tuple[float, float]] = []
+    weights: list[float] = []
+    poses = [f.pose for f in frames]
+    for f in frames:
+        if f.image.ndim != 3 or f.image.shape[2] < 4:
+            raise DatasetError(f"{name}: adapt needs R, G, B, NIR frames; got shape {f.image.shape}")
+        cam = f.camera
+        m_per_px = cam.ground_resolution(mount.height)
+        veg = vegetation_mask(f.image, m_per_px, wk)
+        margin = max(0, int(round(wk.soil_margin_m / m_per_px)))
+        near = cv2.dilate(veg.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
+        n, comp, stats, cents = cv2.connectedComponentsWithStats(veg.astype(np.uint8), connectivity=8)
+        plants: list[tuple[float, float, float]] = []
+        if f.pose is not None and n > 1:
+            bx, by = mount.pixel_to_base(cam, cents[1:, 0], cents[1:, 1])
+            xs, ys = f.pose.base_to_odom(bx, by)
+            px_area = (mount.height / cam.fx) * (mount.height / cam.fy)
+            for j in range(1, n):
+                area = float(stats[j, cv2.CC_STAT_AREA]) * px_area
+                plants.append((float(xs[j - 1]), float(ys[j - 1]), area))
+                placed_pts.append((float(xs[j - 1]), float(ys[j - 1])))
+                weights.append(area)
+        img = cv2.resize(f.image, (w, h), interpolation=cv2.INTER_AREA)
+        comp_s = cv2.resize(comp.astype(np.int32).astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
+        soil_s = cv2.resize((near == 0).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        per_frame.append((img, comp_s.astype(np.int32), soil_s, plants))
+    placed = [p for p in poses if p is not None]
+    rows = np.zeros(0)
+    heading = 0.0
+    if placed and placed_pts:
+        heading = _mean_heading(placed)
+        rows = find_rows(np.array(placed_pts), np.array(weights), heading, wk)
+    counts = {"frames": len(frames), "placed_frames": len(placed), "crop_plants": 0, "weed_plants": 0,
+              "ignored_plants": 0, "soil_px": 0, "crop_px": 0, "weed_px": 0, "ignored_px": 0}
+    images = np.stack([p[0] for p in per_frame])
+    labels = np.full((len(frames), h, w), IGNORE, np.uint8)
+    for k, (_img, comp_s, soil_s, plants) in enumerate(per_frame):
+        lab = labels[k]
+        lab[soil_s] = ClassId.SOIL
+        if plants and len(rows):
+            lat = _lateral(np.array([(x, y) for x, y, _ in plants]), heading)
+            d = np.min(np.abs(lat[:, None] - rows[None, :]), axis=1)
+            cls = np.full(len(plants) + 1, IGNORE, np.uint8)
+            cls[1:][d <= wk.row_band_m] = ClassId.CROP
+            cls[1:][d >= cfg.weed_min_distance_m] = ClassId.WEED
+            on = comp_s > 0
+            lab[on] = cls[comp_s[on]]
+            counts["crop_plants"] += int((cls[1:] == ClassId.CROP).sum())
+            counts["weed_plants"] += int((cls[1:] == ClassId.WEED).sum())
+            counts["ignored_plants"] += int((cls[1:] == IGNORE).sum())
+    for key, value in (("soil_px", ClassId.SOIL), ("crop_px", ClassId.CROP), ("weed_px", ClassId.WEED),
+                       ("ignored_px", IGNORE)):
+        counts[key] = int((labels == value).sum())
+    path_lat = float(_lateral(np.array([(p.x, p.y) for p in placed]), heading).mean()) if placed else 0.0
+    return PseudoLabelled(name, images, labels, poses, frames[0].camera, mount,
+                          tuple(float(r - path_lat) for r in rows), counts)
+
+
+def _sequences(d: PseudoLabelled, seq_len: int) -> list[tuple[int, ...]]:
+    from ..data.sequences import build_sequences
+    if seq_len == 1:
+        return [(i,) for i in range(len(d.poses))]
+    targets = [i for i, p in enumerate(d.poses) if p is not None]
+    if not targets:
+        return []
+    return build_sequences(d.poses, seq_len, camera=d.camera, mount=d.mount, targets=targets, pad=True)
+
+
+def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptConfig | None = None, *,
+          report: str | Path | None = None, progress: bool = True, log: Any = print) -> dict[str, Any]:
+    """Adapt ``model`` to the field of ``drives`` and write the artifact ``out``; returns the report."""
+    import torch
+    from torch import nn
+    from tqdm import tqdm
+
+    from ..eval.commands import evaluate_weak
+    from ..model.artifact import export_model, read_metadata
+    from ..model.inference import ModelRunner, model_input_size
+    from ..model.network import SequentialFCN
+    from .loop import initial_weights
+
+    cfg = cfg or AdaptConfig()
+    t0 = time.perf_counter()
+    out = Path(out)
+    if out.exists():
+        raise ConfigError(f"{out}: exists already, not overwriting")
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    meta = read_metadata(model)
+    net = SequentialFCN(meta.network)
+    net.load_state_dict(initial_weights(model, meta.network), strict=True)
+    seq_len = meta.sequence_length
+    data: list[PseudoLabelled] = []
+    seqs: list[tuple[int, tuple[int, ...]]] = []
+    n_frames: dict[str, int] = {}
+    for path in drives:
+        frames, mount = _drive_frames(path, cfg.max_frames)
+        n_frames[str(path)] = len(frames)
+        if cfg.holdout_frames:
+            if cfg.holdout_frames >= len(frames):
+                raise ConfigError(f"{path}: holdout_frames {cfg.holdout_frames} leaves none of its "
+                                  f"{len(frames)} frames to adapt on")
+            frames = frames[:len(frames) - cfg.holdout_frames]
+        size = model_input_size(frames[0].camera, mount.height, meta)
+        d = pseudo_label_drive(str(path), frames, mount, size, cfg)
+        data.append(d)
+        seqs.extend((len(data) - 1, s) for s in _sequences(d, seq_len))
+        rows = ", ".join(f"{r:+.3f} m" for r in d.rows_lateral_m) or "none"
+        c = d.counts
+        log(f"{path}: {c['frames']} frames ({c['placed_frames']} with a pose), rows at {rows}; pseudo-labels: "
+            f"{c['crop_plants']} crop / {c['weed_plants']} weed plants ({c['ignored_plants']} left out), "
+            f"{len(_sequences(d, seq_len))} sequences")
+    if not seqs:
+        raise DatasetError("adapt: no training sequences (frames need odometry poses)")
+    if not any(d.counts["crop_px"] + d.counts["weed_px"] for d in data):
+        log("adapt: warning: no plant was pseudo-labelled (no rows found?); adapting to soil only")
+
+    w = torch.tensor(cfg.class_weights, dtype=torch.float32)
+    loss_fn = nn.CrossEntropyLoss(weight=w, ignore_index=IGNORE)
+    sim_loss = nn.CrossEntropyLoss(weight=w)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+
+    def lr_at(step: int) -> float:
+        if step < cfg.warmup_steps:
+            return (step + 1) / cfg.warmup_steps
+        p = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+        return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, p)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
+    replay = _replay_stream(meta.training, cfg, log)
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    net.train()
+    losses: list[float] = []
+    bar = tqdm(total=cfg.steps, desc="adapt", unit="step", disable=not progress, dynamic_ncols=True)
+    for _step in range(cfg.steps):
+        xs, ys = [], []
+        for j in rng.integers(0, len(seqs), cfg.batch_size):
+            di, seq = seqs[int(j)]
+            d = data[di]
+            imgs, lab = d.images[list(seq)].astype(np.float32), d.labels[seq[-1]]
+            if cfg.hflip and rng.random() < 0.5:
+                imgs, lab = imgs[:, :, ::-1], lab[:, ::-1]
+            if cfg.brightness > 0:
+                imgs = np.clip(imgs + rng.uniform(-cfg.brightness, cfg.brightness), 0, 255)
+            xs.append(np.ascontiguousarray(imgs))
+            ys.append(np.ascontiguousarray(lab))
+        x = torch.from_numpy(np.stack(xs)).permute(0, 1, 4, 2, 3)
+        y = torch.from_numpy(np.stack(ys).astype(np.int64))
+        loss = loss_fn(net(x), y)
+        if replay is not None:
+            xr, yr = next(replay)
+            loss = loss + cfg.replay_weight * sim_loss(net(xr), yr)
+        opt.zero_grad(set_to_none=True)
+        if torch.isfinite(loss):
+            loss.backward()
+            nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+        sched.step()
+        bar.update(1)
+        bar.set_postfix(loss=f"{losses[-1]:.4f}" if losses else "n/a")
+    bar.close()
+    net.eval()
+    train_s = time.perf_counter() - t0
+    adaptation = {"from_model": str(model), "drives": [str(p) for p in drives], "steps": cfg.steps,
+                  "lr": cfg.lr, "seconds": round(train_s, 1), "final_loss": float(np.mean(losses[-20:])) if losses
+                  else None, "pseudo_labels": {d.name: d.counts for d in data},
+                  "rows_lateral_m": {d.name: list(d.rows_lateral_m) for d in data},
+                  "method": "NDVI vegetation + row arrangement pseudo-labels (weak truth), confident pixels only",
+                  "config": _plain(dataclasses.asdict(cfg))}
+    training = {**meta.training, "adaptation": adaptation}
+    new_meta = dataclasses.replace(meta, training=training, created="")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    export_model(net, new_meta, out)
+
+    # before / after on the same drives, weak truth
+    before, after = ModelRunner.from_artifact(model), ModelRunner.from_artifact(out)
+    table: dict[str, Any] = {}
+    samples: dict[str, Any] = {}
+    for path in drives:
+        n = n_frames[str(path)]
+        parts = [("all frames (adapted on)" if not cfg.holdout_frames else "all frames", 0, n)]
+        if cfg.holdout_frames:
+            parts.append((f"held-out last {cfg.holdout_frames} frames (not adapted on)", n - cfg.holdout_frames,
+                          cfg.holdout_frames))
+        table[str(path)] = {}
+        for label_part, first, count in parts:
+            rb, _ = evaluate_weak(before, path, first_frame=first, max_frames=count)
+            ra, sa = evaluate_weak(after, path, first_frame=first, max_frames=count)
+            key_part = "all" if first == 0 else "holdout"
+            table[str(path)][key_part] = {"frames": f"{first}..{first + count - 1}", "before": rb.to_dict(),
+                                          "after": ra.to_dict()}
+            samples[str(path)] = sa
+            log(f"{path}, {label_part}: WEAK TRUTH before -> after adapting")
+            for key, label, pct in (("soil_fp_rate", "soil false positives", True),
+                                    ("phantom_weeds_per_frame", "phantom weeds per frame", False),
+                                    ("row_crop_share", "row plants labelled crop", True),
+                                    ("vegetation_recall", "vegetation recall", True)):
+                b, a = table[str(path)][key_part]["before"][key], table[str(path)][key_part]["after"][key]
+                log(f"  {label:26s} {_fmt(b, pct):>8s} -> {_fmt(a, pct):>8s}")
+    summary = {"model": str(out), "from_model": str(model), "truth": "weak truth", "adaptation": adaptation,
+               "weak_truth": table, "wall_s": round(time.perf_counter() - t0, 1)}
+    if report is not None:
+        from ..eval.report import write_weak_report
+        rep = Path(report)
+        rep.mkdir(parents=True, exist_ok=True)
+        (rep / "adapt.json").write_text(json.dumps(summary, indent=2) + "\n")
+        for path in drives:
+            key = str(path)
+            from ..eval.weaktruth import WeakTruthResult
+            res = _result_from_dict(table[key]["holdout" if cfg.holdout_frames else "all"]["after"],
+                                    WeakTruthResult)
+            write_weak_report(rep / _slug(Path(key).name or "drive"), out.stem, res, samples[key])
+        log(f"wrote {rep / 'adapt.json'} and pictures in {rep}")
+    log(f"wrote {out} ({cfg.steps} steps, {train_s:.0f} s)")
+    return summary
+
+
+def _replay_stream(training: dict[str, Any], cfg: AdaptConfig, log: Any) -> Any:
+    """An endless iterator of (x, y) simulated batches of the model's training recipe, or None."""
+    if cfg.replay_sequences <= 0:
+        return None
+    from ..config import from_dict
+    from .config import TrainConfig
+    raw = training.get("config")
+    if not isinstance(raw, dict) or not isinstance(raw.get("data"), dict) or raw["data"].get("source") != "sim":
+        log("adapt: the model was not trained on the simulator; no replay of its training data")
+        return None
+    raw = {**raw, "batch_size": cfg.replay_sequences, "steps_per_epoch": 50, "progress": False,
+           "data": {**raw["data"], "val_sequences": 0, "prefetch": 0, "seed": raw["data"].get("seed", 0) + 7919}}
+    tcfg = from_dict(TrainConfig, raw, "model training config")
+    from .data import TrainStream
+    stream = TrainStream(tcfg)
+
+    def endless() -> Any:
+        epoch = 0
+        while True:
+            yield from stream.epoch(epoch)
+            epoch += 1
+    return endless()
+
+
+def _result_from_dict(d: dict[str, Any], cls: Any) -> Any:
+    cfg = WeakTruthConfig(**d["config"])
+    names = {f.name for f in dataclasses.fields(cls)} - {"config"}
+    kwargs = {k: d[k] for k in names}
+    kwargs["rows_lateral_m"] = tuple(kwargs["rows_lateral_m"])
+    return cls(**kwargs, config=cfg)
+
+
+def _plain(d: dict[str, Any]) -> dict[str, Any]:
+    return json.loads(json.dumps(d, default=list))
+
+
+def _fmt(v: float | None, pct: bool) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    return f"{100 * v:.1f} %" if pct else f"{v:.2f}"
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "drive"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("drives", nargs="+",
+                   help="unlabelled drives of the new field: bags (ROS 2 directory, .mcap, .db3, ROS 1 .bag), "
+                        "BoniRob raw chunks, or sample:bonirob")
+    p.add_argument("--model", required=True, help="the model artifact to adapt (.pt)")
+    p.add_argument("--out", required=True, help="write the adapted model artifact here (must not exist)")
+    d = AdaptConfig()
+    p.add_argument("--steps", type=int, default=d.steps, help="fine-tuning steps (default: %(default)s)")
+    p.add_argument("--lr", type=float, default=d.lr, help="peak learning rate (default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=d.batch_size, help="sequences per step (default: %(default)s)")
+    p.add_argument("--max-frames", type=int, help="use at most this many frames of each drive (default: all)")
+    p.add_argument("--ndvi-threshold", type=float, default=d.weak.ndvi_threshold,
+                   help="NDVI above this is vegetation (default: %(default)s)")
+    p.add_argument("--row-band", type=float, default=d.weak.row_band_m,
+                   help="plants within this of a row line [m] are crop pseudo-labels (default: %(default)s)")
+    p.add_argument("--weed-distance", type=float, default=d.weed_min_distance_m,
+                   help="plants at least this far from every row line [m] are weed pseudo-labels "
+                        "(default: %(default)s)")
+    p.add_argument("--holdout-frames", type=int, default=0,
+                   help="do not adapt on the last N frames of each drive; the report scores them apart "
+                        "(default: %(default)s)")
+    p.add_argument("--replay", type=int, default=d.replay_sequences,
+                   help="simulated sequences of the model's training recipe replayed per step, 0 for none "
+                        "(default: %(default)s)")
+    p.add_argument("--report", help="write adapt.json and before/after pictures into this folder")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    weak = WeakTruthConfig(ndvi_threshold=args.ndvi_threshold, row_band_m=args.row_band)
+    cfg = AdaptConfig(steps=args.steps, lr=args.lr, batch_size=args.batch_size, max_frames=args.max_frames,
+                      weed_min_distance_m=args.weed_distance, threads=args.threads, seed=args.seed, weak=weak,
+                      holdout_frames=args.holdout_frames, replay_sequences=args.replay)
+    adapt(args.model, args.drives, args.out, cfg, report=args.report, progress=not args.no_progress)
+    return 0
