@@ -41,7 +41,13 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, DatasetError
-from ..eval.weaktruth import WeakTruthConfig, WeakTruthMetric, _lateral, _mean_heading, find_rows, vegetation_mask
+from ..eval.weaktruth import (
+    WeakTruthConfig,
+    _lateral,
+    _mean_heading,
+    find_rows,
+    vegetation_mask,
+)
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]
