@@ -210,7 +210,6 @@ def _sim_picture(frames: list[Frame], result: DriveResult, path: Path) -> None:
 def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     from .data.bonirob import read_bonirob_chunk
     from .data.samples import bonirob_sample_dir
-
     from .eval.weaktruth import WeakTruthMetric
 
     chunk = read_bonirob_chunk(bonirob_sample_dir())
