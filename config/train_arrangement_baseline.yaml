@@ -20,6 +20,8 @@ data:
     crop_size_scale: null
     weed_size_scale: null
     appearance: 0.0
+    real_soil: 0.0
+    real_plants: 0.0
   path: null
   val_sequences: 40
   val_seed: 1000003
@@ -70,3 +72,4 @@ device: auto
 checkpoint_every: 1
 export: best
 progress: true
+init_from: null

@@ -20,6 +20,8 @@ data:
     crop_size_scale: [0.1, 1.5]
     weed_size_scale: [0.3, 2.0]
     appearance: 0.6
+    real_soil: 0.5
+    real_plants: 0.3
   path: null
   val_sequences: 40
   val_seed: 1000003
@@ -70,3 +72,4 @@ device: auto
 checkpoint_every: 1
 export: best
 progress: true
+init_from: null

@@ -164,8 +164,15 @@ class RenderConfig:
     vignetting: float = 0.15           # relative darkening at the image corners
     sensor_noise: float = 2.0          # sigma in grey values
     motion_blur: float = 1.0           # blur length in output pixels along the drive
+    #: weight of real soil (a mosaic of the shipped real BoniRob frames, plants removed, recoloured to
+    #: soil_rgb / soil_nir) against the procedural texture: 0 procedural only, 1 real only
+    real_soil: float = 0.0
+    #: share of plants (crops and weeds alike) drawn as real plant cut-outs of the shipped frames
+    real_plants: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.real_soil <= 1.0 or not 0.0 <= self.real_plants <= 1.0:
+            raise ConfigError(f"render: real_soil {self.real_soil} / real_plants {self.real_plants} outside [0, 1]")
         if not 0.0 <= self.moisture <= 1.0 or not 0.0 <= self.vignetting < 1.0:
             raise ConfigError(f"render: moisture {self.moisture} / vignetting {self.vignetting} out of range")
         if min(self.clod_density, self.stone_density, self.residue_density, self.sensor_noise,

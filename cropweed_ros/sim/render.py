@@ -189,6 +189,10 @@ class GroundRenderer:
         w = labels.shape[1] * self.res
         if p.x + p.radius < x0 or p.x - p.radius > x0 + w:
             return
+        if image is not None and self.render.real_plants > 0 and p.kind != "blob":
+            pick = np.random.default_rng(p.shape_seed + 2)
+            if pick.random() < self.render.real_plants and self._paste_cutout(p, x0, image, labels, instances, pick):
+                return
         polys = plant_polygons(p)
         pts = [self._to_px(poly + (p.x, p.y), x0) for poly, _ in polys]
         cv2.fillPoly(labels, pts, int(p.cls), cv2.LINE_8, 4)
@@ -219,8 +223,68 @@ class GroundRenderer:
                 cv2.line(image, tuple(int(v) for v in c0), tuple(int(v) for v in tip), rib, 1,
                          cv2.LINE_AA, 4)
 
+    def _paste_cutout(self, p: Plant, x0: float, image: np.ndarray, labels: np.ndarray,
+                      instances: np.ndarray, rng: np.random.Generator) -> bool:
+        """Draw ``p`` as a real plant cut-out (scaled to its area, turned by its angle; coloured either
+        as the real plant relative to the field's soil, or to the field's plant colour); False when
+        there is no cut-out to use."""
+        from .realtex import real_textures
+        bank = real_textures()
+        if not bank.cutouts:
+            return False
+        c = bank.cutouts[int(rng.integers(len(bank.cutouts)))]
+        scale = c.res / self.res * math.sqrt(p.area / max(c.area, 1e-12))
+        if scale * max(c.mask.shape) < 2:
+            return False
+        ys, xs = np.nonzero(c.mask)
+        cu, cv = float(xs.mean()), float(ys.mean())
+        tu, tv = (p.x - x0) / self.res, (p.y - self.y0) / self.res
+        half = int(math.ceil(scale * math.hypot(*c.mask.shape))) + 2
+        bx0, by0 = int(math.floor(tu)) - half, int(math.floor(tv)) - half
+        size = (2 * half + 1, 2 * half + 1)
+        ca, sa = math.cos(p.angle) * scale, math.sin(p.angle) * scale
+        # cut-out pixel (u, v) -> canvas pixel: rotate and scale about the centroid, then place
+        m = np.array([[ca, -sa, tu - bx0 - ca * cu + sa * cv], [sa, ca, tv - by0 - sa * cu - ca * cv]])
+        r = self.render
+        if rng.random() < 0.5:
+            # the real plant's own colour, relative to its soil: the real plant-soil contrast (real
+            # beets are hardly greener than the soil in G, darker in R and B, brighter in NIR)
+            colour = np.array([*r.soil_rgb, r.soil_nir], np.float32) / np.maximum(bank.soil_mean, 1.0)
+        else:
+            colour = np.array([*r.plant_rgb, r.plant_nir], np.float32) / np.maximum(bank.plant_mean, 1.0)
+        colour = colour * np.float32(1 + r.plant_colour_variation * rng.normal(0, 0.5))
+        pix = cv2.warpAffine(c.image * colour, m, size, flags=cv2.INTER_LINEAR, borderValue=0)
+        alpha = cv2.warpAffine(c.mask.astype(np.float32), m, size, flags=cv2.INTER_LINEAR, borderValue=0)
+        h, w = labels.shape
+        ya, yb, xa, xb = max(0, by0), min(h, by0 + size[1]), max(0, bx0), min(w, bx0 + size[0])
+        if ya >= yb or xa >= xb:
+            return True  # entirely outside this tile
+        sub = (slice(ya - by0, yb - by0), slice(xa - bx0, xb - bx0))
+        a = alpha[sub][..., None]
+        region = image[ya:yb, xa:xb].astype(np.float32)
+        image[ya:yb, xa:xb] = np.clip(region * (1 - a) + pix[sub] * a, 0, 255).astype(np.uint8)
+        inside = alpha[sub] >= 0.5
+        labels[ya:yb, xa:xb][inside] = int(p.cls)
+        instances[ya:yb, xa:xb][inside] = int(p.id)
+        return True
+
     def _soil(self, index: int) -> np.ndarray:
-        """Soil texture (h, w, 4) uint8 of tile ``index``: noise, moisture, clods, stones, residue."""
+        """Soil texture (h, w, 4) uint8 of tile ``index``: noise, moisture, clods, stones, residue;
+        or (``real_soil``) a mosaic of real soil, or a blend of both."""
+        r = self.render
+        h, w = self.rows_px, self.tile_px
+        if r.real_soil > 0:
+            from .realtex import real_textures
+            mean = np.array([*r.soil_rgb, r.soil_nir], np.float32)
+            real = real_textures().soil_tile(h, w, self.res, np.random.default_rng([self.seed, 40, index + 1_000_000]),
+                                             mean)
+            if r.real_soil >= 1.0:
+                return np.clip(real, 0, 255).astype(np.uint8)
+            proc = self._procedural_soil(index).astype(np.float32)
+            return np.clip(r.real_soil * real + (1 - r.real_soil) * proc, 0, 255).astype(np.uint8)
+        return self._procedural_soil(index)
+
+    def _procedural_soil(self, index: int) -> np.ndarray:
         r = self.render
         h, w = self.rows_px, self.tile_px
         cells_per_tile_big = self.tile_px // self.big

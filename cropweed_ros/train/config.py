@@ -33,6 +33,9 @@ __all__ = [
 Range = tuple[float, float]
 
 
+_SCALARS = ("real_soil", "real_plants")
+
+
 @dataclass(frozen=True)
 class FieldVariation:
     """Per-field random draws (uniform in [min, max]; None keeps the preset's value).
@@ -44,7 +47,10 @@ class FieldVariation:
     log-uniform), so size alone cannot tell crop from weed on every field. Look (realistic mode):
     ``appearance`` > 0 draws soil and plant colours, NIR levels, soil texture, light colour and
     noise per field around the preset's, with log-spread ``appearance`` for the soil (half of it
-    for plants); 0 keeps the preset's look.
+    for plants); 0 keeps the preset's look. Real textures (realistic mode, from the real BoniRob
+    frames the package ships): ``real_soil`` is the probability that a field's soil is a mosaic of
+    real soil (else procedural), ``real_plants`` the share of its plants, crops and weeds alike,
+    drawn as real plant cut-outs.
     """
 
     row_spacing: Range | None = None
@@ -54,6 +60,8 @@ class FieldVariation:
     crop_size_scale: Range | None = None
     weed_size_scale: Range | None = None
     appearance: float = 0.0
+    real_soil: float = 0.0
+    real_plants: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -61,6 +69,10 @@ class FieldVariation:
             if f.name == "appearance":
                 if not 0.0 <= r <= 1.5:
                     raise ConfigError(f"data.vary.appearance: expected 0 <= value <= 1.5, got {r}")
+                continue
+            if f.name in _SCALARS:
+                if not 0.0 <= r <= 1.0:
+                    raise ConfigError(f"data.vary.{f.name}: expected 0 <= value <= 1, got {r}")
                 continue
             if r is None:
                 continue
@@ -72,8 +84,9 @@ class FieldVariation:
 
     @property
     def empty(self) -> bool:
-        return self.appearance == 0.0 and all(
-            getattr(self, f.name) is None for f in dataclasses.fields(self) if f.name != "appearance")
+        return self.appearance == 0.0 and self.real_soil == 0.0 and self.real_plants == 0.0 and all(
+            getattr(self, f.name) is None for f in dataclasses.fields(self)
+            if f.name != "appearance" and f.name not in _SCALARS)
 
 
 @dataclass(frozen=True)

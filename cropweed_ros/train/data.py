@@ -57,11 +57,13 @@ ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spaci
                                        weed_pressure=(0.0, 2.0), row_offset=(-0.30, 0.30))
 #: Training fields of the generalisation experiment (realistic bonn2016 look, varied per field):
 #: layout as above (weed pressure 30-150 %), crop areas x 0.1-1.5 and weed areas x 0.3-2 of the
-#: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's.
+#: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's; half
+#: of the fields on real soil and 30 % of the plants (crops and weeds alike) real cut-outs, from the
+#: shipped BoniRob frames (:mod:`~cropweed_ros.sim.realtex`).
 GENERALISATION_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
                                           weed_pressure=(0.3, 1.5), row_offset=(-0.30, 0.30),
                                           crop_size_scale=(0.1, 1.5), weed_size_scale=(0.3, 2.0),
-                                          appearance=0.6)
+                                          appearance=0.6, real_soil=0.5, real_plants=0.3)
 
 
 #: training sequences of a simulated field start at a random one of its first frames (2 fps: 40 s)
@@ -111,6 +113,11 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
     cfg = dataclasses.replace(cfg, field=fld)
     if vary.appearance > 0:
         cfg = dataclasses.replace(cfg, render=_vary_render(cfg.render, vary.appearance, rng))
+    if vary.real_soil > 0 or vary.real_plants > 0:
+        # a separate stream, so that fields drawn without real textures stay what they were
+        tex = np.random.default_rng([seed, 78])
+        cfg = dataclasses.replace(cfg, render=dataclasses.replace(
+            cfg.render, real_soil=1.0 if tex.random() < vary.real_soil else 0.0, real_plants=vary.real_plants))
     return cfg
 
 
