@@ -74,4 +74,5 @@ device: auto
 checkpoint_every: 1
 export: best
 progress: true
+past_frames: backprop
 init_from: null

@@ -239,6 +239,11 @@ class TrainConfig:
     checkpoint_every: int = 1            # epochs
     export: Literal["best", "last"] = "best"
     progress: bool = True
+    #: "backprop": gradients flow through the encoder for every frame of a sequence (the paper);
+    #: "no_grad": the S-1 earlier frames are encoded without gradients (only the current frame
+    #: trains the encoder; the sequential module still learns from all codes), as the node uses
+    #: cached codes; cheaper per step (docs/experiments.md measures it side by side)
+    past_frames: Literal["backprop", "no_grad"] = "backprop"
     #: start from these weights (a run's .ckpt or a model artifact .pt with the same network);
     #: optimiser, schedule, best score and history start fresh (fine-tuning, adaptation)
     init_from: str | None = None
@@ -255,6 +260,8 @@ class TrainConfig:
             raise ConfigError("batch_size, epochs and checkpoint_every must be >= 1, threads >= 0")
         if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
             raise ConfigError(f"steps_per_epoch must be >= 1 or null, got {self.steps_per_epoch}")
+        if self.past_frames not in ("backprop", "no_grad"):
+            raise ConfigError(f"past_frames must be backprop or no_grad, got {self.past_frames!r}")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
 
@@ -283,6 +290,8 @@ def cli_overrides(args: Any) -> dict[str, object]:
         overrides["optim.lr"] = args.lr
     if getattr(args, "init_from", None):
         overrides["init_from"] = args.init_from
+    if getattr(args, "past_frames", None):
+        overrides["past_frames"] = args.past_frames
     if args.epochs is not None:
         overrides["epochs"] = args.epochs
     if args.steps_per_epoch is not None:

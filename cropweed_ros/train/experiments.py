@@ -228,6 +228,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sequences", type=int, help=f"test sequences per test set (default {EVAL_SEQUENCES})")
     p.add_argument("--device", help="training device (auto, cpu, cuda, cuda:N)")
     p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
+    p.add_argument("--past-frames", choices=("backprop", "no_grad"),
+                   help="gradients through the earlier frames' encoder passes (backprop, the default) or not "
+                        "(no_grad: cheaper steps)")
     p.add_argument("--init-from", metavar="WEIGHTS",
                    help="start from these weights (a run's .ckpt or a model .pt of the same network); "
                         "optimiser, schedule and best score start fresh (fine-tuning)")

@@ -150,6 +150,25 @@ def _save(obj: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
+class PastNoGrad(nn.Module):
+    """Training forward with the S-1 earlier frames encoded under ``no_grad``: their codes feed the
+    sequential module, but only the current frame's pass trains the encoder (``past_frames:
+    no_grad``). The parameters are the wrapped network's."""
+
+    def __init__(self, net: SequentialFCN) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+        net = self.net
+        if not net.sequential or seq.shape[1] == 1:
+            return net(seq)
+        b, s = seq.shape[0], seq.shape[1]
+        with torch.no_grad():
+            past = net.encode(seq[:, :-1].flatten(0, 1))[-1].unflatten(0, (b, s - 1))
+        return net.segment(net.encode(seq[:, -1]), past)
+
+
 def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
     """The state dict of a run's checkpoint (.ckpt) or of a model artifact (.pt), checked to be of
     the same ``network``."""
@@ -198,7 +217,7 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     torch.manual_seed(cfg.seed)
     net = SequentialFCN(cfg.network).to(device)
     stream = TrainStream(cfg, info.rank, info.world_size)
-    model = distributed.wrap(net, info)
+    model = distributed.wrap(PastNoGrad(net) if cfg.past_frames == "no_grad" else net, info)
     steps_per_epoch = stream.steps_per_epoch
     total_steps = cfg.epochs * steps_per_epoch
     opt, sched = make_optimizer(cfg, model.parameters(), total_steps)

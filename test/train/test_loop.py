@@ -162,3 +162,19 @@ def test_init_from_errors(trained: Path, tiny_config: Callable[..., TrainConfig]
     other = NetworkConfig(encoder_layers=(1, 1), decoder_layers=(1, 1), code_layers=1)
     with pytest.raises(ConfigError, match="network differs from the config's in"):
         train(tiny_config(network=other, init_from=str(trained / "model.pt")), tmp_path / "b")
+
+
+def test_past_frames_no_grad_equals_the_full_forward_and_trains(tiny_config: Callable[..., TrainConfig],
+                                                                tmp_path: Path) -> None:
+    """The no_grad forward computes the same logits; only the current frame's pass gets gradients."""
+    from cropweed_ros.model.network import SequentialFCN
+    from cropweed_ros.train.loop import PastNoGrad
+    cfg = tiny_config(past_frames="no_grad")
+    torch.manual_seed(0)
+    net = SequentialFCN(cfg.network).eval()
+    x = torch.rand(2, cfg.network.seq_len, 4, 48, 64) * 255
+    torch.testing.assert_close(PastNoGrad(net)(x), net(x))
+    res = train(tiny_config(past_frames="no_grad", epochs=1, steps_per_epoch=2), tmp_path)
+    assert res.steps == 2 and res.model_path is not None
+    with pytest.raises(ConfigError, match="past_frames"):
+        tiny_config(past_frames="sometimes")
