@@ -342,7 +342,7 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
             from ..eval.weaktruth import WeakTruthResult
             res = _result_from_dict(table[key]["holdout" if cfg.holdout_frames else "all"]["after"],
                                     WeakTruthResult)
-            write_weak_report(rep / _slug(Path(key).name or "drive"), out.stem, res, samples[key])
+            write_weak_report(rep / _slug(Path(key).name or "drive"), f"{out.stem} (adapted)", res, samples[key])
         log(f"wrote {rep / 'adapt.json'} and pictures in {rep}")
     log(f"wrote {out} ({cfg.steps} steps, {train_s:.0f} s)")
     return summary
