@@ -31,6 +31,7 @@ from .model import default_model_path
 from .model.artifact import read_metadata
 from .model.inference import ModelRunner
 from .pipeline import Pipeline, PipelineConfig, make_overlay
+from .pipeline.overlay import legend_strip
 from .sim.config import preset
 from .sim.simulator import Simulator, sim_info
 from .types import CameraMount, ClassId, Frame, colour_mask
@@ -204,7 +205,7 @@ def _sim_picture(frames: list[Frame], result: DriveResult, path: Path) -> None:
                           ["RGB (synthetic)", "NIR", "truth", "mask (node)" if "node" in result.front_end
                            else "mask", "overlay"], 320))
     if rows:
-        _save_rgb(path, np.concatenate(rows, axis=0))
+        _save_rgb(path, np.concatenate([*rows, legend_strip(rows[0].shape[1], masks=True)], axis=0))
 
 
 def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
@@ -224,7 +225,7 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
         nir = np.repeat(f.image[..., 3:4], 3, axis=2)
         rows.append(_tile([f.image[..., :3], nir, make_overlay(f.image, res.labels, res.targets)],
                           [f"RGB real {f.stamp:.0f}", "NIR", "overlay"], 360))
-    _save_rgb(out / "bonirob_overlay.png", np.concatenate(rows, axis=0))
+    _save_rgb(out / "bonirob_overlay.png", np.concatenate([*rows, legend_strip(rows[0].shape[1])], axis=0))
     result = weak.result()
     return {"frames": len(chunk.frames), "keyframes": pipe.counters.keyframes,
             "weed_detections": weeds, "crop_pixels": crops,

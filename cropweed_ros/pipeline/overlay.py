@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..types import ClassId, colour_mask
 from .targets import WeedTarget
 
-__all__ = ["make_overlay"]
+__all__ = ["make_overlay", "legend_strip"]
 
 _TARGET_COLOUR = (255, 255, 0)  # yellow: a target to treat
 _WITHHELD_COLOUR = (255, 0, 255)  # magenta: near a crop, not treated
@@ -41,3 +41,43 @@ def make_overlay(image: np.ndarray, labels: np.ndarray, targets: Sequence[WeedTa
         cv2.putText(out, str(t.id), (centre[0] + radius + 2, centre[1] - radius), cv2.FONT_HERSHEY_SIMPLEX,
                     scale, colour, thick, cv2.LINE_AA)
     return np.ascontiguousarray(out)
+
+
+def legend_strip(width: int, *, targets: bool = True, masks: bool = False) -> np.ndarray:
+    """An RGB strip (h, ``width``, 3) uint8 that explains the pictures' colours: the class tints
+    (and, with ``masks``, the plain colour masks) and, with ``targets``, the target circles."""
+    from ..types import CLASS_COLOURS
+    entries: list[tuple[str, tuple[int, int, int], str]] = [
+        ("soil" + (" (black in masks)" if masks else " (no tint)"), CLASS_COLOURS[0], "box"),
+        ("crop", CLASS_COLOURS[1], "box"), ("weed", CLASS_COLOURS[2], "box")]
+    if targets:
+        entries += [("weed target to stamp (tracker id)", _TARGET_COLOUR, "circle"),
+                    ("withheld: too close to a crop", _WITHHELD_COLOUR, "circle")]
+    scale, thick = 0.5, 1
+    pad, sw = 10, 16
+    items = []
+    for text, colour, kind in entries:
+        (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+        items.append((text, colour, kind, sw + 6 + tw + 18))
+    lines: list[list[tuple[str, tuple[int, int, int], str, int]]] = [[]]
+    used = pad
+    for it in items:
+        if used + it[3] > width and lines[-1]:
+            lines.append([])
+            used = pad
+        lines[-1].append(it)
+        used += it[3]
+    line_h = 26
+    out = np.full((pad + line_h * len(lines), width, 3), 40, np.uint8)
+    for row, line in enumerate(lines):
+        x, y = pad, pad + row * line_h + line_h // 2
+        for text, colour, kind, w in line:
+            if kind == "box":
+                cv2.rectangle(out, (x, y - sw // 2), (x + sw, y + sw // 2), colour, -1)
+                cv2.rectangle(out, (x, y - sw // 2), (x + sw, y + sw // 2), (160, 160, 160), 1)
+            else:
+                cv2.circle(out, (x + sw // 2, y), sw // 2 - 1, colour, 2, cv2.LINE_AA)
+            cv2.putText(out, text, (x + sw + 6, y + 5), cv2.FONT_HERSHEY_SIMPLEX, scale, (235, 235, 235), thick,
+                        cv2.LINE_AA)
+            x += w
+    return out
