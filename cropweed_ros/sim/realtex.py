@@ -50,12 +50,21 @@ class RealTextures:
     soil_mean: np.ndarray             # (4,) mean soil colour
     plant_mean: np.ndarray            # (4,) mean plant colour
 
+    def _resized(self, res: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The soil images and hole masks at ``res`` m/px (cached: one simulator renders many tiles)."""
+        cache = _RESIZED.setdefault(id(self), {})
+        if res not in cache:
+            scale = self.res / res
+            sizes = [(max(8, round(s.shape[1] * scale)), max(8, round(s.shape[0] * scale))) for s in self.soil]
+            cache[res] = ([cv2.resize(s, z, interpolation=cv2.INTER_AREA) for s, z in zip(self.soil, sizes, strict=True)],
+                          [cv2.resize(m, z, interpolation=cv2.INTER_AREA) for m, z in zip(self.holes, sizes, strict=True)])
+            if len(cache) > 8:
+                cache.pop(next(iter(cache)))
+        return cache[res]
+
     def soil_tile(self, h: int, w: int, res: float, rng: np.random.Generator, mean: np.ndarray) -> np.ndarray:
         """A (h, w, 4) float32 soil mosaic at ``res`` m/px whose mean colour is ``mean``."""
-        scale = self.res / res
-        sizes = [(max(8, round(s.shape[1] * scale)), max(8, round(s.shape[0] * scale))) for s in self.soil]
-        srcs = [cv2.resize(s, z, interpolation=cv2.INTER_AREA) for s, z in zip(self.soil, sizes, strict=True)]
-        holes = [cv2.resize(m, z, interpolation=cv2.INTER_AREA) for m, z in zip(self.holes, sizes, strict=True)]
+        srcs, holes = self._resized(round(res, 7))
         ph = min(s.shape[0] for s in srcs)
         pw = min(s.shape[1] for s in srcs)
         ov = max(2, min(ph, pw) // 8)            # feathered overlap
@@ -89,6 +98,9 @@ class RealTextures:
                 wsum[y:y + ph, x:x + pw] += feather
         tile = acc[:h, :w] / np.maximum(wsum[:h, :w], 1e-6)
         return tile * (np.asarray(mean, np.float32) / self.soil_mean)
+
+
+_RESIZED: dict[int, dict[float, tuple[list[np.ndarray], list[np.ndarray]]]] = {}
 
 
 @functools.lru_cache(maxsize=1)
