@@ -54,6 +54,12 @@ class WeakTruthConfig:
     row_min_share: float = 0.35       # a row's peak holds at least this share of the tallest peak
     row_min_spacing_m: float = 0.20   # row lines are at least this far apart
     phantom_max_vegetation: float = 0.5  # a predicted weed on less than this share of vegetation is a phantom
+    #: crop lattice along a row (seeding distance): searched in this range of spacings (m)
+    lattice_spacing_m: tuple[float, float] = (0.10, 0.40)
+    lattice_window_m: float = 0.8     # the local phase comes from row plants within +- this
+    lattice_crop: float = 0.2         # |offset from the nearest lattice node| / spacing <= this: crop
+    lattice_weed: float = 0.3         # >= this: an intra-row weed
+    lattice_min_coherence: float = 0.3  # a weaker local lattice labels nothing
 
     def __post_init__(self) -> None:
         if not -1.0 < self.ndvi_threshold < 1.0:
@@ -214,6 +220,54 @@ def find_rows(points: np.ndarray, weights: np.ndarray, heading: float, cfg: Weak
         if all(abs(centres[i] - c) >= cfg.row_min_spacing_m for c in rows):
             rows.append(float(centres[i]))
     return np.array(sorted(rows))
+
+
+def lattice_spacing(along: np.ndarray, weights: np.ndarray, cfg: WeakTruthConfig | None = None) -> float:
+    """The crop spacing (m) of one row's plants at positions ``along`` (m, along the row): the
+    largest spacing whose area-weighted periodogram reaches 85 % of its maximum (a lattice of
+    spacing d aligns perfectly at d/2 too, not at 2d). NaN with fewer than 4 plants."""
+    cfg = cfg or WeakTruthConfig()
+    s = np.asarray(along, np.float64)
+    w = np.asarray(weights, np.float64)
+    if len(s) < 4:
+        return math.nan
+    ds = np.arange(cfg.lattice_spacing_m[0], cfg.lattice_spacing_m[1] + 1e-9, 0.002)
+    z = np.exp(2j * np.pi * s[None, :] / ds[:, None]) @ w
+    power = np.abs(z) / max(w.sum(), 1e-12)
+    good = np.flatnonzero(power >= 0.85 * power.max())
+    return float(ds[good[-1]])
+
+
+def lattice_classes(along: np.ndarray, weights: np.ndarray, cfg: WeakTruthConfig | None = None
+                    ) -> tuple[np.ndarray, float]:
+    """Per row plant: CROP on the crop lattice, WEED between its nodes (an intra-row weed), SOIL for
+    "not sure" (a weak local lattice, or between crop and weed tolerance), or 255 where the lattice
+    cannot tell (fewer than 4 row plants, or fewer than 2 neighbours); and the spacing. The lattice
+    phase is taken locally (row plants within ``lattice_window_m``, the plant itself left out), so
+    sowing irregularity and odometry drift over a long drive do not matter."""
+    cfg = cfg or WeakTruthConfig()
+    s = np.asarray(along, np.float64)
+    w = np.asarray(weights, np.float64)
+    out = np.full(len(s), 255, np.uint8)
+    d = lattice_spacing(s, w, cfg)
+    if math.isnan(d):
+        return out, d
+    e = w * np.exp(2j * np.pi * s / d)
+    for i in range(len(s)):
+        near = (np.abs(s - s[i]) <= cfg.lattice_window_m)
+        near[i] = False
+        if near.sum() < 2:
+            continue
+        z = e[near].sum()
+        out[i] = ClassId.SOIL
+        if abs(z) / max(w[near].sum(), 1e-12) < cfg.lattice_min_coherence:
+            continue
+        off = (s[i] / d - np.angle(z) / (2 * np.pi) + 0.5) % 1.0 - 0.5
+        if abs(off) <= cfg.lattice_crop:
+            out[i] = ClassId.CROP
+        elif abs(off) >= cfg.lattice_weed:
+            out[i] = ClassId.WEED
+    return out, d
 
 
 def _lateral(points: np.ndarray, heading: float) -> np.ndarray:

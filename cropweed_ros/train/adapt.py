@@ -7,10 +7,13 @@ labels itself, weakly. Per drive (a bag or an unpacked BoniRob chunk, frames wit
 
 1. **Vegetation** from NDVI (:mod:`~cropweed_ros.eval.weaktruth`); soil is what lies farther than a
    margin from any plant: pseudo-label *soil*.
-2. **Rows** from the vegetation of all frames placed with odometry; a plant whose centre lies within
-   ``row_band_m`` of a row line is pseudo-labelled *crop*, one farther than ``weed_min_distance_m``
-   from every row line *weed*. Plants in between, plant edges, and plants of frames without a pose
-   are not labelled (ignored by the loss): only confident pixels teach.
+2. **Rows** from the vegetation of all frames placed with odometry; a plant farther than
+   ``weed_min_distance_m`` from every row line is pseudo-labelled *weed*. On a row line (within
+   ``row_band_m``), the **crop lattice** decides: the seeding distance from the periodogram of the
+   row's plants along the row, the local phase from its neighbours; a plant on a lattice node is
+   *crop*, one between nodes an intra-row *weed* (``intra_row``; without it every row plant is
+   crop). Plants in between, unsure ones, plant edges, and plants of frames without a pose are not
+   labelled (ignored by the loss): only confident pixels teach.
 3. **Fine-tune** the model on sequences of the drive's keyframes (the node's history rule) with these
    pseudo-labels: Adam, a short cosine schedule, weighted cross-entropy, horizontal flips and a
    brightness jitter. BatchNorm runs in training mode, so its statistics move to the new field.
@@ -46,6 +49,7 @@ from ..eval.weaktruth import (
     _lateral,
     _mean_heading,
     find_rows,
+    lattice_classes,
     vegetation_mask,
 )
 from ..types import CameraMount, ClassId, Frame, Pose2D
@@ -66,6 +70,14 @@ class AdaptConfig:
     warmup_steps: int = 20
     class_weights: tuple[float, float, float] = (1.0, 10.0, 10.0)
     weed_min_distance_m: float = 0.08   # off-row plants at least this far from every row line -> weed
+    #: on a row, only plants on the crop lattice (seeding distance, local phase) are crop
+    #: pseudo-labels, the others are left out; False: every row plant is a crop pseudo-label.
+    #: Measured on simulated drives (scripts/check_weak_truth.py --plants): crop pseudo-labels 80-83 %
+    #: right with the lattice, 73-76 % without
+    intra_row: bool = True
+    #: also label off-lattice row plants weed (intra-row weeds); off by default: on simulated drives
+    #: 7-11 of ~50 such labels were crops
+    intra_row_weeds: bool = False
     hflip: bool = True
     brightness: float = 15.0            # +- this many grey values per sequence
     #: simulated sequences of the model's own training recipe per step (0: none), so that what it
@@ -161,8 +173,10 @@ def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, s
     if placed and placed_pts:
         heading = _mean_heading(placed)
         rows = find_rows(np.array(placed_pts), np.array(weights), heading, wk)
+    lattice = _row_lattice(per_frame, rows, heading, cfg) if cfg.intra_row and len(rows) else {}
     counts = {"frames": len(frames), "placed_frames": len(placed), "crop_plants": 0, "weed_plants": 0,
-              "ignored_plants": 0, "soil_px": 0, "crop_px": 0, "weed_px": 0, "ignored_px": 0}
+              "ignored_plants": 0, "intra_row_weed_plants": 0, "soil_px": 0, "crop_px": 0, "weed_px": 0,
+              "ignored_px": 0}
     images = np.stack([p[0] for p in per_frame])
     labels = np.full((len(frames), h, w), IGNORE, np.uint8)
     for k, (_img, comp_s, soil_s, plants) in enumerate(per_frame):
@@ -170,10 +184,17 @@ def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, s
         lab[soil_s] = ClassId.SOIL
         if plants and len(rows):
             lat = _lateral(np.array([(x, y) for x, y, _ in plants]), heading)
-            d = np.min(np.abs(lat[:, None] - rows[None, :]), axis=1)
+            dist = np.min(np.abs(lat[:, None] - rows[None, :]), axis=1)
             cls = np.full(len(plants) + 1, IGNORE, np.uint8)
-            cls[1:][d <= wk.row_band_m] = ClassId.CROP
-            cls[1:][d >= cfg.weed_min_distance_m] = ClassId.WEED
+            cls[1:][dist <= wk.row_band_m] = ClassId.CROP
+            cls[1:][dist >= cfg.weed_min_distance_m] = ClassId.WEED
+            for j in np.flatnonzero(dist <= wk.row_band_m).tolist():
+                if lattice.get((k, int(j)), 255) != 255:   # the crop lattice along the row decides
+                    c = lattice[(k, int(j))]
+                    if c == ClassId.WEED and not cfg.intra_row_weeds:
+                        c = ClassId.SOIL
+                    cls[j + 1] = IGNORE if c == ClassId.SOIL else c
+                    counts["intra_row_weed_plants"] += int(c == ClassId.WEED)
             on = comp_s > 0
             lab[on] = cls[comp_s[on]]
             counts["crop_plants"] += int((cls[1:] == ClassId.CROP).sum())
@@ -185,6 +206,38 @@ def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, s
     path_lat = float(_lateral(np.array([(p.x, p.y) for p in placed]), heading).mean()) if placed else 0.0
     return PseudoLabelled(name, images, labels, poses, frames[0].camera, mount,
                           tuple(float(r - path_lat) for r in rows), counts)
+
+
+def _row_lattice(per_frame: Sequence[tuple[Any, Any, Any, list[tuple[float, float, float]]]], rows: np.ndarray,
+                 heading: float, cfg: AdaptConfig) -> dict[tuple[int, int], int]:
+    """(frame, plant index) -> CROP / WEED / SOIL ("not sure") for the plants on a row line, from
+    the crop lattice along that row (:func:`~cropweed_ros.eval.weaktruth.lattice_classes`). The
+    same plant seen in several overlapping frames is merged first (within 2 cm)."""
+    wk = cfg.weak
+    c, s_ = math.cos(heading), math.sin(heading)
+    entries: dict[int, list[tuple[float, float, float, int, int]]] = {}
+    for k, (_i, _c, _s, plants) in enumerate(per_frame):
+        for j, (x, y, area) in enumerate(plants):
+            lat = -s_ * x + c * y
+            r = int(np.argmin(np.abs(rows - lat)))
+            if abs(rows[r] - lat) <= wk.row_band_m:
+                entries.setdefault(r, []).append((c * x + s_ * y, lat, area, k, j))
+    out: dict[tuple[int, int], int] = {}
+    for items in entries.values():
+        items.sort()
+        groups: list[list[tuple[float, float, float, int, int]]] = []
+        for it in items:
+            if groups and it[0] - groups[-1][-1][0] <= 0.02 and abs(it[1] - groups[-1][-1][1]) <= 0.02:
+                groups[-1].append(it)
+            else:
+                groups.append([it])
+        along = np.array([np.mean([g[0] for g in grp]) for grp in groups])
+        areas = np.array([max(g[2] for g in grp) for grp in groups])
+        cls, _ = lattice_classes(along, areas, wk)
+        for grp, cl in zip(groups, cls, strict=True):
+            for g in grp:
+                out[(g[3], g[4])] = int(cl)
+    return out
 
 
 def _sequences(d: PseudoLabelled, seq_len: int) -> list[tuple[int, ...]]:

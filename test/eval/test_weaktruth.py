@@ -147,3 +147,18 @@ def test_evaluate_command_on_the_shipped_real_frames(tmp_path: Path, capsys: pyt
     assert w["frames"] == 6 and w["placed_frames"] == 5 and len(w["rows_lateral_m"]) == 1
     assert w["row_plants"] >= 6 and 0.0 <= w["soil_fp_rate"] <= 1.0
     assert (tmp_path / "rep" / "montage.png").is_file() and (tmp_path / "rep" / "summary.txt").is_file()
+
+
+def test_crop_lattice_tells_intra_row_weeds_from_crops() -> None:
+    from cropweed_ros.eval.weaktruth import lattice_classes, lattice_spacing
+    rng = np.random.default_rng(3)
+    crops = 0.07 + 0.2 * np.arange(20) + rng.normal(0, 0.01, 20)
+    weeds = 0.07 + 0.2 * np.array([3, 8, 13]) + 0.1          # half-way between two crops
+    along = np.r_[crops, weeds]
+    w = np.ones(len(along))
+    assert lattice_spacing(along, w) == pytest.approx(0.2, abs=0.01)
+    cls, d = lattice_classes(along, w)
+    assert (cls[:20] == ClassId.CROP).mean() >= 0.9
+    assert (cls[20:] == ClassId.WEED).all()
+    few, d_few = lattice_classes(along[:3], w[:3])
+    assert math.isnan(d_few) and (few == 255).all()           # too few plants: the lattice cannot tell
