@@ -22,6 +22,7 @@ data:
     appearance: 0.0
     real_soil: 0.0
     real_plants: 0.0
+    real_frames: []
   path: null
   val_sequences: 40
   val_seed: 1000003

@@ -22,6 +22,7 @@ data:
     appearance: 0.6
     real_soil: 0.5
     real_plants: 0.3
+    real_frames: []
   path: null
   val_sequences: 40
   val_seed: 1000003

@@ -169,8 +169,13 @@ class RenderConfig:
     real_soil: float = 0.0
     #: share of plants (crops and weeds alike) drawn as real plant cut-outs of the shipped frames
     real_plants: float = 0.0
+    #: which of the shipped real frames the real textures come from (empty: all six), e.g. to keep
+    #: some out for a strict hold-out test on them
+    real_frames: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        if any(not 0 <= int(i) < 6 for i in self.real_frames):
+            raise ConfigError(f"render.real_frames: {self.real_frames}: the shipped sample has frames 0-5")
         if not 0.0 <= self.real_soil <= 1.0 or not 0.0 <= self.real_plants <= 1.0:
             raise ConfigError(f"render: real_soil {self.real_soil} / real_plants {self.real_plants} outside [0, 1]")
         if not 0.0 <= self.moisture <= 1.0 or not 0.0 <= self.vignetting < 1.0:

@@ -103,13 +103,14 @@ class RealTextures:
 _RESIZED: dict[int, dict[float, tuple[list[np.ndarray], list[np.ndarray]]]] = {}
 
 
-@functools.lru_cache(maxsize=1)
-def real_textures() -> RealTextures:
-    """The shipped sample's soil and plants (cached; a few hundred milliseconds on first use)."""
+@functools.lru_cache(maxsize=2)
+def real_textures(frames: tuple[int, ...] = ()) -> RealTextures:
+    """The shipped sample's soil and plants, of ``frames`` (empty: all six; cached, a few hundred
+    milliseconds on first use)."""
     from ..data.bonirob import read_bonirob_chunk
     from ..data.samples import bonirob_sample_dir
     from ..eval.weaktruth import vegetation_mask
-    chunk = read_bonirob_chunk(bonirob_sample_dir())
+    chunk = read_bonirob_chunk(bonirob_sample_dir(), indices=list(frames) if frames else None)
     res = chunk.camera.ground_resolution(chunk.mount.height)
     soil: list[np.ndarray] = []
     holes: list[np.ndarray] = []

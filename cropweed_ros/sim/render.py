@@ -229,7 +229,7 @@ class GroundRenderer:
         as the real plant relative to the field's soil, or to the field's plant colour); False when
         there is no cut-out to use."""
         from .realtex import real_textures
-        bank = real_textures()
+        bank = real_textures(tuple(self.render.real_frames))
         if not bank.cutouts:
             return False
         c = bank.cutouts[int(rng.integers(len(bank.cutouts)))]
@@ -276,7 +276,7 @@ class GroundRenderer:
         if r.real_soil > 0:
             from .realtex import real_textures
             mean = np.array([*r.soil_rgb, r.soil_nir], np.float32)
-            real = real_textures().soil_tile(h, w, self.res, np.random.default_rng([self.seed, 40, index + 1_000_000]),
+            real = real_textures(tuple(r.real_frames)).soil_tile(h, w, self.res, np.random.default_rng([self.seed, 40, index + 1_000_000]),
                                              mean)
             if r.real_soil >= 1.0:
                 return np.clip(real, 0, 255).astype(np.uint8)

@@ -62,10 +62,13 @@ class FieldVariation:
     appearance: float = 0.0
     real_soil: float = 0.0
     real_plants: float = 0.0
+    real_frames: tuple[int, ...] = ()   # source frames of the real textures (empty: all six)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             r = getattr(self, f.name)
+            if f.name == "real_frames":
+                continue
             if f.name == "appearance":
                 if not 0.0 <= r <= 1.5:
                     raise ConfigError(f"data.vary.appearance: expected 0 <= value <= 1.5, got {r}")
@@ -86,7 +89,7 @@ class FieldVariation:
     def empty(self) -> bool:
         return self.appearance == 0.0 and self.real_soil == 0.0 and self.real_plants == 0.0 and all(
             getattr(self, f.name) is None for f in dataclasses.fields(self)
-            if f.name != "appearance" and f.name not in _SCALARS)
+            if f.name not in ("appearance", "real_frames") and f.name not in _SCALARS)
 
 
 @dataclass(frozen=True)

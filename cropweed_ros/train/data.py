@@ -117,7 +117,8 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
         # a separate stream, so that fields drawn without real textures stay what they were
         tex = np.random.default_rng([seed, 78])
         cfg = dataclasses.replace(cfg, render=dataclasses.replace(
-            cfg.render, real_soil=1.0 if tex.random() < vary.real_soil else 0.0, real_plants=vary.real_plants))
+            cfg.render, real_soil=1.0 if tex.random() < vary.real_soil else 0.0, real_plants=vary.real_plants,
+            real_frames=tuple(vary.real_frames)))
     return cfg
 
 
