@@ -1,0 +1,49 @@
+"""Golden outputs of every shipped model: the saved TorchScript graph and the default (fused) path
+still give the stored probabilities on a fixed input (scripts/update_golden.py writes them)."""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cropweed_ros.model.inference import InferenceOptions, ModelRunner
+
+ROOT = Path(__file__).resolve().parents[2]
+MODELS = sorted((ROOT / "models").glob("*.pt"))
+
+
+def _script():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("update_golden", ROOT / "scripts" / "update_golden.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_every_shipped_model_has_a_golden_output() -> None:
+    assert MODELS
+    missing = [m.stem for m in MODELS if not (ROOT / "test" / "golden" / f"{m.stem}.npz").is_file()]
+    assert not missing, f"no golden output for {missing}: run python scripts/update_golden.py"
+
+
+@pytest.mark.parametrize("model", MODELS, ids=[m.stem for m in MODELS])
+@pytest.mark.parametrize("backend", ["script", "auto"])
+def test_shipped_model_gives_its_golden_output(model: Path, backend: str) -> None:
+    g = np.load(ROOT / "test" / "golden" / f"{model.stem}.npz")
+    assert str(g["sha256"]) == hashlib.sha256(model.read_bytes()).hexdigest(), (
+        f"{model.name} changed; if on purpose, run python scripts/update_golden.py")
+    runner = ModelRunner.from_artifact(model, options=InferenceOptions(backend=backend))  # type: ignore[arg-type]
+    m = runner.meta
+    codes: list = []
+    probs = None
+    for img in _script().fixed_input(m.input_width, m.input_height, m.network.in_channels):
+        r = runner.step(img, codes)
+        codes = (codes + [r.code])[-4:]
+        probs = r.probs
+    assert probs is not None
+    ref = g["probs"].astype(np.float32)
+    assert np.abs(probs - ref).max() <= 2e-3          # float16 storage
+    assert (probs.argmax(0) == ref.argmax(0)).mean() >= 0.999
