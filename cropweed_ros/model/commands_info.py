@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import argparse
-import json
+from typing import Any
 
 from . import default_model_path
 from .artifact import read_metadata
@@ -33,6 +33,40 @@ def run(args: argparse.Namespace) -> int:
           f"decoder {list(net.decoder_layers)}, dropout {net.dropout:.3f}")
     print(f"preprocess:   {meta.preprocessing}")
     print(f"package:      cropweed_ros {meta.package_version}, created {meta.created}")
-    if meta.training:
-        print("training:     " + json.dumps(meta.training, indent=2, sort_keys=True).replace("\n", "\n              "))
+    for line in training_summary(meta.training):
+        print(line)
+    print("(the full metadata, training config included: --json)")
     return 0
+
+
+def training_summary(t: dict[str, Any]) -> list[str]:
+    """A few human lines on how a model was trained (and adapted)."""
+    if not t:
+        return ["training:     n/a"]
+    data: dict[str, Any] = t["data"] if isinstance(t.get("data"), dict) else {}
+    cfg: dict[str, Any] = t["config"] if isinstance(t.get("config"), dict) else {}
+    if data.get("source") == "sim":
+        what = f"SYNTHETIC simulator, preset {data.get('preset')} ({data.get('mode')})"
+        vary = data.get("vary") or {}
+        if vary.get("real_soil") or vary.get("real_plants"):
+            what += (f", real textures (soil on {100 * float(vary.get('real_soil', 0)):.0f} % of fields, "
+                     f"{100 * float(vary.get('real_plants', 0)):.0f} % real plant cut-outs)")
+    elif data.get("source") == "dataset":
+        what = f"labelled folder {data.get('path')}"
+    else:
+        what = str(data or "n/a")
+    val = t.get("best_val_avg_f1")
+    lines = [f"training:     {what}",
+             f"              {t.get('total_steps', '?')} steps, weights of step {t.get('steps', '?')}, "
+             f"{float(t.get('wall_time_s', 0)) / 60:.0f} min on {t.get('device', '?')}; best validation avg F1 "
+             + ("n/a" if val is None else f"{100 * float(val):.1f} %")]
+    if cfg.get("init_from"):
+        lines.append(f"              started from {cfg['init_from']}")
+    a = t.get("adaptation")
+    if isinstance(a, dict):
+        pl = a.get("pseudo_labels") or {}
+        crops = sum(int(v.get("crop_plants", 0)) for v in pl.values())
+        weeds = sum(int(v.get("weed_plants", 0)) for v in pl.values())
+        lines.append(f"adapted:      cropweed adapt, {a.get('steps')} steps on {', '.join(a.get('drives', []))} "
+                     f"(unlabelled; pseudo-labels {crops} crop / {weeds} weed plants) from {a.get('from_model')}")
+    return lines

@@ -47,3 +47,14 @@ def test_shipped_model_gives_its_golden_output(model: Path, backend: str) -> Non
     ref = g["probs"].astype(np.float32)
     assert np.abs(probs - ref).max() <= 2e-3          # float16 storage
     assert (probs.argmax(0) == ref.argmax(0)).mean() >= 0.999
+
+
+def test_info_prints_a_short_human_summary_and_json_on_request(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from cropweed_ros.cli import main
+    assert main(["info", str(MODELS[0])]) == 0
+    text = capsys.readouterr().out
+    assert "training:" in text and "--json" in text and len(text.splitlines()) < 20
+    assert main(["info", "--json", str(MODELS[0])]) == 0
+    assert json.loads(capsys.readouterr().out)["format"]
