@@ -255,6 +255,13 @@ def run(args: argparse.Namespace) -> int:
                if isinstance(data, dict) and data.get("source") == "sim" else str(data or "n/a"))
     print(f"cropweed demo: model {model} ({kind}, {meta.input_width}x{meta.input_height} at "
           f"{meta.ground_resolution_m * 1000:.1f} mm/px, trained on {trained})")
+    adaptation = t.get("adaptation") if isinstance(t.get("adaptation"), dict) else None
+    in_sample = bool(adaptation) and "sample:bonirob" in (adaptation or {}).get("drives", [])
+    if adaptation:
+        print(f"  then adapted without labels (cropweed adapt, {adaptation.get('steps')} steps) on "
+              f"{', '.join(adaptation.get('drives', []))}"
+              + ("; the six real frames below are what it adapted on (in-sample): hold-out figures are in "
+                 "docs/realfields.md" if in_sample else ""))
     bag = out / "sim_drive"
     if bag.exists():
         import shutil
@@ -286,7 +293,8 @@ def run(args: argparse.Namespace) -> int:
     print("  object-wise metric on the SYNTHETIC drive (%):")
     print("  " + format_table({"demo drive": metric}).replace("\n", "\n  "))
     print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections, "
-          f"model {real['mean_model_ms']} ms/frame; scored against weak truth (unlabelled frames):")
+          f"model {real['mean_model_ms']} ms/frame; scored against weak truth (unlabelled frames"
+          f"{', in-sample for this model' if in_sample else ''}):")
     print("  " + "\n  ".join(real.pop("weak_truth_lines")))
     print(f"pictures: {out / 'sim_drive.png'}, {out / 'bonirob_overlay.png'}")
     summary = {"model": str(model), "front_end": result.front_end, "frames": n, "masks": got,
