@@ -164,6 +164,12 @@ class RenderConfig:
     vignetting: float = 0.15           # relative darkening at the image corners
     sensor_noise: float = 2.0          # sigma in grey values
     motion_blur: float = 1.0           # blur length in output pixels along the drive
+    #: per-channel offset (R, G, B, NIR grey values) added after the light: sensor black level, NIR gain
+    channel_offset: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    #: shadows: probability per frame of a soft-edged shadow (robot body, cover) over part of the view
+    shadow_probability: float = 0.0
+    shadow_strength: float = 0.5       # the shadowed part keeps 1 - this of its light
+    defocus: float = 0.0               # Gaussian blur sigma in output pixels (lens focus)
     #: weight of real soil (a mosaic of the shipped real BoniRob frames, plants removed, recoloured to
     #: soil_rgb / soil_nir) against the procedural texture: 0 procedural only, 1 real only
     real_soil: float = 0.0
@@ -174,6 +180,11 @@ class RenderConfig:
     real_frames: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.shadow_probability <= 1.0 or not 0.0 <= self.shadow_strength < 1.0 or self.defocus < 0:
+            raise ConfigError(f"render: shadow_probability {self.shadow_probability} / shadow_strength "
+                              f"{self.shadow_strength} / defocus {self.defocus} out of range")
+        if len(self.channel_offset) != 4:
+            raise ConfigError(f"render.channel_offset: 4 values (R, G, B, NIR), got {self.channel_offset}")
         if any(not 0 <= int(i) < 6 for i in self.real_frames):
             raise ConfigError(f"render.real_frames: {self.real_frames}: the shipped sample has frames 0-5")
         if not 0.0 <= self.real_soil <= 1.0 or not 0.0 <= self.real_plants <= 1.0:

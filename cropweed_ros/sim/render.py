@@ -394,12 +394,15 @@ def view_matrix(camera: CameraModel, mount: CameraMount, pose: Pose2D, strip: Gr
 
 def camera_effects(image: np.ndarray, render: RenderConfig, vignette: np.ndarray,
                    rng: np.random.Generator) -> np.ndarray:
-    """Lighting (intensity, colour), vignetting, vertical motion blur and sensor noise."""
+    """Lighting (intensity, colour), shadows, vignetting, vertical motion blur, defocus, per-channel
+    offsets and sensor noise."""
     gain = render.light_intensity * (1 + render.light_variation * float(rng.normal()))
     chan = np.array([*render.light_rgb, 1.0], np.float32) * np.float32(gain)
     img = image.astype(np.float32)
     img *= vignette
     img *= chan
+    if render.shadow_probability > 0 and rng.random() < render.shadow_probability:
+        img *= _shadow_map(img.shape[0], img.shape[1], render.shadow_strength, rng)[..., None]
     mb = render.motion_blur
     if mb > 0.05:
         # a box of length ``mb`` pixels, with fractional end taps
@@ -408,9 +411,25 @@ def camera_effects(image: np.ndarray, render: RenderConfig, vignette: np.ndarray
         k[0] = k[-1] = mb / 2 if mb < 1 else max(0.0, (mb - (n - 2)) / 2)
         k /= k.sum()
         img = np.asarray(cv2.filter2D(img, -1, k.reshape(-1, 1), borderType=cv2.BORDER_REFLECT), np.float32)
+    if render.defocus > 0.05:
+        img = np.asarray(cv2.GaussianBlur(img, (0, 0), render.defocus), np.float32)
+    if any(render.channel_offset):
+        img += np.array(render.channel_offset, np.float32)[: img.shape[2]]
     if render.sensor_noise > 0:
         img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(render.sensor_noise)
     return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _shadow_map(h: int, w: int, strength: float, rng: np.random.Generator) -> np.ndarray:
+    """(h, w) float32 light factor: 1 - ``strength`` behind a soft edge across the view (a random
+    straight edge through the image, blurred over ~5 % of the width), 1 elsewhere."""
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    ang = rng.uniform(0, 2 * math.pi)
+    cu, cv = rng.uniform(0.2, 0.8) * w, rng.uniform(0.2, 0.8) * h
+    d = (u - cu) * math.cos(ang) + (v - cv) * math.sin(ang)
+    soft = max(1.0, 0.05 * w)
+    inside = 1.0 / (1.0 + np.exp(-d / soft))
+    return (1.0 - strength * inside).astype(np.float32)
 
 
 def vignette_map(camera: CameraModel, strength: float) -> np.ndarray:

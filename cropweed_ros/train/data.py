@@ -125,7 +125,9 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
 def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
     """A field's look drawn around the preset's: a log-uniform brightness factor (+-``spread``) and
     per-channel colour factors (+-``spread``/2) on the soil, half of both on the plants, NIR levels
-    (plants keep at least 40 grey values more NIR than soil), texture, light colour and noise."""
+    (plants keep at least 40 grey values more NIR than soil), texture, light colour (white balance)
+    and noise; and the camera: per-channel offsets (+-8 x ``spread`` grey values), defocus, motion
+    blur, and shadows over part of the view on half of the frames (at ``spread`` 1)."""
     def log_u(s: float) -> float:
         return float(np.exp(rng.uniform(-s, s)))
 
@@ -137,8 +139,16 @@ def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
     soil_nir = float(np.clip(r.soil_nir * log_u(spread), 5.0, 200.0))
     plant_rgb = colour(r.plant_rgb, spread / 2)
     plant_nir = float(np.clip(max(r.plant_nir * log_u(spread / 3), soil_nir + 40.0), 0.0, 250.0))
+    camera = {
+        # the camera: black level / NIR gain offsets, lens focus, shadows over part of the view
+        "channel_offset": tuple(float(v) for v in rng.uniform(-8 * spread, 8 * spread, 4)),
+        "defocus": float(rng.uniform(0.0, 0.8 * spread)),
+        "shadow_probability": float(min(1.0, 0.5 * spread)),
+        "shadow_strength": float(rng.uniform(0.2, 0.6)),
+        "motion_blur": float(r.motion_blur * log_u(spread / 2)),
+    }
     return dataclasses.replace(
-        r, soil_rgb=soil_rgb, soil_nir=soil_nir, plant_rgb=plant_rgb, plant_nir=plant_nir,
+        r, **camera, soil_rgb=soil_rgb, soil_nir=soil_nir, plant_rgb=plant_rgb, plant_nir=plant_nir,
         soil_contrast=float(r.soil_contrast * log_u(spread / 2)),
         clod_density=float(r.clod_density * log_u(spread / 2)),
         clod_size=float(r.clod_size * log_u(spread / 3)),

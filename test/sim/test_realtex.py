@@ -67,3 +67,30 @@ def test_config_ranges_and_per_field_draws() -> None:
     # fields without real textures are drawn exactly as before
     plain = dataclasses.replace(vary, real_soil=0.0, real_plants=0.0)
     assert plain.empty
+
+
+def test_camera_effects_shadow_offset_defocus() -> None:
+    from cropweed_ros.sim.render import camera_effects
+    img = np.full((60, 80, 4), 100, np.uint8)
+    img[20:40, 30:50] = 200
+    vig = np.ones((60, 80, 1), np.float32)
+    base = RenderConfig(sensor_noise=0.0, light_variation=0.0, motion_blur=0.0)
+    plain = camera_effects(img, base, vig, np.random.default_rng(0))
+    np.testing.assert_array_equal(plain, img)
+    off = camera_effects(img, dataclasses.replace(base, channel_offset=(5.0, 0.0, 0.0, -10.0)), vig,
+                         np.random.default_rng(0))
+    assert off[0, 0].tolist() == [105, 100, 100, 90]
+    shadow = camera_effects(img, dataclasses.replace(base, shadow_probability=1.0, shadow_strength=0.5), vig,
+                            np.random.default_rng(0)).astype(float)
+    assert shadow.min() <= 55 and shadow.max() >= 95   # part of the view at half the light
+    blur = camera_effects(img, dataclasses.replace(base, defocus=2.0), vig, np.random.default_rng(0))
+    assert 100 < int(blur[20, 30, 0]) < 200            # the edge is soft
+    with pytest.raises(ConfigError):
+        RenderConfig(shadow_strength=1.0)
+
+
+def test_generalisation_recipe_draws_the_camera_per_field() -> None:
+    from cropweed_ros.train.data import GENERALISATION_VARIATION
+    renders = [sim_config_for("realistic", "bonn2016", 128, 96, GENERALISATION_VARIATION, s).render for s in range(6)]
+    assert len({r.channel_offset for r in renders}) == 6 and len({r.defocus for r in renders}) == 6
+    assert all(0 < r.shadow_probability <= 1 for r in renders)
