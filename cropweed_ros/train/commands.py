@@ -17,7 +17,7 @@ import argparse
 import math
 import sys
 
-from .config import cli_overrides, config_with_overrides, load_train_config
+from .config import add_tuning_arguments, cli_overrides, config_with_overrides, load_train_config
 
 __all__ = ["add_arguments", "data_overrides", "run", "main"]
 
@@ -29,13 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, help="override the config's epochs")
     p.add_argument("--steps-per-epoch", type=int, help="override the config's steps per epoch")
     p.add_argument("--device", help="override the config's device (auto, cpu, cuda, cuda:N)")
-    p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
-    p.add_argument("--past-frames", choices=("backprop", "no_grad"),
-                   help="gradients through the earlier frames' encoder passes (backprop, the default) or not "
-                        "(no_grad: cheaper steps)")
-    p.add_argument("--init-from", metavar="WEIGHTS",
-                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
-                        "optimiser, schedule and best score start fresh (fine-tuning)")
+    add_tuning_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--data", metavar="PATH", help="train on this labelled dataset folder (data.source: dataset)")
     p.add_argument("--mm-per-px", type=float,

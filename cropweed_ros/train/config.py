@@ -284,6 +284,18 @@ def load_train_config(path: str | Path) -> TrainConfig:
     return load_yaml(TrainConfig, path)
 
 
+def add_tuning_arguments(p: Any) -> None:
+    """The options ``cropweed train`` and ``cropweed experiment`` share beyond epochs and device:
+    ``--lr``, ``--past-frames``, ``--init-from`` (read back by :func:`cli_overrides`)."""
+    p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
+    p.add_argument("--past-frames", choices=("backprop", "no_grad"),
+                   help="gradients through the earlier frames' encoder passes (backprop, the default) or not "
+                        "(no_grad: cheaper steps)")
+    p.add_argument("--init-from", metavar="WEIGHTS",
+                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
+                        "optimiser, schedule and best score start fresh (fine-tuning)")
+
+
 def cli_overrides(args: Any) -> dict[str, object]:
     """Dotted overrides from the training options the train and experiment commands share
     (``--epochs``, ``--steps-per-epoch``, ``--device``, ``--lr``, ``--init-from``, and

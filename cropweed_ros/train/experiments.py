@@ -24,7 +24,15 @@ from typing import Any
 from ..config import from_dict
 from ..errors import ConfigError
 from ..model.network import NetworkConfig
-from .config import AugmentConfig, DataConfig, InputConfig, TrainConfig, cli_overrides, config_with_overrides
+from .config import (
+    AugmentConfig,
+    DataConfig,
+    InputConfig,
+    TrainConfig,
+    add_tuning_arguments,
+    cli_overrides,
+    config_with_overrides,
+)
 from .data import ARRANGEMENT_VARIATION, GENERALISATION_VARIATION
 
 __all__ = ["EXPERIMENTS", "PAPER", "recipe", "run_experiment", "markdown_table", "add_arguments", "run"]
@@ -227,13 +235,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps-per-epoch", type=int, help="override the recipe's steps per epoch")
     p.add_argument("--sequences", type=int, help=f"test sequences per test set (default {EVAL_SEQUENCES})")
     p.add_argument("--device", help="training device (auto, cpu, cuda, cuda:N)")
-    p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
-    p.add_argument("--past-frames", choices=("backprop", "no_grad"),
-                   help="gradients through the earlier frames' encoder passes (backprop, the default) or not "
-                        "(no_grad: cheaper steps)")
-    p.add_argument("--init-from", metavar="WEIGHTS",
-                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
-                        "optimiser, schedule and best score start fresh (fine-tuning)")
+    add_tuning_arguments(p)
     p.add_argument("--variants", default=",".join(VARIANTS),
                    help="comma-separated variants to train and evaluate (default: %(default)s); "
                         "train one per process to use two cores, then rerun with --resume for the table")
