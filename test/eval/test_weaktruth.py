@@ -162,3 +162,20 @@ def test_crop_lattice_tells_intra_row_weeds_from_crops() -> None:
     assert (cls[20:] == ClassId.WEED).all()
     few, d_few = lattice_classes(along[:3], w[:3])
     assert math.isnan(d_few) and (few == 255).all()           # too few plants: the lattice cannot tell
+
+
+def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path) -> None:
+    """A bag's ground-truth topic is not read: weak truth only, frames fed as in `cropweed process`."""
+    from cropweed_ros.cli import main
+    from cropweed_ros.eval.commands import evaluate_weak
+    from cropweed_ros.model import default_model_path
+    from cropweed_ros.model.inference import ModelRunner
+    bag = tmp_path / "drive"
+    assert main(["simulate", "--frames", "12", "--seed", "2", "--width", "256", "--height", "192",
+                 "--out", str(bag), "--format", "mcap", "--no-progress"]) == 0
+    spec = parse_data_spec(str(bag))
+    assert spec.kind == "bag" and spec.weak
+    res, samples = evaluate_weak(ModelRunner.from_artifact(default_model_path()), spec)
+    assert res.frames == 12 and res.placed_frames == 12 and len(samples) == 4
+    assert len(res.rows_lateral_m) >= 1 and res.row_plants > 0
+    assert 0.0 <= res.soil_fp_rate <= 1.0 and 0.0 <= res.vegetation_recall <= 1.0
