@@ -382,7 +382,7 @@ def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> 
     """``cropweed evaluate`` on unlabelled real data: weak-truth figures, JSON and an optional report."""
     result, samples = evaluate_weak(runner, spec, progress=True, max_frames=args.max_sequences)
     name = args.name or Path(args.model).stem
-    print(f"{spec.label}: {name} on real, unlabelled frames")
+    print(f"{spec.label}: {name}, scored against weak truth (labels, if the data has any, are not read)")
     print("\n".join(result.lines()))
     out = {"model": str(args.model), "name": name, "data": spec.label, "synthetic": False,
            "truth": "weak truth", "weak_truth": result.to_dict()}
