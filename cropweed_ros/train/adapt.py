@@ -32,10 +32,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,33 +119,38 @@ class PseudoLabelled:
     counts: dict[str, int]
 
 
-def _drive_frames(path: str, max_frames: int | None) -> tuple[list[Frame], CameraMount]:
+def _drive_frames(path: str, max_frames: int | None) -> tuple[Iterator[Frame], CameraMount, int]:
+    """The drive's frames as a stream (a long bag is never held in memory at full size), its mount,
+    and how many frames the stream will give."""
     from ..eval.commands import parse_data_spec, weak_frames
     spec = parse_data_spec(path)
     if not spec.weak:
         raise DatasetError(f"{path}: adapt needs an unlabelled drive with odometry (a bag or a BoniRob "
                            "raw chunk)")
-    frames, mount, odometry, _ = weak_frames(spec)
-    out: list[Frame] = []
-    for f in frames:
-        if max_frames is not None and len(out) >= max_frames:
-            break
-        out.append(f)
-    if not out:
+    frames, mount, _odometry, total = weak_frames(spec)
+    if total is None:  # the bag could not say: count by reading (frames then come from memory)
+        listed = list(itertools.islice(frames, max_frames))
+        frames, total = iter(listed), len(listed)
+    n = total if max_frames is None else min(total, max_frames)
+    if n == 0:
         raise DatasetError(f"{path}: no frames")
-    return out, mount
+    return itertools.islice(frames, n), mount, n
 
 
-def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, size: tuple[int, int],
+def pseudo_label_drive(name: str, frames: Iterable[Frame], mount: CameraMount, size: tuple[int, int],
                        cfg: AdaptConfig) -> PseudoLabelled:
-    """Pseudo-labels of one drive's frames at ``size`` (w, h) (module docstring, steps 1-2)."""
+    """Pseudo-labels of one drive's frames at ``size`` (w, h) (module docstring, steps 1-2); the
+    frames are read once, in order, and only kept at ``size``."""
     w, h = size
     wk = cfg.weak
     per_frame: list[tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float, float]]]] = []
     placed_pts: list[tuple[float, float]] = []
     weights: list[float] = []
-    poses = [f.pose for f in frames]
+    poses: list[Pose2D | None] = []
+    camera = None
     for f in frames:
+        poses.append(f.pose)
+        camera = camera or f.camera
         if f.image.ndim != 3 or f.image.shape[2] < 4:
             raise DatasetError(f"{name}: adapt needs R, G, B, NIR frames; got shape {f.image.shape}")
         cam = f.camera
@@ -174,11 +180,13 @@ def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, s
         heading = _mean_heading(placed)
         rows = find_rows(np.array(placed_pts), np.array(weights), heading, wk)
     lattice = _row_lattice(per_frame, rows, heading, cfg) if cfg.intra_row and len(rows) else {}
-    counts = {"frames": len(frames), "placed_frames": len(placed), "crop_plants": 0, "weed_plants": 0,
+    if camera is None:
+        raise DatasetError(f"{name}: no frames")
+    counts = {"frames": len(poses), "placed_frames": len(placed), "crop_plants": 0, "weed_plants": 0,
               "ignored_plants": 0, "intra_row_weed_plants": 0, "soil_px": 0, "crop_px": 0, "weed_px": 0,
               "ignored_px": 0}
     images = np.stack([p[0] for p in per_frame])
-    labels = np.full((len(frames), h, w), IGNORE, np.uint8)
+    labels = np.full((len(poses), h, w), IGNORE, np.uint8)
     for k, (_img, comp_s, soil_s, plants) in enumerate(per_frame):
         lab = labels[k]
         lab[soil_s] = ClassId.SOIL
@@ -204,7 +212,7 @@ def pseudo_label_drive(name: str, frames: Sequence[Frame], mount: CameraMount, s
                        ("ignored_px", IGNORE)):
         counts[key] = int((labels == value).sum())
     path_lat = float(_lateral(np.array([(p.x, p.y) for p in placed]), heading).mean()) if placed else 0.0
-    return PseudoLabelled(name, images, labels, poses, frames[0].camera, mount,
+    return PseudoLabelled(name, images, labels, poses, camera, mount,
                           tuple(float(r - path_lat) for r in rows), counts)
 
 
@@ -278,15 +286,15 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     seqs: list[tuple[int, tuple[int, ...]]] = []
     n_frames: dict[str, int] = {}
     for path in drives:
-        frames, mount = _drive_frames(path, cfg.max_frames)
-        n_frames[str(path)] = len(frames)
-        if cfg.holdout_frames:
-            if cfg.holdout_frames >= len(frames):
-                raise ConfigError(f"{path}: holdout_frames {cfg.holdout_frames} leaves none of its "
-                                  f"{len(frames)} frames to adapt on")
-            frames = frames[:len(frames) - cfg.holdout_frames]
-        size = model_input_size(frames[0].camera, mount.height, meta)
-        d = pseudo_label_drive(str(path), frames, mount, size, cfg)
+        frames, mount, n = _drive_frames(path, cfg.max_frames)
+        n_frames[str(path)] = n
+        if cfg.holdout_frames >= n:
+            raise ConfigError(f"{path}: holdout_frames {cfg.holdout_frames} leaves none of its "
+                              f"{n} frames to adapt on")
+        head = next(frames)
+        size = model_input_size(head.camera, mount.height, meta)
+        use = itertools.islice(itertools.chain([head], frames), n - cfg.holdout_frames)
+        d = pseudo_label_drive(str(path), use, mount, size, cfg)
         data.append(d)
         seqs.extend((len(data) - 1, s) for s in _sequences(d, seq_len))
         rows = ", ".join(f"{r:+.3f} m" for r in d.rows_lateral_m) or "none"

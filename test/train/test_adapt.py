@@ -97,3 +97,18 @@ def test_adapt_refuses_labelled_or_simulated_data(tiny_model: Path, tmp_path: Pa
     with pytest.raises(ConfigError, match="leaves none"):
         adapt(tiny_model, ["sample:bonirob"], tmp_path / "y.pt", AdaptConfig(steps=1, holdout_frames=6),
               progress=False, log=lambda _m: None)
+
+
+def test_adapt_streams_a_bag(tiny_model: Path, tmp_path: Path) -> None:
+    """A bag is read as a stream; its ground-truth topic is not used."""
+    from cropweed_ros.cli import main
+    bag = tmp_path / "drive"
+    assert main(["simulate", "--frames", "10", "--seed", "3", "--width", "256", "--height", "192",
+                 "--out", str(bag), "--format", "mcap", "--no-progress"]) == 0
+    out = tmp_path / "a.pt"
+    summary = adapt(tiny_model, [str(bag)], out, AdaptConfig(steps=1, warmup_steps=1, holdout_frames=2),
+                    progress=False, log=lambda _m: None)
+    counts = summary["adaptation"]["pseudo_labels"][str(bag)]
+    assert counts["frames"] == 8 and counts["placed_frames"] == 8
+    assert summary["weak_truth"][str(bag)]["holdout"]["frames"] == "8..9"
+    assert read_metadata(out).training["adaptation"]["steps"] == 1
