@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("cropweed_ros.demo", "run the shipped model on shipped samples and report (README's main command)"),
     "info": ("cropweed_ros.model.commands_info", "print a model artifact's metadata"),
     "export": ("cropweed_ros.model.commands_export", "export a (random or checkpointed) network to a TorchScript artifact"),
-    "bench": ("cropweed_ros.model.bench", "benchmark naive vs cached inference latency"),
+    "bench": ("cropweed_ros.model.commands_bench", "benchmark naive vs cached inference latency"),
     "simulate": ("cropweed_ros.sim.commands", "generate a synthetic field drive (dataset or bag)"),
     "train": ("cropweed_ros.train.commands", "train a model from a YAML config"),
     "evaluate": ("cropweed_ros.eval.commands", "object-wise evaluation of a model on a dataset"),

@@ -19,7 +19,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -28,10 +28,6 @@ from .bags.rosbag_io import read_frames, write_bag
 from .errors import CropweedError
 from .eval.metric import MetricResult, ObjectMetric, format_table
 from .model import default_model_path
-from .model.artifact import read_metadata
-from .model.inference import ModelRunner
-from .pipeline import Pipeline, PipelineConfig, make_overlay
-from .pipeline.overlay import legend_strip
 from .sim.config import preset
 from .sim.simulator import Simulator, sim_info
 from .types import CameraMount, ClassId, Frame, colour_mask
@@ -48,6 +44,10 @@ class DriveResult:
     targets: dict[int, tuple[float, float]] = field(default_factory=dict)  # id -> odom (x, y)
     seconds: float = 0.0
     details: dict[str, Any] = field(default_factory=dict)
+
+
+if TYPE_CHECKING:  # torch stays out of `cropweed demo --help`
+    from .model.inference import ModelRunner
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -141,7 +141,8 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
 def _via_offline(bag: Path, model: Path, out: Path) -> DriveResult:
     from .bags.process import lockstep
     from .bags.rosbag_io import read_odometry
-
+    from .model.inference import ModelRunner
+    from .pipeline import Pipeline, PipelineConfig
     pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
     masks: dict[int, np.ndarray] = {}
     targets: dict[int, tuple[float, float]] = {}
@@ -192,6 +193,8 @@ def _save_rgb(path: Path, rgb: np.ndarray) -> None:
 
 
 def _sim_picture(frames: list[Frame], result: DriveResult, path: Path) -> None:
+    from .pipeline import make_overlay
+    from .pipeline.overlay import legend_strip
     picks = [frames[i] for i in np.linspace(len(frames) // 4, len(frames) - 1, 3).astype(int)]
     rows = []
     for f in picks:
@@ -212,6 +215,8 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     from .data.bonirob import read_bonirob_chunk
     from .data.samples import bonirob_sample_dir
     from .eval.weaktruth import WeakTruthMetric
+    from .pipeline import Pipeline, PipelineConfig, make_overlay
+    from .pipeline.overlay import legend_strip
 
     chunk = read_bonirob_chunk(bonirob_sample_dir())
     pipe = Pipeline(runner, PipelineConfig(mount=chunk.mount))
@@ -245,6 +250,8 @@ def _ros_available() -> bool:
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    from .model.artifact import read_metadata
+    from .model.inference import ModelRunner
     model = args.model or default_model_path()
     meta = read_metadata(model)
     kind = "sequential" if meta.network.sequential else "baseline"

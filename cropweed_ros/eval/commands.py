@@ -27,16 +27,19 @@ from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from ..errors import ConfigError, DatasetError
-from ..model.inference import ModelRunner, model_input_size
 from ..types import CameraMount, Frame, Pose2D
 from .metric import MetricResult, ObjectMetric, format_table
 from .weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
+
+if TYPE_CHECKING:  # torch stays out of `cropweed evaluate --help`
+    import torch
+
+    from ..model.inference import ModelRunner
 
 __all__ = ["DataSpec", "Evaluation", "parse_data_spec", "evaluate", "evaluate_weak", "weak_frames",
            "add_arguments", "run",
@@ -242,6 +245,7 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             seqs = seqs[:max(0, max_sequences - n_seq)]
         if not seqs:
             continue
+        from ..model.inference import model_input_size
         size = model_input_size(drive.camera, drive.mount.height, meta)
         res = drive.camera.scaled(*size).ground_resolution(drive.mount.height)
         cache = _DriveCache(drive, runner, size, 2 * length)
@@ -351,6 +355,7 @@ def run(args: argparse.Namespace) -> int:
     from ..model.inference import configure_threads
     configure_threads(args.threads)
     spec = parse_data_spec(args.data, getattr(args, "mm_per_px", None))
+    from ..model.inference import ModelRunner
     runner = ModelRunner.from_artifact(args.model, args.device)
     if spec.weak:
         return _run_weak(args, spec, runner)

@@ -26,6 +26,7 @@ import torch
 
 from .. import __version__
 from ..errors import ConfigError
+from .commands_bench import add_arguments  # the options live there, torch-free
 from .fused import fuse_network
 from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters
@@ -56,17 +57,6 @@ def _parse_size(text: str) -> tuple[int, int]:
     except ValueError as err:
         raise ConfigError(f"size must look like 512x384, got {text!r}") from err
     return w, h
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sizes", default="512x384,256x192", help="comma-separated WxH input sizes")
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1 is fastest here)")
-    p.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (median)")
-    p.add_argument("--baseline", action="store_true", help="also time the single-image baseline")
-    p.add_argument("--json", help="write the figures to this JSON file")
-    p.add_argument("--paths", action="store_true",
-                   help="also compare inference paths (fp32/bf16, channels_last, TorchScript) on a model")
-    p.add_argument("--model", help="artifact for --paths (default: the shipped model)")
 
 
 def _median_ms(fn: Callable[[], object], repeats: int) -> float:

@@ -4,12 +4,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import torch
-
 from ..config import from_dict, load_yaml
 from ..errors import ModelLoadError
-from .artifact import ModelMetadata, export_model
-from .network import NetworkConfig, SequentialFCN, count_parameters
+from .netconfig import NetworkConfig
 
 __all__ = ["add_arguments", "run"]
 
@@ -26,6 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from .artifact import ModelMetadata, export_model
+    from .network import SequentialFCN, count_parameters
     training: dict[str, object] = {"note": "random weights (untrained)"}
     size: dict[str, float] = {"width": 512, "height": 384, "ground_resolution_m": 0.001}
     if args.checkpoint:

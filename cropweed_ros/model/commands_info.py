@@ -5,7 +5,6 @@ import argparse
 from typing import Any
 
 from . import default_model_path
-from .artifact import read_metadata
 
 __all__ = ["add_arguments", "run"]
 
@@ -16,6 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .artifact import read_metadata
     path = args.model or default_model_path()
     meta = read_metadata(path)
     if args.json:

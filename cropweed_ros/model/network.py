@@ -25,64 +25,15 @@ Layers are conv-ReLU-BN-dropout as in the paper (``layer_order='paper'``) or con
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import torch
 from torch import nn
 
-from .preprocess import DEFAULT_CLIP_SIGMA, Preprocess
+from .netconfig import NetworkConfig
+from .preprocess import Preprocess
 
 __all__ = ["NetworkConfig", "SequentialFCN", "count_parameters"]
-
-
-@dataclass(frozen=True)
-class NetworkConfig:
-    """Architecture hyper-parameters. Defaults follow the paper where it states them."""
-
-    in_channels: int = 4
-    num_classes: int = 3
-    sequential: bool = True
-    seq_len: int = 5
-    growth: int = 4
-    first_filters: int = 32
-    encoder_layers: tuple[int, ...] = (4, 4, 4, 4)
-    code_layers: int = 4
-    decoder_layers: tuple[int, ...] = (4, 4, 4, 4)
-    seq_filters: int = 16
-    seq_kernels: tuple[int, ...] = (5, 7, 9)
-    seq_dilations: tuple[int, ...] = (1, 2, 4)
-    merge_filters: int = 12
-    #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
-    #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
-    dropout: float = 0.0
-    layer_order: Literal["paper", "conv_bn_relu"] = "paper"
-    blur_size: int = 5
-    blur_sigma: float = 1.0
-    clip_sigma: float = DEFAULT_CLIP_SIGMA
-
-    def __post_init__(self) -> None:
-        if self.in_channels not in (1, 3, 4):
-            raise ValueError(f"in_channels must be 1, 3 or 4, got {self.in_channels}")
-        if self.seq_len < 1 or (self.sequential and self.seq_len % 2 != 1):
-            raise ValueError(f"seq_len must be odd and >= 1, got {self.seq_len}")
-        if len(self.decoder_layers) != len(self.encoder_layers) or not self.encoder_layers:
-            raise ValueError("encoder_layers and decoder_layers need the same (non-zero) length")
-        if len(self.seq_kernels) != len(self.seq_dilations) or not self.seq_kernels:
-            raise ValueError("seq_kernels and seq_dilations need the same (non-zero) length")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
-        if self.layer_order not in ("paper", "conv_bn_relu"):
-            raise ValueError(f"layer_order must be 'paper' or 'conv_bn_relu', got {self.layer_order!r}")
-
-    @property
-    def levels(self) -> int:
-        return len(self.encoder_layers)
-
-    @property
-    def stride(self) -> int:
-        """Input sizes must be multiples of this."""
-        return 2 ** self.levels
 
 
 def count_parameters(module: nn.Module) -> int:

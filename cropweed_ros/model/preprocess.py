@@ -13,9 +13,9 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["Preprocess", "gaussian_kernel", "DEFAULT_CLIP_SIGMA"]
+from .netconfig import DEFAULT_CLIP_SIGMA
 
-DEFAULT_CLIP_SIGMA = 3.0
+__all__ = ["Preprocess", "gaussian_kernel", "DEFAULT_CLIP_SIGMA"]
 
 
 def gaussian_kernel(size: int = 5, sigma: float = 1.0) -> torch.Tensor:

@@ -18,12 +18,14 @@ Policies, chosen so that the buffer never holds two codes of the same ground:
 from __future__ import annotations
 
 from collections import deque
-
-import torch
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..keyframes import Footprint, KeyframeSelector
 from ..types import CameraModel, CameraMount, Pose2D
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["Footprint", "HistoryBuffer"]
 

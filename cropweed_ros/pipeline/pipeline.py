@@ -15,18 +15,20 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, InputError
-from ..model.inference import ModelRunner, model_input_size
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent
 from .targets import TargetConfig, WeedTarget, extract_targets
 from .tracker import TargetTracker
+
+if TYPE_CHECKING:  # the model layer (torch) is needed once a runner exists, not to import this
+    from ..model.inference import ModelRunner
 
 __all__ = ["PipelineConfig", "FrameResult", "Counters", "Pipeline"]
 
@@ -159,6 +161,7 @@ class Pipeline:
 
     def input_size_for(self, camera: CameraModel) -> tuple[int, int]:
         """Model input size (w, h) for ``camera`` at the configured mounting height."""
+        from ..model.inference import model_input_size
         return model_input_size(camera, self.cfg.mount.height, self.runner.meta)
 
     def _check(self, frame: Frame) -> None:

@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 from ..config import from_dict, load_yaml, to_dict
 from ..errors import ConfigError
-from ..model.network import NetworkConfig
+from ..model.netconfig import NetworkConfig
 
 __all__ = [
     "cli_overrides",

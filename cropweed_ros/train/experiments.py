@@ -23,7 +23,7 @@ from typing import Any
 
 from ..config import from_dict
 from ..errors import ConfigError
-from ..model.network import NetworkConfig
+from ..model.netconfig import NetworkConfig
 from .config import (
     AugmentConfig,
     DataConfig,
@@ -33,7 +33,6 @@ from .config import (
     cli_overrides,
     config_with_overrides,
 )
-from .data import ARRANGEMENT_VARIATION, GENERALISATION_VARIATION
 
 __all__ = ["EXPERIMENTS", "PAPER", "recipe", "run_experiment", "markdown_table", "add_arguments", "run"]
 
@@ -84,6 +83,7 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
         raise ConfigError(f"unknown experiment {experiment!r}; known: {sorted(EXPERIMENTS)}")
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
+    from .data import ARRANGEMENT_VARIATION, GENERALISATION_VARIATION
     # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
     # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.

@@ -1,0 +1,23 @@
+"""``cropweed bench`` on the command line: its options, without torch (``--help`` stays fast);
+the measuring is :mod:`.bench`."""
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sizes", default="512x384,256x192", help="comma-separated WxH input sizes")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1 is fastest here)")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (median)")
+    p.add_argument("--baseline", action="store_true", help="also time the single-image baseline")
+    p.add_argument("--json", help="write the figures to this JSON file")
+    p.add_argument("--paths", action="store_true",
+                   help="also compare inference paths (fp32/bf16, channels_last, TorchScript) on a model")
+    p.add_argument("--model", help="artifact for --paths (default: the shipped model)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .bench import run as bench_run
+    return bench_run(args)
