@@ -64,9 +64,46 @@ def bonirob_to_bag(chunk: Path, out: Path, *, storage: Literal["mcap", "sqlite3"
             f"({summary.storage}, {summary.end - summary.start:.2f} s): {counts}")
 
 
+def _mcap_rows(bag: Path) -> tuple[list[tuple[str, str, int]], float] | None:
+    """Topics, types, counts and span from an MCAP file's summary section (no message is read:
+    instant on a large bag), or None when the bag is not MCAP or has no statistics."""
+    files = [bag] if bag.is_file() else sorted(bag.glob("*.mcap")) if bag.is_dir() else []
+    if not files or any(f.suffix != ".mcap" for f in files):
+        return None
+    from mcap.reader import make_reader
+    counts: dict[tuple[str, str], int] = {}
+    start, end = None, None
+    for f in files:
+        with f.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+        if summary is None or summary.statistics is None:
+            return None
+        st = summary.statistics
+        for cid, n in st.channel_message_counts.items():
+            ch = summary.channels[cid]
+            schema = summary.schemas.get(ch.schema_id)
+            key = (ch.topic, schema.name if schema is not None else "?")
+            counts[key] = counts.get(key, 0) + n
+        if st.message_count:
+            start = st.message_start_time if start is None else min(start, st.message_start_time)
+            end = st.message_end_time if end is None else max(end, st.message_end_time)
+    rows = sorted((t, ty, n) for (t, ty), n in counts.items())
+    return rows, ((end - start) * 1e-9 if start is not None and end is not None else 0.0)
+
+
 def _info(bag: Path) -> str:
     from rosbags.highlevel import AnyReader
 
+    try:
+        fast = _mcap_rows(bag)
+    except Exception:  # a damaged summary: fall back to reading the bag
+        fast = None
+    if fast is not None:
+        rows, span = fast
+        width = max((len(t) for t, _, _ in rows), default=5)
+        lines = [f"{bag}: {len(rows)} topics, {span:.2f} s (from the MCAP summary)"]
+        lines += [f"  {t.ljust(width)}  {n:6d}  {ty}" for t, ty, n in rows]
+        return "\n".join(lines)
     try:
         with AnyReader([bag], default_typestore=TYPESTORE) as reader:
             rows = sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)

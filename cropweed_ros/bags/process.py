@@ -297,6 +297,9 @@ def find_bags(paths: Sequence[str | Path]) -> list[Path]:
                 raise BagError(f"{p}: neither a bag (no metadata.yaml) nor a folder of bags "
                                f"(ROS 2 bag directories, {', '.join(_BAG_FILE_SUFFIXES)} files)")
             bags.extend(inner)
+        elif p.exists():
+            raise BagError(f"{p}: not a bag (expected a ROS 2 bag directory with metadata.yaml, or a "
+                           f"{', '.join(_BAG_FILE_SUFFIXES)} file)")
         else:
             raise BagError(f"{p}: no such bag")
     names = [b.name for b in bags]

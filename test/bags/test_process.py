@@ -155,6 +155,9 @@ def test_target_messages() -> None:
 def test_find_bags_errors(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="no such bag"):
         find_bags([tmp_path / "missing"])
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(BagError, match="not a bag"):
+        find_bags([tmp_path / "notes.txt"])
     with pytest.raises(BagError, match="neither a bag"):
         find_bags([tmp_path])
     bag = _bag(tmp_path, "drive")
@@ -191,3 +194,18 @@ def test_bonirob_sample_to_bag_then_process(tmp_path: Path, model: Path, capsys:
     msgs = _read(out)
     assert len(msgs["/segmenter/label_mask"]) == 6 and len(msgs["/segmenter/overlay"]) == 6
     assert msgs["/segmenter/overlay"][0].encoding == "rgb8"
+
+
+def test_bag_info_reads_the_mcap_summary_and_agrees_with_a_full_read(tmp_path: Path) -> None:
+    from cropweed_ros.bags.commands import _info, _mcap_rows
+    bag = tmp_path / "sample"
+    assert main(["bag", "from-bonirob", "--sample", "--out", str(bag), "--no-progress"]) == 0
+    fast = _mcap_rows(bag)
+    assert fast is not None
+    rows, span = fast
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        full = sorted((c.topic, c.msgtype, c.msgcount) for c in reader.connections)
+    assert rows == full and span > 0
+    assert "from the MCAP summary" in _info(bag)
+    assert _mcap_rows(tmp_path / "missing") is None
