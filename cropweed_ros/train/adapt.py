@@ -11,9 +11,10 @@ labels itself, weakly. Per drive (a bag or an unpacked BoniRob chunk, frames wit
    ``weed_min_distance_m`` from every row line is pseudo-labelled *weed*. On a row line (within
    ``row_band_m``), the **crop lattice** decides: the seeding distance from the periodogram of the
    row's plants along the row, the local phase from its neighbours; a plant on a lattice node is
-   *crop*, one between nodes an intra-row *weed* (``intra_row``; without it every row plant is
-   crop). Plants in between, unsure ones, plant edges, and plants of frames without a pose are not
-   labelled (ignored by the loss): only confident pixels teach.
+   *crop*, one between nodes is left out (an intra-row *weed* with ``intra_row_weeds``; with
+   ``intra_row`` off every row plant is crop). Plants in between, unsure ones, plant edges, and
+   plants of frames without a pose are not labelled (ignored by the loss): only confident pixels
+   teach.
 3. **Fine-tune** the model on sequences of the drive's keyframes (the node's history rule) with these
    pseudo-labels: Adam, a short cosine schedule, weighted cross-entropy, horizontal flips and a
    brightness jitter. BatchNorm runs in training mode, so its statistics move to the new field.
