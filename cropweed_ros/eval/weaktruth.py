@@ -33,8 +33,9 @@ import numpy as np
 from ..errors import InputError
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
-__all__ = ["WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric",
-           "ndvi", "vegetation_mask", "weak_frame", "find_rows", "WEAK_TRUTH"]
+__all__ = ["WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric", "PlantMap",
+           "ndvi", "vegetation_mask", "plant_map", "weak_frame", "find_rows", "drive_rows", "lattice_spacing",
+           "lattice_classes", "WEAK_TRUTH"]
 
 #: the label every weak-truth figure carries
 WEAK_TRUTH = "weak truth"
@@ -139,20 +140,70 @@ class WeakFrame:
     placed: bool               # had a pose
 
 
+@dataclass(frozen=True)
+class PlantMap:
+    """A frame's weak truth: vegetation and soil masks (H, W) bool, plant components (H, W) int32
+    (0 = none, plant j-1 is component j), and per plant its centroid in pixels (``u``, ``v``) and
+    in odometry metres (``x``, ``y``; NaN without a pose), leaf area (m^2) and pixel count."""
+
+    vegetation: np.ndarray
+    soil: np.ndarray
+    components: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    area_m2: np.ndarray
+    pixels: np.ndarray
+    m_per_px: float
+
+
+def plant_map(frame: Frame, mount: CameraMount, cfg: WeakTruthConfig | None = None,
+              pose: Pose2D | None = None) -> PlantMap:
+    """Vegetation, soil and the plants of ``frame`` placed with ``pose`` (default: the frame's)."""
+    cfg = cfg or WeakTruthConfig()
+    cam = frame.camera
+    m_per_px = cam.ground_resolution(mount.height)
+    veg = vegetation_mask(frame.image, m_per_px, cfg)
+    margin = _px(cfg.soil_margin_m, m_per_px)
+    near = cv2.dilate(veg.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2)) \
+        if margin > 0 else veg.astype(np.uint8)
+    n, comp, stats, cents = cv2.connectedComponentsWithStats(veg.astype(np.uint8), connectivity=8)
+    us, vs = cents[1:, 0].astype(np.float64), cents[1:, 1].astype(np.float64)
+    pose = pose or frame.pose
+    if pose is not None and n > 1:
+        bx, by = mount.pixel_to_base(cam, us, vs)
+        xs, ys = pose.base_to_odom(bx, by)
+    else:
+        xs = ys = np.full(n - 1, math.nan)
+    pixels = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
+    px_area = (mount.height / cam.fx) * (mount.height / cam.fy)
+    return PlantMap(veg, near == 0, comp.astype(np.int32), us, vs, np.asarray(xs, np.float64),
+                    np.asarray(ys, np.float64), pixels * px_area, pixels, m_per_px)
+
+
+def drive_rows(points: np.ndarray, weights: np.ndarray, poses: Sequence[Pose2D],
+               cfg: WeakTruthConfig | None = None) -> tuple[np.ndarray, float, float]:
+    """The row lines of a drive's placed plants (:func:`find_rows`): their lateral positions in the
+    odometry frame, the drive's heading, and the robot's mean lateral position (rows relative to
+    its path are ``rows - path``). No rows without plants or poses."""
+    if len(points) == 0 or not poses:
+        return np.zeros(0), 0.0, 0.0
+    heading = _mean_heading(poses)
+    rows = find_rows(points, weights, heading, cfg)
+    path = float(_lateral(np.array([(p.x, p.y) for p in poses]), heading).mean())
+    return rows, heading, path
+
+
 def weak_frame(frame: Frame, labels: np.ndarray, mount: CameraMount, cfg: WeakTruthConfig | None = None,
                pose: Pose2D | None = None) -> WeakFrame:
     """Compare predicted ``labels`` (at the frame's camera size) with the frame's weak truth."""
     cfg = cfg or WeakTruthConfig()
-    cam = frame.camera
     if labels.shape != frame.image.shape[:2]:
         raise InputError(f"labels {labels.shape} do not match the image {frame.image.shape[:2]}")
-    m_per_px = cam.ground_resolution(mount.height)
-    veg = vegetation_mask(frame.image, m_per_px, cfg)
+    pm = plant_map(frame, mount, cfg, pose)
+    veg, soil, m_per_px = pm.vegetation, pm.soil, pm.m_per_px
     pred_veg = labels != ClassId.SOIL
-    margin = _px(cfg.soil_margin_m, m_per_px)
-    near = cv2.dilate(veg.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2)) \
-        if margin > 0 else veg.astype(np.uint8)
-    soil = near == 0
     # phantom weeds: predicted weed components that lie mostly off vegetation
     min_px = cfg.min_plant_area_m2 / (m_per_px * m_per_px)
     n, comp, stats, _ = cv2.connectedComponentsWithStats((labels == ClassId.WEED).astype(np.uint8), connectivity=8)
@@ -163,28 +214,16 @@ def weak_frame(frame: Frame, labels: np.ndarray, mount: CameraMount, cfg: WeakTr
             area = int(stats[i, cv2.CC_STAT_AREA])
             if area >= min_px and on_veg[i] < cfg.phantom_max_vegetation * area:
                 phantoms += 1
-    # plants with their centroids in odometry coordinates
-    pose = pose or frame.pose
-    n, comp, stats, cents = cv2.connectedComponentsWithStats(veg.astype(np.uint8), connectivity=8)
-    plants: list[WeakPlant] = []
-    if n > 1:
-        crop = np.bincount(comp[labels == ClassId.CROP], minlength=n)
-        weed = np.bincount(comp[labels == ClassId.WEED], minlength=n)
-        us, vs = cents[1:, 0], cents[1:, 1]
-        if pose is not None:
-            bx, by = mount.pixel_to_base(cam, us, vs)
-            xs, ys = pose.base_to_odom(bx, by)
-        else:
-            xs = ys = np.full(n - 1, math.nan)
-        px_area = (mount.height / cam.fx) * (mount.height / cam.fy)
-        for j in range(1, n):
-            plants.append(WeakPlant(float(us[j - 1]), float(vs[j - 1]), float(xs[j - 1]), float(ys[j - 1]),
-                                    float(stats[j, cv2.CC_STAT_AREA] * px_area), int(stats[j, cv2.CC_STAT_AREA]),
-                                    int(crop[j]), int(weed[j])))
+    # the plants, with the model's crop and weed pixels on each
+    n = len(pm.pixels) + 1
+    crop = np.bincount(pm.components[labels == ClassId.CROP], minlength=n)
+    weed = np.bincount(pm.components[labels == ClassId.WEED], minlength=n)
+    plants = tuple(WeakPlant(float(pm.u[j]), float(pm.v[j]), float(pm.x[j]), float(pm.y[j]), float(pm.area_m2[j]),
+                             int(pm.pixels[j]), int(crop[j + 1]), int(weed[j + 1])) for j in range(n - 1))
     return WeakFrame(stamp=float(frame.stamp), vegetation_px=int(veg.sum()),
                      vegetation_hit_px=int((veg & pred_veg).sum()), soil_px=int(soil.sum()),
                      soil_fp_px=int((soil & pred_veg).sum()), phantom_weeds=phantoms,
-                     plants=tuple(plants), placed=pose is not None)
+                     plants=plants, placed=(pose or frame.pose) is not None)
 
 
 def find_rows(points: np.ndarray, weights: np.ndarray, heading: float, cfg: WeakTruthConfig | None = None
@@ -362,17 +401,11 @@ class WeakTruthMetric:
         veg = sum(f.vegetation_px for f in fr)
         soil = sum(f.soil_px for f in fr)
         placed = [p for f in fr if f.placed for p in f.plants]
-        rows = np.zeros(0)
-        on_row: list[bool] = []
-        if placed and self.poses:
-            heading = _mean_heading(self.poses)
-            pts = np.array([(p.x, p.y) for p in placed])
-            rows = find_rows(pts, np.array([p.area_m2 for p in placed]), heading, self.cfg)
-            lat = _lateral(pts, heading)
-            on_row = [bool(len(rows)) and float(np.min(np.abs(rows - v))) <= self.cfg.row_band_m for v in lat]
-            # reported relative to the robot's mean path (base_link), left positive
-            path = float(_lateral(np.array([(p.x, p.y) for p in self.poses]), heading).mean())
-            rows = rows - path
+        pts = np.array([(p.x, p.y) for p in placed]).reshape(-1, 2)
+        rows, heading, path = drive_rows(pts, np.array([p.area_m2 for p in placed]), self.poses, self.cfg)
+        lat = _lateral(pts, heading)
+        on_row = [bool(len(rows)) and float(np.min(np.abs(rows - v))) <= self.cfg.row_band_m for v in lat]
+        rows = rows - path  # reported relative to the robot's mean path (base_link), left positive
         row = [p for p, r in zip(placed, on_row, strict=True) if r]
         off = [p for p, r in zip(placed, on_row, strict=True) if not r]
         return WeakTruthResult(

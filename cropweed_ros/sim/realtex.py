@@ -18,7 +18,7 @@ Loaded once per process from :func:`~cropweed_ros.data.samples.bonirob_sample_di
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -49,10 +49,13 @@ class RealTextures:
     res: float
     soil_mean: np.ndarray             # (4,) mean soil colour
     plant_mean: np.ndarray            # (4,) mean plant colour
+    #: soil images and hole masks resized per ground resolution (one simulator renders many tiles)
+    _resized_cache: dict[float, tuple[list[np.ndarray], list[np.ndarray]]] = field(
+        default_factory=dict, compare=False, repr=False)
 
     def _resized(self, res: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """The soil images and hole masks at ``res`` m/px (cached: one simulator renders many tiles)."""
-        cache = _RESIZED.setdefault(id(self), {})
+        cache = self._resized_cache
         if res not in cache:
             scale = self.res / res
             sizes = [(max(8, round(s.shape[1] * scale)), max(8, round(s.shape[0] * scale))) for s in self.soil]
@@ -98,9 +101,6 @@ class RealTextures:
                 wsum[y:y + ph, x:x + pw] += feather
         tile = acc[:h, :w] / np.maximum(wsum[:h, :w], 1e-6)
         return tile * (np.asarray(mean, np.float32) / self.soil_mean)
-
-
-_RESIZED: dict[int, dict[float, tuple[list[np.ndarray], list[np.ndarray]]]] = {}
 
 
 @functools.lru_cache(maxsize=2)

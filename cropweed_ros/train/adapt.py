@@ -46,14 +46,7 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, DatasetError
-from ..eval.weaktruth import (
-    WeakTruthConfig,
-    _lateral,
-    _mean_heading,
-    find_rows,
-    lattice_classes,
-    vegetation_mask,
-)
+from ..eval.weaktruth import WeakTruthConfig, _lateral, drive_rows, lattice_classes, plant_map
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]
@@ -154,32 +147,18 @@ def pseudo_label_drive(name: str, frames: Iterable[Frame], mount: CameraMount, s
         camera = camera or f.camera
         if f.image.ndim != 3 or f.image.shape[2] < 4:
             raise DatasetError(f"{name}: adapt needs R, G, B, NIR frames; got shape {f.image.shape}")
-        cam = f.camera
-        m_per_px = cam.ground_resolution(mount.height)
-        veg = vegetation_mask(f.image, m_per_px, wk)
-        margin = max(0, int(round(wk.soil_margin_m / m_per_px)))
-        near = cv2.dilate(veg.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
-        n, comp, stats, cents = cv2.connectedComponentsWithStats(veg.astype(np.uint8), connectivity=8)
+        pm = plant_map(f, mount, wk)
         plants: list[tuple[float, float, float]] = []
-        if f.pose is not None and n > 1:
-            bx, by = mount.pixel_to_base(cam, cents[1:, 0], cents[1:, 1])
-            xs, ys = f.pose.base_to_odom(bx, by)
-            px_area = (mount.height / cam.fx) * (mount.height / cam.fy)
-            for j in range(1, n):
-                area = float(stats[j, cv2.CC_STAT_AREA]) * px_area
-                plants.append((float(xs[j - 1]), float(ys[j - 1]), area))
-                placed_pts.append((float(xs[j - 1]), float(ys[j - 1])))
-                weights.append(area)
+        if f.pose is not None:
+            plants = [(float(x), float(y), float(a)) for x, y, a in zip(pm.x, pm.y, pm.area_m2, strict=True)]
+            placed_pts.extend((x, y) for x, y, _ in plants)
+            weights.extend(a for _, _, a in plants)
         img = cv2.resize(f.image, (w, h), interpolation=cv2.INTER_AREA)
-        comp_s = cv2.resize(comp.astype(np.int32).astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
-        soil_s = cv2.resize((near == 0).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        comp_s = cv2.resize(pm.components.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
+        soil_s = cv2.resize(pm.soil.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
         per_frame.append((img, comp_s.astype(np.int32), soil_s, plants))
     placed = [p for p in poses if p is not None]
-    rows = np.zeros(0)
-    heading = 0.0
-    if placed and placed_pts:
-        heading = _mean_heading(placed)
-        rows = find_rows(np.array(placed_pts), np.array(weights), heading, wk)
+    rows, heading, path_lat = drive_rows(np.array(placed_pts).reshape(-1, 2), np.array(weights), placed, wk)
     lattice = _row_lattice(per_frame, rows, heading, cfg) if cfg.intra_row and len(rows) else {}
     if camera is None:
         raise DatasetError(f"{name}: no frames")
@@ -212,7 +191,6 @@ def pseudo_label_drive(name: str, frames: Iterable[Frame], mount: CameraMount, s
     for key, value in (("soil_px", ClassId.SOIL), ("crop_px", ClassId.CROP), ("weed_px", ClassId.WEED),
                        ("ignored_px", IGNORE)):
         counts[key] = int((labels == value).sum())
-    path_lat = float(_lateral(np.array([(p.x, p.y) for p in placed]), heading).mean()) if placed else 0.0
     return PseudoLabelled(name, images, labels, poses, camera, mount,
                           tuple(float(r - path_lat) for r in rows), counts)
 
@@ -370,7 +348,7 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     # before / after on the same drives, weak truth
     before, after = ModelRunner.from_artifact(model), ModelRunner.from_artifact(out)
     table: dict[str, Any] = {}
-    samples: dict[str, Any] = {}
+    pictured: dict[str, Any] = {}   # the after-result (held-out part when there is one) and its samples
     for path in drives:
         n = n_frames[str(path)]
         parts = [("all frames (adapted on)" if not cfg.holdout_frames else "all frames", 0, n)]
@@ -384,7 +362,7 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
             key_part = "all" if first == 0 else "holdout"
             table[str(path)][key_part] = {"frames": f"{first}..{first + count - 1}", "before": rb.to_dict(),
                                           "after": ra.to_dict()}
-            samples[str(path)] = sa
+            pictured[str(path)] = (ra, sa)
             log(f"{path}, {label_part}: WEAK TRUTH before -> after adapting")
             for key, label, pct in (("soil_fp_rate", "soil false positives", True),
                                     ("phantom_weeds_per_frame", "phantom weeds per frame", False),
@@ -399,12 +377,8 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
         rep = Path(report)
         rep.mkdir(parents=True, exist_ok=True)
         (rep / "adapt.json").write_text(json.dumps(summary, indent=2) + "\n")
-        for path in drives:
-            key = str(path)
-            from ..eval.weaktruth import WeakTruthResult
-            res = _result_from_dict(table[key]["holdout" if cfg.holdout_frames else "all"]["after"],
-                                    WeakTruthResult)
-            write_weak_report(rep / _slug(Path(key).name or "drive"), f"{out.stem} (adapted)", res, samples[key])
+        for key, (res, samples) in pictured.items():
+            write_weak_report(rep / _slug(Path(key).name or "drive"), f"{out.stem} (adapted)", res, samples)
         log(f"wrote {rep / 'adapt.json'} and pictures in {rep}")
     log(f"wrote {out} ({cfg.steps} steps, {train_s:.0f} s)")
     return summary
@@ -432,14 +406,6 @@ def _replay_stream(training: dict[str, Any], cfg: AdaptConfig, log: Any) -> Any:
             yield from stream.epoch(epoch)
             epoch += 1
     return endless()
-
-
-def _result_from_dict(d: dict[str, Any], cls: Any) -> Any:
-    cfg = WeakTruthConfig(**d["config"])
-    names = {f.name for f in dataclasses.fields(cls)} - {"config"}
-    kwargs = {k: d[k] for k in names}
-    kwargs["rows_lateral_m"] = tuple(kwargs["rows_lateral_m"])
-    return cls(**kwargs, config=cfg)
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:
