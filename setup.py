@@ -47,7 +47,7 @@ setup(
         "ros": ROS_WHEELS,
         "train": ["matplotlib>=3.7"],
         "test": ["pytest>=7", "ruff>=0.5", "mypy>=1.8", "matplotlib>=3.7", "colcon-core",
-                 "colcon-ros", "colcon-python-setup-py"],
+                 "colcon-ros", "colcon-python-setup-py", "colcon-package-selection"],
     },
     entry_points={
         "console_scripts": [

@@ -4,24 +4,83 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from ..errors import CropweedError
+from ..errors import ConfigError, CropweedError
+from ..resources import share_dirs
 
-__all__ = ["run_node"]
+__all__ = ["run_node", "resolve_params_files"]
+
+#: rcl's options that take a parameters file
+_PARAMS_FLAGS = ("--params-file",)
+
+
+def resolve_params_files(argv: Sequence[str], cwd: Path | None = None) -> tuple[list[str], list[str]]:
+    """``argv`` with each ``--params-file FILE`` (inside ``--ros-args``) made absolute, and notes.
+
+    A relative FILE that is not in the working directory is looked up in the package's share
+    directories (``config/segmenter.yaml`` then works from anywhere, as after ``colcon build`` or
+    ``pip install``); a file found nowhere raises a ConfigError that lists the places tried.
+    """
+    cwd = Path.cwd() if cwd is None else cwd
+    out, notes = list(argv), []
+    in_ros = False
+    for i, arg in enumerate(out):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in _PARAMS_FLAGS:
+            if i + 1 >= len(out) or out[i + 1].startswith("-"):
+                raise ConfigError(f"{arg} needs a file: {arg} config/segmenter.yaml")
+            given = Path(out[i + 1]).expanduser()
+            here = given if given.is_absolute() else cwd / given
+            if here.is_file():
+                out[i + 1] = str(here)
+                continue
+            tried = [here] + ([] if given.is_absolute() else [share / given for share in share_dirs()])
+            found = next((t for t in tried[1:] if t.is_file()), None)
+            if found is None:
+                raise ConfigError(f"params file {str(given)!r} not found (looked in: "
+                                  + ", ".join(str(t) for t in tried) + ")")
+            out[i + 1] = str(found)
+            notes.append(f"params file {given} is not in {cwd}; using {found}")
+    return out, notes
 
 
 def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentParser,
              argv: Sequence[str]) -> int:
-    """0 after a clean shutdown (Ctrl-C included); 1 with one ``<name>: fatal: ...`` line when the
-    node cannot start (bad model, bad parameter); 130 when interrupted during start-up."""
-    argv = list(argv)
-    parser.parse_args(remove_ros_args(argv)[1:])  # --help exits here, before rclpy starts
-    rclpy.init(args=argv)
+    """0 after a clean shutdown (Ctrl-C after ``ready`` included); 1 with one ``<name>: fatal: ...``
+    line when the node cannot start (bad model, bad parameter, missing params file); 2 for ROS
+    arguments rcl cannot parse; 130 when interrupted during start-up.
+
+    The node's ``ready_message`` (if any) is logged here, once the executor holds the node, so a
+    signal that follows the ``ready`` line always lands in the spin and stops the node cleanly.
+    """
+    from rclpy._rclpy_pybind11 import RCLError
+    try:
+        argv, notes = resolve_params_files(argv)
+    except CropweedError as err:
+        print(f"{name}: fatal: {err}", file=sys.stderr)
+        return 1
+    try:
+        rest = remove_ros_args(argv)
+    except RCLError as err:  # RCLInvalidROSArgsError and friends: one line, not a traceback
+        print(f"{name}: fatal: bad ROS arguments: {_rcl_reason(err)}", file=sys.stderr)
+        return 2
+    parser.parse_args(rest[1:])  # --help exits here, before rclpy starts
+    for note in notes:
+        print(f"{name}: {note}", file=sys.stderr)
+    try:
+        rclpy.init(args=argv)
+    except RCLError as err:
+        print(f"{name}: fatal: bad ROS arguments: {_rcl_reason(err)}", file=sys.stderr)
+        return 2
     try:
         node = factory()
     except CropweedError as err:
@@ -32,8 +91,11 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
         rclpy.try_shutdown()
         return 130
     executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
+        executor.add_node(node)
+        ready = getattr(node, "ready_message", None)
+        if ready:
+            node.get_logger().info(ready)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -42,3 +104,9 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _rcl_reason(err: Exception) -> str:
+    """rcl's message without the C source locations (``, at /project/src/...``)."""
+    text = str(err).strip()
+    return text.split(", at /")[0].removeprefix("Failed to parse ROS arguments: ")

@@ -123,7 +123,8 @@ class SegmenterNode(Node):
         self._worker = threading.Thread(target=self._work, name="segmenter_worker", daemon=True)
         self._worker.start()
         meta = self.runner.meta
-        self.get_logger().info(
+        # logged by entry.run_node once the executor spins (a Ctrl-C after it is a clean stop)
+        self.ready_message = (
             f"ready: policy {p.policy}, input {p.input_mode}, model {meta.network.in_channels}ch "
             f"seq {self.runner.seq_len} at {meta.ground_resolution_m * 1e3:.2f} mm/px, device {p.device}")
 

@@ -16,7 +16,7 @@ from ..errors import ConfigError
 from ..pipeline import PipelineConfig
 from ..types import CameraMount
 
-__all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params"]
+__all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params", "parse_override"]
 
 _PIPE = PipelineConfig()
 _MOUNT = CameraMount()
@@ -146,3 +146,34 @@ def check_params(params: SegmenterParams) -> SegmenterParams:
         if reason:
             raise ConfigError(reason)
     return params
+
+
+def parse_override(name: str, text: str) -> Any:
+    """A parameter's value from its text (a launch argument ``name:=text``), typed like its default.
+
+    ``bool``: true/false (any case); ``int``/``float``: numbers; ``str``: as given. Raises
+    ConfigError naming the parameter for an unknown name, an unparsable or an out-of-range value.
+    """
+    fields = {f.name: f for f in dataclasses.fields(SegmenterParams)}
+    if name not in fields:
+        raise ConfigError(f"unknown parameter {name!r}")
+    default = getattr(SegmenterParams(), name)
+    value: Any
+    try:
+        if isinstance(default, bool):
+            low = text.strip().lower()
+            if low not in ("true", "false"):
+                raise ValueError(text)
+            value = low == "true"
+        elif isinstance(default, int):
+            value = int(text)
+        elif isinstance(default, float):
+            value = float(text)
+        else:
+            value = text
+    except ValueError:
+        raise ConfigError(f"{name}: {text!r} is not a {type(default).__name__}") from None
+    reason = validate_value(name, value)
+    if reason:
+        raise ConfigError(reason)
+    return value

@@ -106,7 +106,8 @@ class StamperNode(Node):
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, qos)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         c = self.scheduler.cfg
-        self.get_logger().info(
+        # logged by entry.run_node once the executor spins (a Ctrl-C after it is a clean stop)
+        self.ready_message = (
             f"ready: targets {p.markers_topic}, odometry {p.odom_topic}, triggers "
             f"{self.pub_trigger.topic_name}; tool {c.tool_offset_x:.3f} m behind the camera, "
             f"{c.tool_offset_y:+.3f} m left, radius {c.tool_radius:.3f} m, reach +-{c.tool_reach:.3f} m, "

@@ -150,3 +150,23 @@ def test_missing_or_corrupt_model_exits_non_zero(content: bytes | None, ros_env,
     assert f"segmenter: fatal: {path}: " in out.stderr
     assert ("no such model file" if content is None else "not a TorchScript archive") in out.stderr
     assert "Traceback" not in out.stderr + out.stdout
+
+
+def test_params_file_resolves_outside_the_repository(ros_env, tmp_path: Path) -> None:
+    """``--params-file config/segmenter.yaml`` from another directory finds the package's copy; a
+    missing file and unparsable ROS arguments give one ``fatal`` line, not a traceback."""
+    exe = resolve_executable("segmenter")
+    missing = tmp_path / "none.pt"
+    out = subprocess.run([*exe.argv, "--ros-args", "--params-file", "config/segmenter.yaml",
+                          "-p", f"model_path:={missing}"], env=ros_env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1, out.stderr
+    assert "params file config/segmenter.yaml is not in" in out.stderr
+    assert f"segmenter: fatal: {missing}: no such model file" in out.stderr  # got past the params file
+    for args, rc, text in ((["--params-file", "nope.yaml"], 1, "params file 'nope.yaml' not found"),
+                           (["-p"], 2, "bad ROS arguments")):
+        out = subprocess.run([*exe.argv, "--ros-args", *args], env=ros_env, cwd=tmp_path,
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == rc, out.stderr
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("segmenter: fatal: ") and text in lines[0], out.stderr

@@ -40,7 +40,8 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
             shutil.copy2(p, src / name)
     out = subprocess.run([sys.executable, "-m", "colcon", "--log-base", str(root / "log"), "build",
                           "--base-paths", str(root / "src"), "--build-base", str(root / "build"),
-                          "--install-base", str(root / "install")],
+                          "--install-base", str(root / "install"),
+                          "--packages-select", "cropweed_ros"],  # as the README writes it
                          cwd=root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     return root / "install"
