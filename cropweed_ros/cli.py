@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from . import __version__
 from .errors import CropweedError
 
-__all__ = ["main", "COMMANDS"]
+__all__ = ["main", "COMMANDS", "CropweedParser"]
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -35,8 +35,32 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to an option's help unless it says its default already or has none
+    worth showing (None, False, an empty list)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (text and "default" not in text.lower() and "%(default)" not in text
+                and default not in (None, False, argparse.SUPPRESS, [], ())
+                and (action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE))):
+            text += " (default: %(default)s)"
+        return text
+
+
+class CropweedParser(argparse.ArgumentParser):
+    """No abbreviations (``--frame 5`` must not silently mean ``--frames 5``) and defaults shown;
+    nested sub-commands (``cropweed bag info``) get the same, as argparse makes them of this class."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+
+
 def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
-    parser = argparse.ArgumentParser(prog="cropweed", description=__doc__.splitlines()[0], allow_abbrev=False)
+    parser = CropweedParser(prog="cropweed", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"cropweed_ros {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, helptext) in COMMANDS.items():
@@ -46,6 +70,11 @@ def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    # progress and results as they happen, also when piped (`cropweed evaluate ... | tee log`)
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            reconfigure(line_buffering=True)
     parser, _ = _parser()
     if not argv or argv[0] not in COMMANDS:
         parser.parse_args(argv or ["--help"])
@@ -57,8 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as err:
         print(f"cropweed {name}: not available ({err})", file=sys.stderr)
         return 2
-    # no abbreviations: ``--frame 5`` must not silently mean ``--frames 5``
-    sub = argparse.ArgumentParser(prog=f"cropweed {name}", description=helptext, allow_abbrev=False)
+    sub = CropweedParser(prog=f"cropweed {name}", description=helptext)
     module.add_arguments(sub)
     args = sub.parse_args(rest)
     try:

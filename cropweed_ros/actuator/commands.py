@@ -49,8 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--via-node", action="store_true",
                         help="run real segmenter + stamper processes over DDS on a replayed bag")
     parser.add_argument("--frames", type=int, default=40, help="camera frames per drive")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--mode", choices=("realistic", "arrangement"), default="realistic")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the simulated fields")
+    parser.add_argument("--mode", choices=("realistic", "arrangement"), default="realistic",
+                        help="realistic fields, or binary blobs (arrangement only)")
     parser.add_argument("--width", type=int, help="rendered image width (default 512)")
     parser.add_argument("--height", type=int, help="rendered image height (default 384)")
     parser.add_argument("--out", type=Path, default=Path("fieldtest"), help="folder for the pictures + JSON")

@@ -26,13 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     conv.add_argument("chunk", nargs="?", type=Path, help="unpacked chunk folder (camera/, odometry/, ...)")
     conv.add_argument("--sample", action="store_true", help="convert the sample shipped with the package")
     conv.add_argument("--out", type=Path, required=True, help="output bag directory (must not exist)")
-    conv.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    conv.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of the output bag")
     conv.add_argument("--separate-channels", action="store_true",
                       help="also write /camera/jai/rgb/image (rgb8) + /camera/jai/nir/image (mono8)")
     conv.add_argument("--camera-height", type=float, default=0.85, help="camera height [m] (not in the files)")
-    conv.add_argument("--no-progress", action="store_true")
+    conv.add_argument("--no-progress", action="store_true", help="no progress bar")
     info = sub.add_parser("info", help="topics, counts and time span of a bag")
-    info.add_argument("bag", type=Path)
+    info.add_argument("bag", type=Path, help="a ROS 2 bag folder (MCAP or sqlite3), an .mcap file or a ROS 1 .bag")
 
 
 def bonirob_to_bag(chunk: Path, out: Path, *, storage: Literal["mcap", "sqlite3"] = "mcap", separate_channels: bool = False,

@@ -322,7 +322,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--source", choices=("auto", "rgbn", "separate"), default="auto",
                         help="4-channel topic, rgb + nir topics, or whichever the bag has")
     parser.add_argument("--namespace", default="/segmenter", help="output topic namespace (the node's name)")
-    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of the output bags")
     parser.add_argument("--overlay", action="store_true", help="also write <namespace>/overlay (rgb8)")
     parser.add_argument("--no-eval", action="store_true", help="skip the ground-truth evaluation")
     parser.add_argument("--json", type=Path, help="write the per-bag reports (and metrics) as JSON")

@@ -207,15 +207,18 @@ class _DriveCache:
 
 
 def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool | None = None,
-             max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None
-             ) -> Evaluation:
+             max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None,
+             progress: bool = False) -> Evaluation:
     """Cached inference over keyframe sequences of ``data`` and the object-wise metric.
 
     Targets are the frames ending sequences of ``seq_len`` (default max(5, the model's S))
     non-overlapping keyframes, so a baseline and a sequential model are scored on the same frames.
     ``pad`` (default: True for a dataset folder, False for simulated drives) scores targets with a
     shorter history too; the result counts what was padded or left out (module docstring).
+    ``progress``: a bar of sequences on stderr.
     """
+    from tqdm import tqdm
+
     from ..train.data import drive_sequences
     spec = parse_data_spec(data) if isinstance(data, str) else data
     meta = runner.meta
@@ -225,6 +228,10 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
     n_seq, size, res = 0, (meta.input_width, meta.input_height), math.nan
     n_padded = n_left_out = 0
     single = False
+    total = spec.count if spec.kind == "sim" else None
+    if total is not None and max_sequences is not None:
+        total = min(total, max_sequences)
+    bar = tqdm(total=total, unit="seq", desc="evaluate", disable=not progress, dynamic_ncols=True)
     for drive, take, single in _drives(spec, meta.input_width, meta.input_height, length, runner.channels):
         if single:
             if pad is False:
@@ -245,6 +252,8 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             seqs = seqs[:max(0, max_sequences - n_seq)]
         if not seqs:
             continue
+        if bar.total is None:  # a dataset folder: one drive, its sequences known now
+            bar.reset(total=len(seqs))
         from ..model.inference import model_input_size
         size = model_input_size(drive.camera, drive.mount.height, meta)
         res = drive.camera.scaled(*size).ground_resolution(drive.mount.height)
@@ -262,8 +271,10 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             if len(samples) < n_samples:
                 samples.append((image, pred, labels))
             n_seq += 1
+            bar.update(1)
         if max_sequences is not None and n_seq >= max_sequences:
             break
+    bar.close()
     if n_seq == 0:
         hint = "" if pad else " (try --pad to evaluate frames with a shorter history)"
         raise DatasetError(f"{spec.label}: no sequences of {length} non-overlapping labelled frames{hint}")
@@ -349,6 +360,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "and says how many")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -360,7 +372,8 @@ def run(args: argparse.Namespace) -> int:
     if spec.weak:
         return _run_weak(args, spec, runner)
     length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
-    ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences)
+    ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences,
+                  progress=not getattr(args, "no_progress", False))
     name = args.name or Path(args.model).stem
     print(f"{'SYNTHETIC data: ' if ev.synthetic else ''}{ev.data}: {ev.n_sequences} sequences at "
           f"{ev.input_size[0]}x{ev.input_size[1]} ({1000 * ev.m_per_px:.2f} mm/px)")
@@ -385,7 +398,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> int:
     """``cropweed evaluate`` on unlabelled real data: weak-truth figures, JSON and an optional report."""
-    result, samples = evaluate_weak(runner, spec, progress=True, max_frames=args.max_sequences)
+    result, samples = evaluate_weak(runner, spec, progress=not getattr(args, "no_progress", False),
+                                    max_frames=args.max_sequences)
     name = args.name or Path(args.model).stem
     print(f"{spec.label}: {name}, scored against weak truth (labels, if the data has any, are not read)")
     print("\n".join(result.lines()))

@@ -7,7 +7,9 @@ does). The first table times both for the eager network and the fused path (the 
 random He-initialised weights of the default architecture (latency does not depend on the
 weights). ``--paths`` times each path of :data:`PATHS` on a trained model, cached per-frame, with
 its ratio against eager fp32 and its distance from eager fp32 on simulated (synthetic) frames.
-Figures are medians over ``--repeats`` runs after a warm-up.
+The last table is the cost of a training step (forward + backward + Adam) of the model's network at
+its training size, with gradients through every frame and with the past frames under no_grad
+(:mod:`cropweed_ros.train.stepbench`). Figures are medians over ``--repeats`` runs after a warm-up.
 """
 from __future__ import annotations
 
@@ -113,17 +115,40 @@ def run(args: argparse.Namespace) -> int:
         variants.append(("baseline", NetworkConfig(sequential=False)))
     rows = []
     roof = []
+    from tqdm import tqdm
+
+    from ..train.stepbench import measure_train_step, timed_steps
+    from . import default_model_path
+    from .artifact import read_metadata
+    model = Path(args.model) if args.model else default_model_path()
+    train_steps = int(getattr(args, "train_steps", 0) or 0)
+    meta = read_metadata(model) if train_steps > 0 else None
+    if meta is not None:
+        tw, th = (_parse_size(args.train_size) if getattr(args, "train_size", None)
+                  else (meta.input_width, meta.input_height))
+    n_train = timed_steps(meta.network, train_steps, 2) if meta is not None else 0
+    bar = tqdm(total=len(variants) * len(sizes) * 2 + n_train, unit="step", desc="bench",
+               disable=getattr(args, "no_progress", False), dynamic_ncols=True)
     peaks = machine_peaks()
     torch.manual_seed(0)
     for name, cfg in variants:
         net = SequentialFCN(cfg)
         for w, h in sizes:
             for path in ("eager", "fused"):
+                bar.set_postfix_str(f"{name} {path} {w}x{h}")
                 r = measure(net, w, h, args.repeats, path)
                 r.update(model=name, parameters=count_parameters(net))
                 rows.append(r)
+                bar.update(1)
             if name == "sequential":
                 roof.append(_roofline(net, w, h, peaks, rows[-1]["cached_ms"]))
+    train: dict[str, Any] | None = None
+    if meta is not None:
+        bar.set_postfix_str(f"training step {tw}x{th}")
+        train = measure_train_step(meta.network, tw, th, batch=args.train_batch, steps=train_steps, repeats=2,
+                                   tick=lambda: bar.update(1))
+        train["model"] = str(model)
+    bar.close()
     print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32, "
           f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}")
     print(f"{'model':<11} {'path':<6} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
@@ -143,10 +168,17 @@ def run(args: argparse.Namespace) -> int:
     print("  lane GMAC: output channels rounded up to 16 (AVX-512 kernels vectorise over them; most convs "
           "here have 4-12). MB min: each conv reads its input and writes its output once. of max / of sum: "
           "the bound max(compute, memory) or compute + memory (phases that do not overlap) over the fused time.")
+    if train is not None:
+        b = train["s_per_step"]["backprop"]
+        print(f"\ntraining step of {model.name}'s network (forward + backward + Adam, batch {train['batch']} x "
+              f"S={train['seq_len']} at {train['size']}, {threads} thread(s), median of {train['timed_steps']}):")
+        print(f"  gradients through every frame (backprop): {b:.3f} s/step ({1 / b:.2f} steps/s)")
+        if "no_grad" in train["s_per_step"]:
+            n = train["s_per_step"]["no_grad"]
+            print(f"  past frames under no_grad:                {n:.3f} s/step ({1 / n:.2f} steps/s), "
+                  f"{train['ratio_no_grad_to_backprop']:.2f}x the backprop step")
     paths: list[dict[str, Any]] = []
     if args.paths:
-        from . import default_model_path
-        model = Path(args.model) if args.model else default_model_path()
         for w, h in sizes:
             paths.extend(compare_paths(model, w, h, args.repeats, threads))
         ref = next(iter(PATHS))
@@ -167,7 +199,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = {"package_version": __version__, "torch": torch.__version__, "threads": threads,
                "cpu_count": os.cpu_count(), "machine": platform.machine(), "results": rows,
-               "roofline": roof, "paths": paths, "tolerance": TOLERANCE}
+               "roofline": roof, "paths": paths, "tolerance": TOLERANCE,
+               "training_step": train}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")

@@ -15,7 +15,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", help="write the figures to this JSON file")
     p.add_argument("--paths", action="store_true",
                    help="also compare inference paths (fp32/bf16, channels_last, TorchScript) on a model")
-    p.add_argument("--model", help="artifact for --paths (default: the shipped model)")
+    p.add_argument("--model", help="artifact for --paths and the training step (default: the shipped model)")
+    p.add_argument("--train-steps", type=int, default=4,
+                   help="timed training steps per variant and round (0: no training-step figure)")
+    p.add_argument("--train-size",
+                   help="WxH of the training step (default: the model's input size, as it was trained)")
+    p.add_argument("--train-batch", type=int, default=2, help="sequences per training batch")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -17,13 +17,15 @@ __all__ = ["add_arguments", "run", "config_from_args"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mode", choices=("realistic", "arrangement"), default="realistic")
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="bonn2016")
+    parser.add_argument("--mode", choices=("realistic", "arrangement"), default="realistic",
+                        help="realistic fields, or binary blobs whose only cue is the row arrangement")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="bonn2016", help="field look and layout")
     parser.add_argument("--config", type=Path, help="SimConfig YAML (replaces --preset/--mode)")
     parser.add_argument("--frames", type=int, default=100, help="number of camera frames")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the field and the drive")
     parser.add_argument("--out", type=Path, required=True, help="output folder (dataset or bag directory)")
-    parser.add_argument("--format", choices=("dataset", "mcap", "sqlite3"), default="dataset")
+    parser.add_argument("--format", choices=("dataset", "mcap", "sqlite3"), default="dataset",
+                        help="a labelled dataset folder, or a ROS 2 bag (MCAP or sqlite3 storage)")
     parser.add_argument("--width", type=int, help="output image width (default 512)")
     parser.add_argument("--height", type=int, help="output image height (default 384)")
     parser.add_argument("--speed", type=float, help="robot speed [m/s]")
