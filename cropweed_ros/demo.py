@@ -222,8 +222,11 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     pipe = Pipeline(runner, PipelineConfig(mount=chunk.mount))
     weak = WeakTruthMetric(chunk.mount)
     rows, weeds, crops = [], 0, 0
+    model_ms, total_ms = [], []
     for f in chunk.frames:
         res = pipe.process(f)
+        model_ms.append(res.model_ms)
+        total_ms.append(res.total_ms)
         weak.update(f, res.labels)
         weeds += len(res.targets) + res.withheld
         crops += int((res.labels == ClassId.CROP).sum())
@@ -235,6 +238,10 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     return {"frames": len(chunk.frames), "keyframes": pipe.counters.keyframes,
             "weed_detections": weeds, "crop_pixels": crops,
             "mean_model_ms": round(pipe.counters.mean_model_ms, 1),
+            "median_model_ms": round(float(np.median(model_ms)), 1),
+            "median_pipeline_ms": round(float(np.median(total_ms)), 1),
+            "image_size": f"{chunk.frames[0].image.shape[1]}x{chunk.frames[0].image.shape[0]}",
+            "input_size": f"{runner.meta.input_width}x{runner.meta.input_height}",
             "weak_truth": result.to_dict(), "weak_truth_lines": result.lines()}
 
 
@@ -299,9 +306,11 @@ def run(args: argparse.Namespace) -> int:
           f"{len(weeds)} weeds in view")
     print("  object-wise metric on the SYNTHETIC drive (%):")
     print("  " + format_table({"demo drive": metric}).replace("\n", "\n  "))
-    print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections, "
-          f"model {real['mean_model_ms']} ms/frame; scored against weak truth (unlabelled frames"
-          f"{', in-sample for this model' if in_sample else ''}):")
+    print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections; "
+          f"median {real['median_model_ms']} ms/frame in the model, {real['median_pipeline_ms']} ms with "
+          f"resizing {real['image_size']} to {real['input_size']}, mask upsampling and targets (offline, "
+          "one thread, 6 frames: the first ones pay the warm-up)")
+    print(f"  scored against weak truth (unlabelled frames{', in-sample for this model' if in_sample else ''}):")
     print("  " + "\n  ".join(real.pop("weak_truth_lines")))
     print(f"pictures: {out / 'sim_drive.png'}, {out / 'bonirob_overlay.png'}")
     summary = {"model": str(model), "front_end": result.front_end, "frames": n, "masks": got,

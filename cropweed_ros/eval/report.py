@@ -141,6 +141,8 @@ def save_montage(samples: Sequence[Sample], path: str | Path, *, max_width: int 
             ax.imshow(panel)
             ax.set_title(title, fontsize=9)
             ax.set_axis_off()
+    class_legend(fig, loc="lower center", bbox_to_anchor=(0.5, 0.0))  # the mask colours
+    fig.subplots_adjust(bottom=0.06 + 0.04 / len(samples))
     return _save(fig, path)
 
 
