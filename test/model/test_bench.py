@@ -16,14 +16,20 @@ from cropweed_ros.model.profile import count_macs, roofline_counts
 CFG = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
 
 
-def test_bench_paths_json(tmp_path: Path) -> None:
+def test_bench_paths_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     torch.manual_seed(0)
     meta = ModelMetadata(network=CFG, input_width=64, input_height=48, ground_resolution_m=0.004)
     model = export_model(SequentialFCN(CFG), meta, tmp_path / "m.pt")
     out = tmp_path / "bench.json"
     assert main(["bench", "--sizes", "64x48", "--repeats", "1", "--paths", "--model", str(model),
-                 "--json", str(out)]) == 0
+                 "--json", str(out), "--train-steps", "1"]) == 0
+    printed = capsys.readouterr()
+    assert "bench:" in printed.err  # the progress bar
+    assert "training step of m.pt's network" in printed.out and "no_grad" in printed.out
     data = json.loads(out.read_text())
+    train = data["training_step"]
+    assert train["size"] == "64x48" and train["batch"] == 2 and train["seq_len"] == 5  # the model's own size
+    assert set(train["s_per_step"]) == {"backprop", "no_grad"} and all(v > 0 for v in train["s_per_step"].values())
     assert {(r["model"], r["path"]) for r in data["results"]} == {("sequential", "eager"), ("sequential", "fused")}
     names = [r["path"] for r in data["paths"]]
     expected = [n for n, (_, thr) in PATHS.items() if thr is None or thr <= (os.cpu_count() or 1)]

@@ -289,3 +289,22 @@ def test_evaluate_a_4_channel_model_on_rgb_images_names_the_nir_folder(folder: P
     runner = ModelRunner.from_artifact(_model(tmp_path, in_channels=4))
     with pytest.raises(DatasetError, match=r"no NIR folder .* but the model takes 4 channels \(R, G, B, NIR\)"):
         eval_commands.evaluate(runner, eval_commands.parse_data_spec(str(folder), MM_PER_PX))
+
+
+def test_evaluate_command_shows_progress(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`cropweed evaluate` draws a bar of sequences on stderr (--no-progress: none)."""
+    import torch
+
+    from cropweed_ros.cli import main
+    from cropweed_ros.model.artifact import ModelMetadata, export_model
+    from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
+    torch.manual_seed(0)
+    model = export_model(SequentialFCN(cfg), ModelMetadata(network=cfg, input_width=64, input_height=48,
+                                                           ground_resolution_m=0.008), tmp_path / "m.pt")
+    args = ["evaluate", "--model", str(model), "--data", "sim:arrangement:2:5", "--json", str(tmp_path / "e.json")]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "evaluate:" in err and "2/2" in err
+    assert main([*args, "--no-progress"]) == 0
+    assert "evaluate:" not in capsys.readouterr().err
