@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import shutil
 import time
@@ -28,79 +27,41 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 from tqdm import tqdm
 
+from .. import codec
 from ..config import from_dict, load_yaml
 from ..errors import BagError, ConfigError, CropweedError
 from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
 from ..pipeline import FrameResult, Pipeline, PipelineConfig, WeedTarget, make_overlay
+from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, Rejected
 from ..types import CameraMount, Frame, Pose2D
-from .rosbag_io import TYPESTORE, BagTopics, image_to_msg, read_frames, read_odometry, stamp_to_msg
+from .rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
 
 __all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "lockstep",
            "targets_to_pose_array_msg", "targets_to_marker_array_msg", "merge_metrics", "OUTPUT_TOPICS"]
 
-_T = TYPESTORE.types
-IMAGE = "sensor_msgs/msg/Image"
-POSE_ARRAY = "geometry_msgs/msg/PoseArray"
-MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 #: output topic suffixes under ``--namespace`` (the node publishes the same under ``~/``)
-OUTPUT_TOPICS = {"labels": "label_mask", "overlay": "overlay", "targets": "weed_targets", "markers": "markers"}
-#: marker colours (RGBA 0-1), as the node's: weeds to treat, weeds withheld near a crop
-WEED_COLOUR = (1.0, 0.0, 0.0, 0.8)
-NEAR_CROP_COLOUR = (1.0, 0.65, 0.0, 0.8)
+OUTPUT_TOPICS = {"labels": "label_mask", "overlay": "overlay", "targets": "weed_targets", "markers": "markers",
+                 "target_data": "targets"}
+#: how many skipped messages a report lists one by one (all are counted)
+MAX_LISTED_ISSUES = 20
 
 
 # ----------------------------------------------------------------------------- message builders
-def _header(stamp: float, frame_id: str) -> Any:
-    return _T["std_msgs/msg/Header"](stamp=stamp_to_msg(stamp), frame_id=frame_id)
+def targets_to_pose_array_msg(targets: Sequence[WeedTarget], stamp: float | int, frame_id: str = "odom") -> Any:
+    """Weed targets (x, y in ``frame_id``) -> geometry_msgs/PoseArray (stamp: int ns or float s)."""
+    return codec.pose_array_msg(targets, _ns(stamp), frame_id)
 
 
-def _pose(x: float, y: float, z: float = 0.0) -> Any:
-    g = "geometry_msgs/msg/"
-    return _T[g + "Pose"](position=_T[g + "Point"](x=float(x), y=float(y), z=float(z)),
-                          orientation=_T[g + "Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
-
-
-def targets_to_pose_array_msg(targets: Sequence[WeedTarget], stamp: float, frame_id: str = "odom") -> Any:
-    """Weed targets (x, y in ``frame_id``) -> geometry_msgs/PoseArray on the ground plane."""
-    return _T[POSE_ARRAY](header=_header(stamp, frame_id), poses=[_pose(t.x, t.y) for t in targets])
-
-
-def _marker(header: Any, ns: str, mid: int, mtype: int, action: int, pose: Any, scale: tuple[float, ...],
-            colour: tuple[float, ...], lifetime_ns: int, text: str = "") -> Any:
-    m = _T["visualization_msgs/msg/Marker"]
-    sec, nsec = divmod(lifetime_ns, 1_000_000_000)
-    return m(header=header, ns=ns, id=mid, type=mtype, action=action, pose=pose,
-             scale=_T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
-             color=_T["std_msgs/msg/ColorRGBA"](r=colour[0], g=colour[1], b=colour[2], a=colour[3]),
-             lifetime=_T["builtin_interfaces/msg/Duration"](sec=sec, nanosec=nsec), frame_locked=False,
-             points=[], colors=[], texture_resource="",
-             texture=_T["sensor_msgs/msg/CompressedImage"](header=header, format="", data=np.zeros(0, np.uint8)),
-             uv_coordinates=[], text=text, mesh_resource="",
-             mesh_file=_T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
-             mesh_use_embedded_materials=False)
-
-
-def targets_to_marker_array_msg(targets: Sequence[WeedTarget], stamp: float, frame_id: str = "odom",
+def targets_to_marker_array_msg(targets: Sequence[WeedTarget], stamp: float | int, frame_id: str = "odom",
                                 ns: str = "weeds", lifetime_s: float = 1.0) -> Any:
-    """Targets -> DELETEALL, then per target a sphere (disc of its area) and a text "#id area conf",
-    the same markers the node publishes."""
-    m: Any = _T["visualization_msgs/msg/Marker"]
-    header = _header(stamp, frame_id)
-    life = int(lifetime_s * 1e9)
-    zero = (0.0, 0.0, 0.0, 0.0)
-    markers = [_marker(header, ns, 0, m.ARROW, m.DELETEALL, _pose(0, 0), (0.0, 0.0, 0.0), zero, 0)]
-    for t in targets:
-        d = max(2.0 * math.sqrt(max(t.area_m2, 0.0) / math.pi), 0.005)
-        colour = NEAR_CROP_COLOUR if t.near_crop else WEED_COLOUR
-        text = f"#{t.id} {t.area_m2 * 1e4:.1f}cm2 {t.confidence:.2f}" + (" near crop" if t.near_crop else "")
-        markers.append(_marker(header, ns, 2 * t.id, m.SPHERE, m.ADD, _pose(t.x, t.y), (d, d, 0.2 * d),
-                               colour, life))
-        markers.append(_marker(header, ns + "_text", 2 * t.id + 1, m.TEXT_VIEW_FACING, m.ADD,
-                               _pose(t.x, t.y, d + 0.01), (0.0, 0.0, 0.02), (1.0, 1.0, 1.0, 1.0), life, text))
-    return _T[MARKER_ARRAY](markers=markers)
+    """Targets -> the node's markers (:func:`cropweed_ros.codec.marker_array_msg`)."""
+    return codec.marker_array_msg(targets, _ns(stamp), frame_id, ns, lifetime_s)
+
+
+def _ns(stamp: float | int) -> int:
+    return stamp if isinstance(stamp, int) else codec.sec_to_ns(stamp)
 
 
 # ----------------------------------------------------------------------------------- processing
@@ -121,6 +82,9 @@ class ProcessOptions:
     threads: int | None = 1
     progress: bool = True
     position: int = 0
+    strict: bool = False          # the first bad message fails the bag instead of being skipped
+    pair_tolerance_s: float = 0.005
+    max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
 
 
 @dataclass(frozen=True)
@@ -139,6 +103,12 @@ class BagReport:
     mean_total_ms: float
     counters: dict[str, Any]
     metric: MetricResult | None = None
+    skipped: dict[str, int] = field(default_factory=dict)   # input issue -> messages not used
+    issues: tuple[str, ...] = ()                            # the first MAX_LISTED_ISSUES, bag/topic/stamp
+
+    @property
+    def n_skipped(self) -> int:
+        return sum(self.skipped.values())
 
     @property
     def fps(self) -> float:
@@ -148,34 +118,51 @@ class BagReport:
         return (f"{self.bag.name}: {self.frames} frames ({self.keyframes} keyframes) in {self.seconds:.1f} s "
                 f"({self.fps:.1f} frames/s, model {self.mean_model_ms:.1f} ms, pipeline "
                 f"{self.mean_total_ms:.1f} ms per frame); {self.weeds_tracked} weeds tracked, "
-                f"{self.targets_published} target messages, {self.withheld} withheld near crops -> {self.out}")
+                f"{self.targets_published} target messages, {self.withheld} withheld near crops -> {self.out}"
+                + (f"\n  skipped {self.n_skipped} bad input message(s): "
+                   + ", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items()))
+                   + "".join(f"\n    {line}" for line in self.issues)
+                   + (f"\n    ... ({self.n_skipped - len(self.issues)} more)" if self.n_skipped > len(self.issues)
+                      else "") if self.skipped else ""))
 
     def to_dict(self) -> dict[str, Any]:
         return {"bag": str(self.bag), "out": str(self.out), "frames": self.frames, "keyframes": self.keyframes,
                 "weeds_tracked": self.weeds_tracked, "targets_published": self.targets_published,
                 "withheld": self.withheld, "seconds": round(self.seconds, 3), "frames_per_s": round(self.fps, 2),
                 "mean_model_ms": round(self.mean_model_ms, 3), "mean_total_ms": round(self.mean_total_ms, 3),
-                "counters": self.counters, "metric": None if self.metric is None else self.metric.to_dict()}
+                "counters": self.counters, "metric": None if self.metric is None else self.metric.to_dict(),
+                "skipped": dict(self.skipped), "issues": list(self.issues)}
 
 
 def _count_images(bag: Path, topics: BagTopics) -> int | None:
     from rosbags.highlevel import AnyReader
     try:
-        with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        with AnyReader([bag], default_typestore=codec.TYPESTORE) as reader:
             counts = {c.topic: c.msgcount for c in reader.connections}
     except Exception:  # only for the progress bar: read_frames reports real problems
         return None
     return counts.get(topics.image) or counts.get(topics.nir) or counts.get(topics.rgb)
 
 
+class OdometryFeed:
+    """Feeds a pipeline the odometry up to the first pose at/after each image stamp (lockstep)."""
+
+    def __init__(self, odometry: Sequence[Pose2D], pipe: Pipeline) -> None:
+        self.odometry, self.pipe, self.i = odometry, pipe, 0
+
+    def upto(self, stamp: float) -> None:
+        odo = self.odometry
+        while self.i < len(odo) and not (self.i > 0 and odo[self.i - 1].stamp >= stamp):
+            self.pipe.add_odometry(odo[self.i])
+            self.i += 1
+
+
 def lockstep(frames: Iterable[Frame], odometry: Sequence[Pose2D], pipe: Pipeline
               ) -> Iterator[tuple[Frame, FrameResult]]:
     """Feed odometry up to the first pose at/after each image stamp, then the pose-less frame."""
-    i = 0
+    feed = OdometryFeed(odometry, pipe)
     for frame in frames:
-        while i < len(odometry) and not (i > 0 and odometry[i - 1].stamp >= frame.stamp):
-            pipe.add_odometry(odometry[i])
-            i += 1
+        feed.upto(frame.stamp)
         bare = dataclasses.replace(frame, pose=None, labels=None)
         yield frame, pipe.process(bare)
 
@@ -192,7 +179,20 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
     configure_threads(opts.threads)
     runner = ModelRunner.from_artifact(opts.model, opts.device)
     pipe = Pipeline(runner, opts.pipeline)
-    odometry = read_odometry(bag, opts.topics)
+    odometry, odo_bad = read_odometry_checked(bag, opts.topics)
+    skipped: dict[str, int] = {}
+    listed: list[str] = []
+
+    def skip(rej: Rejected) -> None:
+        """A message that is not used: fail the bag (strict), or count and list it and go on."""
+        if opts.strict:
+            raise BagError(f"{bag}: {rej.message} (--strict)")
+        skipped[rej.issue.value] = skipped.get(rej.issue.value, 0) + 1
+        if len(listed) < MAX_LISTED_ISSUES:
+            listed.append(f"{rej.issue.value}: {rej.message}")
+
+    for rej in odo_bad:
+        skip(rej)
     metric = ObjectMetric() if opts.evaluate else None
     scored = 0
     ns = "/" + opts.namespace.strip("/") if opts.namespace.strip("/") else ""
@@ -215,21 +215,32 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
             raise BagError(f"{out}: cannot create bag: {err}") from err
         conns: dict[str, Any] = {}
 
-        def put(key: str, msgtype: str, msg: Any, stamp: float) -> None:
+        def put(key: str, msg: Any, ns: int) -> None:
             if key not in conns:
-                conns[key] = writer.add_connection(names[key], msgtype, typestore=TYPESTORE)
-            writer.write(conns[key], int(round(stamp * 1e9)), TYPESTORE.serialize_cdr(msg, msgtype))
+                conns[key] = writer.add_connection(names[key], msg.__msgtype__, typestore=codec.TYPESTORE)
+            writer.write(conns[key], ns, codec.serialize(msg))
 
+        feed = OdometryFeed(odometry, pipe)
+        withhold = opts.pipeline.withhold_near_crop
         try:
-            frames = read_frames(bag, opts.topics, source=opts.source, with_labels=opts.evaluate)
-            for frame, res in lockstep(frames, odometry, pipe):
-                t = frame.stamp
-                put("labels", IMAGE, image_to_msg(res.labels, t, frame.frame_id, "mono8"), t)
+            events = read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
+                                 pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels)
+            for ev in events:
+                if isinstance(ev, Rejected):
+                    skip(ev)
+                    bar.update(ev.topic in (opts.topics.image, opts.topics.rgb))
+                    continue
+                assert isinstance(ev, BagFrame)
+                frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
+                feed.upto(frame.stamp)
+                res = pipe.process(dataclasses.replace(frame, labels=None))
+                put("labels", codec.mono_msg(res.labels, t, frame.frame_id), t)
                 if opts.overlay:
                     rgb = make_overlay(frame.image, res.labels, res.targets)
-                    put("overlay", IMAGE, image_to_msg(rgb, t, frame.frame_id, "rgb8"), t)
-                put("targets", POSE_ARRAY, targets_to_pose_array_msg(res.targets, t, opts.odom_frame), t)
-                put("markers", MARKER_ARRAY, targets_to_marker_array_msg(res.targets, t, opts.odom_frame), t)
+                    put("overlay", codec.image_msg(rgb, "rgb8", t, frame.frame_id), t)
+                put("targets", codec.pose_array_msg(res.targets, t, opts.odom_frame), t)
+                put("markers", codec.marker_array_msg(res.targets, t, opts.odom_frame), t)
+                put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame, withheld=withhold), t)
                 if metric is not None and frame.labels is not None:
                     metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
                     scored += 1
@@ -250,7 +261,8 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
                      weeds_tracked=pipe.tracker.total_tracks, targets_published=c.targets_published,
                      withheld=c.withheld, seconds=seconds, mean_model_ms=c.mean_model_ms,
                      mean_total_ms=c.mean_total_ms, counters=c.as_dict(),
-                     metric=metric.result() if metric is not None and scored else None)
+                     metric=metric.result() if metric is not None and scored else None,
+                     skipped=skipped, issues=tuple(listed))
 
 
 def merge_metrics(results: Sequence[MetricResult]) -> MetricResult:
@@ -331,6 +343,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="torch device (cpu, cuda, cuda:N); under torchrun cuda means cuda:LOCAL_RANK")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--strict", action="store_true",
+                        help="fail a bag at its first bad message (default: skip it, count it by kind, list it)")
+    parser.add_argument("--max-image-pixels", type=int, default=DEFAULT_MAX_IMAGE_PIXELS,
+                        help="images with more pixels are skipped (too_large), as the node does")
 
 
 def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
@@ -402,7 +418,8 @@ def run(args: argparse.Namespace) -> int:
     base = ProcessOptions(model=args.model, pipeline=_pipeline_config(args), source=args.source,
                           namespace=args.namespace, storage=args.storage, overlay=args.overlay,
                           evaluate=not args.no_eval, device=_device(args.device), threads=args.threads,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, strict=args.strict,
+                          max_image_pixels=args.max_image_pixels)
     target = out.parent / f".{out.name}.tmp-{os.getpid()}" if staged else out
     mine = bags[rank::world]
     jobs = [(b, target if single else target / b.name, dataclasses.replace(base, position=i % args.jobs))

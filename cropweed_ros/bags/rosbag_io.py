@@ -7,6 +7,7 @@ No rclpy: rosbags serialises CDR itself, and the bytes deserialise with rclpy as
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -16,8 +17,9 @@ from typing import Any, Literal
 import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
+from .. import codec
+from ..codec import CodecError
 from ..errors import BagError
 from ..types import CameraModel, Frame, Pose2D
 
@@ -37,11 +39,13 @@ __all__ = [
     "write_bag",
     "read_frames",
     "read_odometry",
+    "read_odometry_checked",
+    "read_events",
+    "BagFrame",
 ]
 
-#: the ROS 2 Jazzy message definitions
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-_T = TYPESTORE.types
+#: the ROS 2 Jazzy message definitions (the codec's)
+TYPESTORE = codec.TYPESTORE
 IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -79,19 +83,19 @@ class BagSummary:
 
 
 # ------------------------------------------------------------------------------------ converters
+# Thin float-seconds wrappers of :mod:`cropweed_ros.codec` (the one codec), raising BagError.
+def _bag_error(err: CodecError) -> BagError:
+    return BagError(str(err))
+
+
 def stamp_to_msg(stamp: float) -> Any:
     """UNIX seconds -> builtin_interfaces/Time."""
-    ns = int(round(stamp * 1e9))
-    return _T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return codec.header(codec.sec_to_ns(stamp), "").stamp
 
 
 def msg_to_stamp(msg: Any) -> float:
     """builtin_interfaces/Time -> UNIX seconds."""
     return msg.sec + msg.nanosec * 1e-9
-
-
-def _header(stamp: float, frame_id: str) -> Any:
-    return _T["std_msgs/msg/Header"](stamp=stamp_to_msg(stamp), frame_id=frame_id)
 
 
 def image_to_msg(image: np.ndarray, stamp: float, frame_id: str, encoding: str | None = None) -> Any:
@@ -103,44 +107,36 @@ def image_to_msg(image: np.ndarray, stamp: float, frame_id: str, encoding: str |
     enc = encoding or {4: "rgba8", 3: "rgb8", 1: "mono8"}.get(channels, "")
     if IMAGE_ENCODINGS.get(enc) != channels:
         raise BagError(f"image at {stamp:.9f}: cannot write {channels} channel(s) as {enc!r}")
-    if enc in ("bgra8", "bgr8"):
-        img = img[..., [2, 1, 0, 3][:channels]]
-    data = np.ascontiguousarray(img).reshape(-1)
-    h, w = img.shape[:2]
-    return _T[IMAGE](header=_header(stamp, frame_id), height=h, width=w, encoding=enc, is_bigendian=0,
-                     step=w * channels, data=data)
+    ns = codec.sec_to_ns(stamp)
+    if channels == 4:
+        return codec.rgbn_msg(img, ns, frame_id, enc)
+    if enc == "bgr8":
+        img = img[..., ::-1]
+    return codec.image_msg(img, enc, ns, frame_id)
 
 
 def msg_to_image(msg: Any, topic: str = "") -> np.ndarray:
-    """sensor_msgs/Image -> (H, W, 4) R,G,B,NIR, (H, W, 3) RGB or (H, W) mono, uint8.
+    """sensor_msgs/Image -> (H, W, 4) R,G,B,NIR, (H, W, 3) RGB or (H, W) mono, uint8 (codec rules).
 
     ``8UC4`` is read as R, G, B, NIR. Raises BagError naming topic and stamp otherwise.
     """
-    stamp = msg_to_stamp(msg.header.stamp)
-    enc = msg.encoding
-    channels = IMAGE_ENCODINGS.get(enc)
-    where = f"{topic or msg.header.frame_id} @ {stamp:.9f}"
-    if channels is None:
-        raise BagError(f"{where}: unsupported image encoding {enc!r}; known: {sorted(IMAGE_ENCODINGS)}")
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if step < w * channels or data.size < h * step:
-        raise BagError(f"{where}: {enc} image {w}x{h} with step {step} but {data.size} bytes")
-    img = data[: h * step].reshape(h, step)[:, : w * channels]
-    img = img.reshape(h, w) if channels == 1 else img.reshape(h, w, channels)
-    if enc in ("bgra8", "bgr8"):
-        img = img[..., [2, 1, 0, 3][:channels]]
-    return np.ascontiguousarray(img)
+    enc = str(msg.encoding)
+    where = topic or str(msg.header.frame_id)
+    try:
+        if enc in codec.FOUR_CHANNEL_ENCODINGS:
+            return codec.parse_rgbn(msg, where)
+        if enc in codec.COLOUR_ENCODINGS:
+            arr = codec.parse_image(msg, codec.COLOUR_ENCODINGS, where)
+            return np.ascontiguousarray(arr[:, :, list(codec.COLOUR_ENCODINGS[enc])])
+        return codec.parse_mono(msg, where) if enc in codec.MONO_ENCODINGS else \
+            codec.parse_image(msg, IMAGE_ENCODINGS, where)  # raises: unsupported encoding
+    except CodecError as err:
+        raise _bag_error(err) from err
 
 
 def camera_info_to_msg(camera: CameraModel, stamp: float, frame_id: str) -> Any:
     """CameraModel -> sensor_msgs/CameraInfo (plumb_bob, no distortion)."""
-    k = np.array([camera.fx, 0, camera.cx, 0, camera.fy, camera.cy, 0, 0, 1], np.float64)
-    p = np.array([camera.fx, 0, camera.cx, 0, 0, camera.fy, camera.cy, 0, 0, 0, 1, 0], np.float64)
-    roi = _T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-    return _T[CAMERA_INFO](header=_header(stamp, frame_id), height=camera.height, width=camera.width,
-                           distortion_model="plumb_bob", d=np.zeros(5), k=k,
-                           r=np.eye(3).reshape(-1), p=p, binning_x=0, binning_y=0, roi=roi)
+    return codec.camera_info_msg(camera, codec.sec_to_ns(stamp), frame_id)
 
 
 def msg_to_camera_model(msg: Any) -> CameraModel:
@@ -148,35 +144,23 @@ def msg_to_camera_model(msg: Any) -> CameraModel:
 
     Reads ROS 2 (``k``) and ROS 1 (``K``) definitions alike.
     """
-    raw = getattr(msg, "k", None)
-    if raw is None:
-        raw = getattr(msg, "K", None)
-    k = np.asarray([] if raw is None else raw, dtype=np.float64).reshape(-1)
-    if k.size != 9:
-        raise BagError(f"camera_info @ {msg_to_stamp(msg.header.stamp):.9f}: expected a 9-element K, "
-                       f"got {k.size} values")
-    return CameraModel(int(msg.width), int(msg.height), float(k[0]), float(k[4]), float(k[2]), float(k[5]))
+    try:
+        return codec.parse_camera_info(msg)
+    except CodecError as err:
+        raise _bag_error(err) from err
 
 
 def pose_to_odometry_msg(pose: Pose2D, frame_id: str = "odom", child_frame_id: str = "base_link") -> Any:
     """Pose2D (pose in odom, twist in base_link) -> nav_msgs/Odometry."""
-    g = "geometry_msgs/msg/"
-    q = _T[g + "Quaternion"](x=0.0, y=0.0, z=math.sin(pose.yaw / 2), w=math.cos(pose.yaw / 2))
-    p = _T[g + "Pose"](position=_T[g + "Point"](x=pose.x, y=pose.y, z=0.0), orientation=q)
-    tw = _T[g + "Twist"](linear=_T[g + "Vector3"](x=pose.vx, y=pose.vy, z=0.0),
-                         angular=_T[g + "Vector3"](x=0.0, y=0.0, z=pose.wz))
-    return _T[ODOMETRY](header=_header(pose.stamp, frame_id), child_frame_id=child_frame_id,
-                        pose=_T[g + "PoseWithCovariance"](pose=p, covariance=np.zeros(36)),
-                        twist=_T[g + "TwistWithCovariance"](twist=tw, covariance=np.zeros(36)))
+    return codec.odometry_msg(pose, frame_id, child_frame_id)
 
 
 def odometry_msg_to_pose(msg: Any) -> Pose2D:
     """nav_msgs/Odometry -> Pose2D (yaw from the quaternion)."""
-    o = msg.pose.pose.orientation
-    yaw = math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
-    pos, lin, ang = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
-    return Pose2D(msg_to_stamp(msg.header.stamp), float(pos.x), float(pos.y), yaw,
-                  float(lin.x), float(lin.y), float(ang.z))
+    try:
+        return codec.parse_odometry(msg)
+    except CodecError as err:
+        raise _bag_error(err) from err
 
 
 # ------------------------------------------------------------------------------------------ write
@@ -269,12 +253,16 @@ def _open(path: Path) -> AnyReader:
     return reader
 
 
-def _messages(reader: AnyReader, path: Path, wanted: Iterable[str]) -> Iterator[tuple[str, float, Any]]:
+def _messages(reader: AnyReader, path: Path, wanted: Iterable[str], *, skip_bad: bool = False
+              ) -> Iterator[tuple[str, float, Any]]:
     """(topic, bag time [s], message) of the ``wanted`` topics in bag-time order.
 
-    A read or deserialisation failure raises BagError naming the topic and time of the failing
-    message or, when the storage itself is broken, of the last message read.
+    A message that does not deserialise raises BagError naming its topic and time or, with
+    ``skip_bad``, is yielded as a :class:`~cropweed_ros.pipeline.feeder.Rejected` (issue
+    ``deserialise``) in its place. When the storage itself is broken, BagError names the last
+    message read (nothing after it can be read).
     """
+    from ..pipeline.feeder import Rejected
     conns = [c for c in reader.connections if c.topic in set(wanted)]
     if not conns:
         return
@@ -288,24 +276,47 @@ def _messages(reader: AnyReader, path: Path, wanted: Iterable[str]) -> Iterator[
         except Exception as err:  # rosbags' ReaderError, struct/zstd/lz4 errors, OverflowError, OSError
             raise BagError(f"{path}: cannot read past {last} (corrupt or truncated bag): "
                            f"{_reason(err)}") from err
+        last = f"{conn.topic} @ {ns * 1e-9:.9f}"
         try:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as err:
-            raise BagError(f"{path}: {conn.topic} @ {ns * 1e-9:.9f}: cannot deserialise "
-                           f"{conn.msgtype} (corrupt message): {_reason(err)}") from err
-        last = f"{conn.topic} @ {ns * 1e-9:.9f}"
+            text = f"{conn.topic} @ {ns * 1e-9:.9f}: cannot deserialise {conn.msgtype} (corrupt message): " \
+                   f"{_reason(err)}"
+            if not skip_bad:
+                raise BagError(f"{path}: {text}") from err
+            msg = Rejected(codec.InputIssue.DESERIALISE, conn.topic, int(ns), text)
         yield conn.topic, ns * 1e-9, msg
 
 
-def read_odometry(path: str | Path, topics: BagTopics = BagTopics()) -> list[Pose2D]:
-    """All odometry poses of a bag, in stamp order."""
+def read_odometry_checked(path: str | Path, topics: BagTopics = BagTopics()) -> tuple[list[Pose2D], list[Any]]:
+    """The usable odometry poses of a bag in stamp order, and a Rejected for every other message
+    (corrupt, non-finite, zero quaternion), in bag order."""
+    from ..pipeline.feeder import Rejected
     path = Path(path)
     reader = _open(path)
+    poses: list[Pose2D] = []
+    bad: list[Rejected] = []
     try:
-        poses = [odometry_msg_to_pose(m) for _, _, m in _messages(reader, path, [topics.odometry])]
+        for _, _, m in _messages(reader, path, [topics.odometry], skip_bad=True):
+            if isinstance(m, Rejected):
+                bad.append(m)
+                continue
+            try:
+                poses.append(codec.parse_odometry(m, topics.odometry))
+            except CodecError as err:
+                bad.append(Rejected.of(err, topics.odometry))
     finally:
         reader.close()
-    return sorted(poses, key=lambda p: p.stamp)
+    return sorted(poses, key=lambda p: p.stamp), bad
+
+
+def read_odometry(path: str | Path, topics: BagTopics = BagTopics()) -> list[Pose2D]:
+    """All odometry poses of a bag, in stamp order; BagError on the first unusable message
+    (:func:`read_odometry_checked` skips and reports them instead)."""
+    poses, bad = read_odometry_checked(path, topics)
+    if bad:
+        raise BagError(f"{path}: {bad[0].message}")
+    return poses
 
 
 def _interpolate(poses: list[Pose2D], stamps: list[float], stamp: float, tolerance: float) -> Pose2D | None:
@@ -319,83 +330,112 @@ def _interpolate(poses: list[Pose2D], stamps: list[float], stamp: float, toleran
     return Pose2D.interpolate(poses[i - 1], poses[i], stamp)
 
 
-def read_frames(path: str | Path, topics: BagTopics = BagTopics(), *,
-                source: Literal["auto", "rgbn", "separate"] = "auto", with_labels: bool = True,
-                odom_tolerance: float = 0.1) -> Iterator[Frame]:
-    """Frames of a bag: image + camera_info, odometry interpolated at the image stamp, GT labels.
+@dataclass(frozen=True)
+class BagFrame:
+    """A frame the feeder admitted from a bag, with its ground-truth mask when the bag has one."""
 
-    ``source`` picks the 4-channel topic (``rgbn``), the rgb + NIR pair (``separate``) or
-    whichever exists, preferring the 4-channel one (``auto``). A frame's pose is None when its
-    stamp lies more than ``odom_tolerance`` seconds outside the odometry's time span.
+    admitted: Any  # cropweed_ros.pipeline.feeder.Admitted
+    labels: np.ndarray | None
+
+    @property
+    def stamp_ns(self) -> int:
+        return int(self.admitted.stamp_ns)
+
+    def frame(self) -> Frame:
+        return self.admitted.frame(self.labels)
+
+
+def read_events(path: str | Path, topics: BagTopics = BagTopics(), *,
+                source: Literal["auto", "rgbn", "separate"] = "auto", with_labels: bool = True,
+                pair_tolerance_s: float = 0.005, max_image_pixels: int | None = None) -> Iterator[Any]:
+    """A bag's camera messages through the node's frame admission, in bag order: a
+    :class:`BagFrame` per admitted frame, a :class:`~cropweed_ros.pipeline.feeder.Rejected` per
+    message (or waiting frame) that was not used, with its issue, topic and stamp.
+
+    ``source`` picks the 4-channel topic (``rgbn``), the rgb + NIR pair (``separate``) or whichever
+    exists, preferring the 4-channel one (``auto``). The rules are
+    :class:`~cropweed_ros.pipeline.feeder.FrameFeeder`'s, with the node's defaults.
     """
+    from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, FeederConfig, FrameFeeder, Rejected
     path = Path(path)
-    poses = read_odometry(path, topics)
-    pose_stamps = [p.stamp for p in poses]
     reader = _open(path)
     try:
         present = {c.topic for c in reader.connections}
         if source == "auto":
             source = "rgbn" if topics.image in present else "separate"
-        if source == "rgbn":
-            image_topics, info_topic = [topics.image], topics.camera_info
-        else:
-            image_topics, info_topic = [topics.rgb, topics.nir], topics.rgb_camera_info
+        image_topics = [topics.image] if source == "rgbn" else [topics.rgb, topics.nir]
         missing = [t for t in image_topics if t not in present]
         if missing:
             raise BagError(f"{path}: no image topic {missing}; the bag has {sorted(present)}")
+        feeder = FrameFeeder(FeederConfig(
+            input_mode=source, image_topic=topics.image, camera_info_topic=topics.camera_info, rgb_topic=topics.rgb,
+            nir_topic=topics.nir, rgb_camera_info_topic=topics.rgb_camera_info, odom_topic=topics.odometry,
+            pair_tolerance_s=pair_tolerance_s,
+            max_image_pixels=DEFAULT_MAX_IMAGE_PIXELS if max_image_pixels is None else max_image_pixels))
+        info_topic = feeder.cfg.info_topic
         wanted = [*image_topics, info_topic] + ([topics.labels] if with_labels else [])
-        infos: dict[int, CameraModel] = {}
-        last_info: list[CameraModel | None] = [None]
         labels: dict[int, np.ndarray] = {}
-        parts: dict[int, dict[str, np.ndarray]] = {}
-        ready: list[tuple[int, np.ndarray, str, str]] = []
+        ready: list[Any] = []  # admitted, waiting for a later message (their labels share the stamp)
 
-        def finish(key: int, image: np.ndarray, topic: str, frame_id: str) -> Frame:
-            stamp = key * 1e-9
-            camera = infos.pop(key, None) or last_info[0]
-            if camera is None:
-                raise BagError(f"{path}: {info_topic} @ {stamp:.9f}: no camera_info for the image on {topic}")
-            if (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-                raise BagError(f"{path}: {info_topic} @ {stamp:.9f}: camera_info is {camera.width}x"
-                               f"{camera.height} but the image {image.shape[1]}x{image.shape[0]}")
-            lab = labels.pop(key, None)
-            if lab is not None and lab.shape != image.shape[:2]:
-                raise BagError(f"{path}: {topics.labels} @ {stamp:.9f}: label mask {lab.shape} "
-                               f"!= image {image.shape[:2]}")
-            return Frame(image=image, stamp=stamp, camera=camera, labels=lab,
-                         pose=_interpolate(poses, pose_stamps, stamp, odom_tolerance), frame_id=frame_id)
+        def release(upto_ns: int | None) -> Iterator[Any]:
+            while ready and (upto_ns is None or ready[0].stamp_ns < upto_ns):
+                adm = ready.pop(0)
+                lab = labels.pop(adm.stamp_ns, None)
+                for k in [k for k in labels if k < adm.stamp_ns]:
+                    del labels[k]  # masks of frames that were not admitted
+                if lab is not None and lab.shape != adm.image.shape[:2]:
+                    yield Rejected(codec.InputIssue.LABELS, topics.labels, adm.stamp_ns,
+                                   f"{topics.labels} @ {adm.stamp:.9f}: label mask {lab.shape} != image "
+                                   f"{adm.image.shape[:2]}; frame kept without ground truth")
+                    lab = None
+                yield BagFrame(adm, lab)
 
-        for topic, bag_time, msg in _messages(reader, path, wanted):
-            # a frame is complete once a later message arrives (labels/info share its stamp)
-            now = int(round(bag_time * 1e9))
-            while ready and ready[0][0] < now:
-                yield finish(*ready.pop(0))
-            key = int(round(msg_to_stamp(msg.header.stamp) * 1e9))
+        for topic, bag_time, msg in _messages(reader, path, wanted, skip_bad=True):
+            yield from release(int(round(bag_time * 1e9)))
+            if isinstance(msg, Rejected):
+                yield msg
+                continue
+            if topic == topics.labels and with_labels:
+                try:
+                    labels[codec.stamp_ns(msg.header.stamp, topic)] = codec.parse_mono(msg, topic)
+                except CodecError as err:
+                    yield Rejected(codec.InputIssue.LABELS, topic, err.stamp_ns, str(err))
+                continue
             if topic == info_topic:
-                last_info[0] = infos[key] = msg_to_camera_model(msg)
-                continue
-            if topic == topics.labels:
-                labels[key] = msg_to_image(msg, topic)
-                continue
-            got = parts.setdefault(key, {})
-            got[topic] = msg_to_image(msg, topic)
-            if not all(t in got for t in image_topics):
-                continue
-            del parts[key]
-            stamp = key * 1e-9
-            if source == "rgbn":
-                image = got[topics.image]
-                if image.ndim != 3 or image.shape[2] != 4:
-                    raise BagError(f"{path}: {topic} @ {stamp:.9f}: expected a 4-channel image, "
-                                   f"got {msg.encoding}")
+                events = feeder.on_camera_info(msg)
+            elif source == "rgbn":
+                events = feeder.on_image(msg)
+            elif topic == topics.rgb:
+                events = feeder.on_rgb(msg)
             else:
-                rgb, nir = got[topics.rgb], got[topics.nir]
-                if rgb.ndim != 3 or nir.ndim != 2 or rgb.shape[:2] != nir.shape:
-                    raise BagError(f"{path}: {topics.rgb} + {topics.nir} @ {stamp:.9f}: need rgb8/bgr8 "
-                                   f"and mono8 of one size, got {rgb.shape} and {nir.shape}")
-                image = np.concatenate([rgb, nir[..., None]], 2)
-            ready.append((key, image, topic, str(msg.header.frame_id)))
-        for item in ready:
-            yield finish(*item)
+                events = feeder.on_nir(msg)
+            for ev in events:
+                if isinstance(ev, Rejected):
+                    yield ev
+                else:
+                    ready.append(ev)
+        for ev in feeder.finish():
+            yield ev
+        yield from release(None)
     finally:
         reader.close()
+
+
+def read_frames(path: str | Path, topics: BagTopics = BagTopics(), *,
+                source: Literal["auto", "rgbn", "separate"] = "auto", with_labels: bool = True,
+                odom_tolerance: float = 0.1) -> Iterator[Frame]:
+    """Frames of a bag: image + camera_info, odometry interpolated at the image stamp, GT labels.
+
+    The frames :func:`read_events` admits, strictly: the first message it rejects raises BagError
+    (``cropweed process`` skips and counts them instead). A frame's pose is None when its stamp
+    lies more than ``odom_tolerance`` seconds outside the odometry's time span.
+    """
+    from ..pipeline.feeder import Rejected
+    path = Path(path)
+    poses = read_odometry(path, topics)
+    pose_stamps = [p.stamp for p in poses]
+    for ev in read_events(path, topics, source=source, with_labels=with_labels):
+        if isinstance(ev, Rejected):
+            raise BagError(f"{path}: {ev.message}")
+        frame = ev.frame()
+        yield dataclasses.replace(frame, pose=_interpolate(poses, pose_stamps, frame.stamp, odom_tolerance))

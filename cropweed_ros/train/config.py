@@ -184,6 +184,9 @@ class OptimConfig:
     milestones: tuple[int, ...] = ()
     gamma: float = 0.1
     class_weights: tuple[float, ...] = (1.0, 10.0, 10.0)
+    #: extra loss weight of weed pixels inside the crop row (simulated data flags them), on top of
+    #: the weed class weight: the weeds only the arrangement tells apart (1 = plain class weights)
+    intra_row_weight: float = 1.0
     grad_clip: float | None = 5.0
 
     def __post_init__(self) -> None:
@@ -198,6 +201,8 @@ class OptimConfig:
         if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ConfigError(f"optim: need warmup_steps >= 0 and 0 <= min_lr_ratio <= 1; got "
                               f"{self.warmup_steps}, {self.min_lr_ratio}")
+        if not self.intra_row_weight > 0:
+            raise ConfigError(f"optim.intra_row_weight must be > 0, got {self.intra_row_weight}")
         if any(w < 0 for w in self.class_weights):
             raise ConfigError(f"optim.class_weights must be >= 0, got {self.class_weights}")
         if self.grad_clip is not None and not self.grad_clip > 0:

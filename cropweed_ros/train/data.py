@@ -43,6 +43,7 @@ __all__ = [
     "resize_frame",
     "augment",
     "to_batch",
+    "INTRA_ROW_LABEL",
     "TrainStream",
     "prefetch",
     "ARRANGEMENT_VARIATION",
@@ -312,11 +313,23 @@ def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> 
                      None if intra is None else np.ascontiguousarray(intra))
 
 
-def to_batch(samples: Sequence[SeqSample]) -> tuple[torch.Tensor, torch.Tensor]:
-    """SeqSamples -> images (B, S, C, H, W) float32 in uint8 range, labels (B, H, W) int64."""
+#: training label of a weed pixel inside the crop row (``optim.intra_row_weight`` != 1): the loss
+#: scores it as a weed with that extra weight (:func:`cropweed_ros.train.loop.make_loss`)
+INTRA_ROW_LABEL = 3
+
+
+def to_batch(samples: Sequence[SeqSample], *, mark_intra_row: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """SeqSamples -> images (B, S, C, H, W) float32 in uint8 range, labels (B, H, W) int64.
+
+    ``mark_intra_row``: weed pixels flagged intra-row (simulated data) get :data:`INTRA_ROW_LABEL`.
+    """
     imgs = torch.from_numpy(np.stack([s.images for s in samples])).permute(0, 1, 4, 2, 3).float()
-    labels = torch.from_numpy(np.stack([s.labels for s in samples]).astype(np.int64))
-    return imgs, labels
+    lab = np.stack([s.labels for s in samples]).astype(np.int64)
+    if mark_intra_row:
+        for i, s in enumerate(samples):
+            if s.intra_row is not None:
+                lab[i][(lab[i] == 2) & s.intra_row] = INTRA_ROW_LABEL
+    return imgs, torch.from_numpy(lab)
 
 
 # ------------------------------------------------------------------------------ training stream
@@ -404,7 +417,8 @@ class TrainStream:
 
         def batches() -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
             for _ in range(self.steps_per_epoch):
-                yield to_batch([augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)])
+                yield to_batch([augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)],
+                               mark_intra_row=cfg.optim.intra_row_weight != 1.0)
         return prefetch(batches(), d.prefetch)
 
 

@@ -96,9 +96,34 @@ def make_optimizer(cfg: TrainConfig, params: Any, total_steps: int | None = None
     return opt, torch.optim.lr_scheduler.LambdaLR(opt, factor)
 
 
-def make_loss(cfg: TrainConfig, device: str | torch.device = "cpu") -> nn.CrossEntropyLoss:
-    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default)."""
+class IntraRowWeightedCE(nn.Module):
+    """Class-weighted cross-entropy where label :data:`~.data.INTRA_ROW_LABEL` is a weed pixel
+    inside the crop row, weighted ``intra_row_weight`` times the weed class weight; the mean is over
+    the weights, as ``nn.CrossEntropyLoss(weight=...)`` takes it."""
+
+    def __init__(self, class_weights: torch.Tensor, intra_row_weight: float, ignore_index: int = -100) -> None:
+        super().__init__()
+        self.register_buffer("class_weights", class_weights)
+        self.intra_row_weight = float(intra_row_weight)
+        self.ignore_index = ignore_index
+
+    def forward(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        from .data import INTRA_ROW_LABEL
+        intra = target == INTRA_ROW_LABEL
+        y = torch.where(intra, torch.full_like(target, 2), target)
+        valid = y != self.ignore_index
+        y_safe = torch.where(valid, y, torch.zeros_like(y))
+        ce = nn.functional.cross_entropy(logits, y_safe, reduction="none")
+        w = self.class_weights[y_safe] * valid * torch.where(intra, self.intra_row_weight, 1.0)
+        return (ce * w).sum() / w.sum().clamp_min(1e-12)
+
+
+def make_loss(cfg: TrainConfig, device: str | torch.device = "cpu") -> nn.Module:
+    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default); with ``optim.intra_row_weight``
+    != 1 the intra-row weed pixels weigh that much more (:class:`IntraRowWeightedCE`)."""
     w = torch.tensor(cfg.optim.class_weights, dtype=torch.float32, device=device)
+    if cfg.optim.intra_row_weight != 1.0:
+        return IntraRowWeightedCE(w, cfg.optim.intra_row_weight).to(device)
     return nn.CrossEntropyLoss(weight=w)
 
 

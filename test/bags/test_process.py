@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from cropweed_ros import codec
 from cropweed_ros.bags.process import (
     ProcessOptions,
     find_bags,
@@ -68,10 +69,17 @@ def test_process_one_bag_equals_the_pipeline(tmp_path: Path, model: Path, capsys
     printed = capsys.readouterr().out
     assert "6 frames" in printed and "frames/s" in printed and "avg. F1" in printed
     msgs = _read(out)
-    assert sorted(msgs) == ["/segmenter/label_mask", "/segmenter/markers", "/segmenter/weed_targets"]
+    assert sorted(msgs) == ["/segmenter/label_mask", "/segmenter/markers", "/segmenter/targets",
+                            "/segmenter/weed_targets"]
     assert all(len(v) == N for v in msgs.values())
+    # output stamps are the input's, to the nanosecond (no float round trip)
+    stamps_in = [codec.stamp_ns(m.header.stamp) for m in _read(bag)["/camera/rgbn/image_raw"]]
+    for topic in msgs:
+        heads = [m.markers[0].header if topic.endswith("markers") else m.header for m in msgs[topic]]
+        assert [codec.stamp_ns(h.stamp) for h in heads] == stamps_in, topic
     # the same frames through the pipeline directly (poses from the same odometry)
     pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
+    pipe_ids: list[int] = []
     for pose in _odometry():
         pipe.add_odometry(pose)
     for frame, mask, poses in zip(_frames(0), msgs["/segmenter/label_mask"], msgs["/segmenter/weed_targets"],
@@ -81,6 +89,9 @@ def test_process_one_bag_equals_the_pipeline(tmp_path: Path, model: Path, capsys
         np.testing.assert_array_equal(msg_to_image(mask), res.labels)
         assert poses.header.frame_id == "odom"
         assert [(p.position.x, p.position.y) for p in poses.poses] == [(t.x, t.y) for t in res.targets]
+        data = codec.parse_targets(msgs["/segmenter/targets"][len(pipe_ids)])
+        pipe_ids.append(1)
+        assert [(d.id, d.x, d.y, d.near_crop) for d in data] == [(t.id, t.x, t.y, t.near_crop) for t in res.targets]
     report = json.loads((tmp_path / "report.json").read_text())["reports"][0]
     assert report["frames"] == N and report["keyframes"] == 2 and report["metric"]["n_images"] == N
     assert not list(tmp_path.glob(".*tmp*"))

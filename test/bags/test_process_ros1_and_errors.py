@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -213,11 +214,18 @@ def test_corrupt_message_names_topic_and_time(tmp_path: Path, model: Path,
     with pytest.raises(BagError, match=rf"broken: {where}: cannot deserialise .*corrupt message"):
         list(read_frames(bag))
     out = tmp_path / "out"
+    # cropweed process: the bad message is skipped, counted and listed; every good frame is processed
+    report = process_bag(bag, out, ProcessOptions(model=model, progress=False))
+    assert report.frames == len(frames) - 1 and report.skipped == {"deserialise": 1}
+    assert len(report.issues) == 1 and re.search(where, report.issues[0]), report.issues
+    assert "skipped 1 bad input message(s): deserialise 1" in report.summary()
+    shutil.rmtree(out)
+    # --strict fails the bag at it, naming topic and stamp, and leaves nothing
     with pytest.raises(BagError, match=where):
-        process_bag(bag, out, ProcessOptions(model=model, progress=False))
+        process_bag(bag, out, ProcessOptions(model=model, progress=False, strict=True))
     _no_output(tmp_path, out)
     line = _cli_error(capsys, ["process", str(bag), "--out", str(out), "--model", str(model),
-                               "--no-progress"], f"{topic} @ {frames[3].stamp:.9f}")
+                               "--no-progress", "--strict"], f"{topic} @ {frames[3].stamp:.9f}")
     assert "broken" in line
     _no_output(tmp_path, out)
 
