@@ -43,6 +43,8 @@
     qos_depth: 5
     # max stamp difference of an rgb/nir pair (s) [0, 1]
     pair_tolerance: 0.005
+    # images with more pixels (width x height) are rejected as too_large before any processing [1, 1073741824]
+    max_image_pixels: 12582912
     # keyframe selection: allowed footprint overlap (fraction) [0, 0.9]
     overlap_margin: 0.0
     # minimum weed area to report as a target (m^2) [0, 1]

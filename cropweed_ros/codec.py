@@ -194,8 +194,8 @@ def parse_pair(rgb: Any, nir: Any, rgb_topic: str = "rgb", nir_topic: str = "nir
     mono = parse_image(nir, MONO_ENCODINGS, nir_topic, max_pixels=max_pixels)
     if col.shape[:2] != mono.shape[:2]:
         ns = stamp_ns(rgb.header.stamp)
-        raise CodecError(InputIssue.SIZE, f"{_where(rgb_topic, ns)}: {col.shape[1]}x{col.shape[0]} but "
-                                          f"{nir_topic} is {mono.shape[1]}x{mono.shape[0]}", rgb_topic, ns)
+        raise CodecError(InputIssue.SIZE, f"{rgb_topic} is {col.shape[1]}x{col.shape[0]} but {nir_topic} is "
+                                          f"{mono.shape[1]}x{mono.shape[0]} (@ {ns / NS:.9f})", rgb_topic, ns)
     out = np.empty((*col.shape[:2], 4), np.uint8)
     out[:, :, :3] = col[:, :, COLOUR_ENCODINGS[str(rgb.encoding)]]
     out[:, :, 3] = mono[:, :, 0]

@@ -23,7 +23,7 @@ _S = SchedulerConfig()
 class StamperParams:
     """Every parameter of the ``stamper`` node with its default."""
 
-    markers_topic: str = "/segmenter/markers"   # visualization_msgs/MarkerArray of the segmenter
+    targets_topic: str = "/segmenter/targets"   # sensor_msgs/PointCloud2 target data of the segmenter
     odom_topic: str = "/odom"                   # nav_msgs/Odometry
     trigger_topic: str = "~/triggers"           # std_msgs/String, one JSON trigger per message
     odom_frame: str = "odom"                    # markers in another frame are rejected
@@ -64,7 +64,8 @@ def _sched(text: str, name: str) -> StamperSpec:
 
 
 STAMPER_SPECS: dict[str, StamperSpec] = {
-    "markers_topic": StamperSpec("topic name: the segmenter's MarkerArray (SPHERE id = 2 * target id)"),
+    "targets_topic": StamperSpec("topic name: the segmenter's target data (sensor_msgs/PointCloud2: id, x, y, "
+                                 "area, confidence, near_crop, withheld per target)"),
     "odom_topic": StamperSpec("topic name: nav_msgs/Odometry; every message is one planning step"),
     "trigger_topic": StamperSpec("topic name: std_msgs/String, a JSON trigger {id, fire_time, impact_time, "
                                  "x, y, lateral, planned_at} per stamp"),

@@ -184,6 +184,7 @@ class FrameFeeder:
         self.counts: Counter[InputIssue] = Counter()
         self.restarts = 0
         self.admitted = 0
+        self.frames_in = 0  # frames offered: 4-channel images, or completed rgb/nir pairs
         self.camera: CameraModel | None = None
         self._waiting: tuple[int, str, np.ndarray, str] | None = None  # before the first CameraInfo
         self._last_ns: int | None = None
@@ -208,6 +209,7 @@ class FrameFeeder:
     def on_image(self, msg: Any) -> list[Event]:
         """A 4-channel image (input_mode rgbn)."""
         topic = self.cfg.image_topic
+        self.frames_in += 1
         try:
             image = parse_rgbn(msg, topic, max_pixels=self.cfg.max_image_pixels)
             ns = stamp_ns(msg.header.stamp, topic)
@@ -254,6 +256,7 @@ class FrameFeeder:
         if pair is None:
             return out
         rgb, nir = pair
+        self.frames_in += 1
         try:
             image = parse_pair(rgb, nir, self.cfg.rgb_topic, self.cfg.nir_topic, max_pixels=self.cfg.max_image_pixels)
         except CodecError as err:

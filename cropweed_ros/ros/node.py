@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
@@ -31,18 +30,20 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Header
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
+from .. import codec
+from ..codec import InputIssue
 from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
 from ..model.inference import InferenceOptions, ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
-from ..types import CameraModel, Frame, Pose2D
+from ..pipeline.feeder import Admitted, Event, FrameFeeder, Rejected
+from ..types import Pose2D
 from . import convert
 from .entry import run_node
-from .pairing import LatestMailbox, Mailbox, QueueMailbox, StampPairer
+from .pairing import LatestMailbox, Mailbox, QueueMailbox
 from .parameters import coerce, declare_dataclass
 from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
 from .stats import NodeStats
@@ -50,20 +51,19 @@ from .stats import NodeStats
 __all__ = ["SegmenterNode", "main", "load_runner", "NODE_NAME"]
 
 NODE_NAME = "segmenter"
-#: A frame stamp this far before the last one is a restart (bag loop), not an out-of-order frame.
-RESTART_BACKWARDS_S = 1.0
 LOG_THROTTLE_S = 2.0
 
 
 @dataclass(frozen=True)
 class _Job:
-    """A converted input frame waiting for the worker."""
+    """An admitted input frame waiting for the worker."""
 
-    header: Header
-    stamp: float
-    image: np.ndarray
-    camera: CameraModel
+    frame: Admitted
     received: float  # monotonic time of arrival
+
+    @property
+    def stamp(self) -> float:
+        return self.frame.stamp
 
 
 def load_runner(params: SegmenterParams) -> ModelRunner:
@@ -91,9 +91,7 @@ class SegmenterNode(Node):
         self._loggers: dict[str, Any] = {}
         self._lockstep = p.policy == "lockstep"
         self._mailbox: Mailbox[_Job] = QueueMailbox() if self._lockstep else LatestMailbox()
-        self._camera: CameraModel | None = None
-        self._awaiting_info: tuple[Header, np.ndarray] | None = None
-        self._last_stamp = -math.inf
+        self.feeder = FrameFeeder(p.feeder_config())  # admission: the same rules as cropweed process
         self._odom_cond = threading.Condition()
         self._odom_pending: deque[Pose2D] = deque(maxlen=4096)
         self._odom_latest = -math.inf
@@ -106,13 +104,12 @@ class SegmenterNode(Node):
         self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos)
         self.pub_targets = self.create_publisher(PoseArray, "~/weed_targets", out_qos)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos)
+        self.pub_target_data = self.create_publisher(PointCloud2, "~/targets", out_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         if p.input_mode == "rgbn":
             self.create_subscription(Image, p.image_topic, self._on_rgbn, in_qos)
             self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos)
-            self._pairer: StampPairer[Image, Image] | None = None
         else:
-            self._pairer = StampPairer(p.pair_tolerance, on_discard=self._on_unpaired)
             self.create_subscription(Image, p.rgb_topic, self._on_rgb, in_qos)
             self.create_subscription(Image, p.nir_topic, self._on_nir, in_qos)
             self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos)
@@ -147,8 +144,7 @@ class SegmenterNode(Node):
         if not hasattr(self, "pipeline"):  # still declaring: nothing to apply yet
             return SetParametersResult(successful=True)
         self.params = dataclasses.replace(self.params, **changes)
-        if self._pairer is not None:
-            self._pairer.tolerance = self.params.pair_tolerance
+        self.feeder.set_pair_tolerance(self.params.pair_tolerance)
         self._pending_cfg = self.params  # the worker applies it between frames
         return SetParametersResult(successful=True)
 
@@ -171,92 +167,44 @@ class SegmenterNode(Node):
         logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        try:
-            self._camera = convert.camera_model_from_info(msg)
-        except convert.ConversionError as err:
-            self._fail(err.kind, str(err))
-            return
-        waiting, self._awaiting_info = self._awaiting_info, None
-        if waiting is not None:  # the first image came before its CameraInfo
-            self._submit(*waiting)
+        self._take(self.feeder.on_camera_info(msg))  # the first frame may have waited for it
 
     def _on_odom(self, msg: Odometry) -> None:
-        try:
-            pose = convert.pose_from_odometry(msg, self.params.odom_topic)
-        except convert.ConversionError as err:
-            self._fail(err.kind, str(err))
+        got = self.feeder.on_odometry(msg)
+        if isinstance(got, Rejected):
+            self._fail(got.issue.value, got.message)
             return
         with self._odom_cond:
-            self._odom_pending.append(pose)
-            self._odom_latest = max(self._odom_latest, pose.stamp)
+            self._odom_pending.append(got)
+            self._odom_latest = max(self._odom_latest, got.stamp)
             self._odom_cond.notify_all()
 
     def _on_rgbn(self, msg: Image) -> None:
-        self.stats.on_received()
-        try:
-            image = convert.rgbn_from_image(msg, self.params.image_topic)
-        except convert.ConversionError as err:
-            self._fail(err.kind, str(err))
-            return
-        self._submit(msg.header, image)
+        self._take(self.feeder.on_image(msg))
 
     def _on_rgb(self, msg: Image) -> None:
-        assert self._pairer is not None
-        pair = self._pairer.add_a(convert.stamp_to_sec(msg.header.stamp), msg)
-        if pair is not None:
-            self._on_pair(*pair)
+        self._take(self.feeder.on_rgb(msg))
 
     def _on_nir(self, msg: Image) -> None:
-        assert self._pairer is not None
-        pair = self._pairer.add_b(convert.stamp_to_sec(msg.header.stamp), msg)
-        if pair is not None:
-            self._on_pair(*pair)
+        self._take(self.feeder.on_nir(msg))
 
-    def _on_unpaired(self, stream: str, stamp: float) -> None:
-        topic = self.params.rgb_topic if stream == "a" else self.params.nir_topic
-        self.stats.on_dropped("unpaired")
-        self._fail("unpaired", f"{topic}: image at {stamp:.6f} s found no partner within "
-                               f"{self.params.pair_tolerance} s; dropped", error=False)
-
-    def _on_pair(self, rgb: Image, nir: Image) -> None:
-        self.stats.on_received()
-        try:
-            image = convert.rgbn_from_pair(rgb, nir, self.params.rgb_topic, self.params.nir_topic)
-        except convert.ConversionError as err:
-            self._fail(err.kind, str(err))
-            return
-        self._submit(rgb.header, image)
-
-    def _submit(self, header: Header, image: np.ndarray) -> None:
-        """Check stamp order and calibration, then hand the frame to the worker."""
-        stamp = convert.stamp_to_sec(header.stamp)
-        cam = self._camera
-        topic = self.params.image_topic if self.params.input_mode == "rgbn" else self.params.rgb_topic
-        if cam is None:
-            # keep the newest frame until the first CameraInfo comes (drivers publish either first)
-            older, self._awaiting_info = self._awaiting_info, (header, image)
-            if older is not None:
-                info = (self.params.camera_info_topic if self.params.input_mode == "rgbn"
-                        else self.params.rgb_camera_info_topic)
-                self._fail("camera_info", f"{topic}: frame at {convert.stamp_to_sec(older[0].stamp):.6f} s "
-                                          f"skipped: no CameraInfo received on {info} yet")
-            return
-        h, w = image.shape[:2]
-        if (cam.width, cam.height) != (w, h):
-            self._fail("camera_info", f"{topic}: image is {w}x{h} but CameraInfo says {cam.width}x"
-                                      f"{cam.height}; frame at {stamp:.6f} s skipped")
-            return
-        if stamp <= self._last_stamp:
-            if self._last_stamp - stamp < RESTART_BACKWARDS_S:
-                self._fail("stamp_order", f"{topic}: stamp {stamp:.6f} s is not after the previous frame's "
-                                          f"{self._last_stamp:.6f} s; frame skipped")
-                return
-            self._fail("time_backwards", f"{topic}: time went back {self._last_stamp - stamp:.3f} s "
-                                         f"(bag loop?); history reset", error=False)
-        self._last_stamp = stamp
-        dropped = self._mailbox.put(_Job(header, stamp, image, cam, time.monotonic()))
-        if dropped is not None:
-            self.stats.on_dropped("busy")
+    def _take(self, events: Sequence[Event]) -> None:
+        """Count what the feeder rejected; hand admitted frames to the worker."""
+        self.stats.set_received(self.feeder.frames_in)
+        for ev in events:
+            if isinstance(ev, Rejected):
+                if ev.issue is InputIssue.UNPAIRED:
+                    self.stats.on_dropped("unpaired")
+                    self._fail("unpaired", ev.message, error=False)
+                else:
+                    self._fail(ev.issue.value, ev.message)
+                continue
+            if ev.restart:
+                self._fail("time_backwards", f"{ev.topic}: time went back to {ev.stamp:.6f} s (bag loop?); "
+                                             "history reset", error=False)
+            dropped = self._mailbox.put(_Job(ev, time.monotonic()))
+            if dropped is not None:
+                self.stats.on_dropped("busy")
 
     # --- worker -------------------------------------------------------------------------------------
 
@@ -301,7 +249,7 @@ class SegmenterNode(Node):
     def _process(self, job: _Job) -> FrameResult:
         self._feed_odometry(job.stamp)
         self._apply_pending_config()
-        frame = Frame(job.image, job.stamp, job.camera, frame_id=job.header.frame_id)
+        frame = job.frame.frame()
         now = None if self._lockstep else self.get_clock().now().nanoseconds * 1e-9
         result = self.pipeline.process(frame, now)
         self._publish(job, result)
@@ -317,13 +265,18 @@ class SegmenterNode(Node):
         return result
 
     def _publish(self, job: _Job, result: FrameResult) -> None:
-        self.pub_mask.publish(convert.image_from_labels(result.labels, job.header))
+        """Every output built by the codec (the bytes ``cropweed process`` writes), stamped with the
+        input's own stamp to the nanosecond."""
+        f = job.frame
+        ns, odom = f.stamp_ns, self.params.odom_frame
+        self.pub_mask.publish(codec.serialize(codec.mono_msg(result.labels, ns, f.frame_id)))
         if self.params.publish_overlay and self.pub_overlay.get_subscription_count() > 0:
-            rgb = make_overlay(job.image, result.labels, result.targets)
-            self.pub_overlay.publish(convert.image_from_overlay(rgb, job.header))
-        odom_header = Header(stamp=job.header.stamp, frame_id=self.params.odom_frame)
-        self.pub_targets.publish(convert.pose_array_from_targets(result.targets, odom_header))
-        self.pub_markers.publish(convert.marker_array_from_targets(result.targets, odom_header))
+            rgb = make_overlay(f.image, result.labels, result.targets)
+            self.pub_overlay.publish(codec.serialize(codec.image_msg(rgb, "rgb8", ns, f.frame_id)))
+        self.pub_targets.publish(codec.serialize(codec.pose_array_msg(result.targets, ns, odom)))
+        self.pub_markers.publish(codec.serialize(codec.marker_array_msg(result.targets, ns, odom)))
+        self.pub_target_data.publish(codec.serialize(codec.targets_msg(
+            result.targets, ns, odom, withheld=self.pipeline.cfg.withhold_near_crop)))
 
     # --- diagnostics --------------------------------------------------------------------------------
 
@@ -359,7 +312,8 @@ class SegmenterNode(Node):
                                         self.get_fully_qualified_name(), tuple(values))
 
     def publish_diagnostics(self) -> None:
-        self.pub_diag.publish(convert.diagnostic_array([self.diagnostics_report()], self.get_clock().now().to_msg()))
+        self.pub_diag.publish(codec.serialize(codec.diagnostic_array_msg([self.diagnostics_report()],
+                                                                         self.get_clock().now().nanoseconds)))
 
     def destroy_node(self) -> None:
         self._mailbox.close()

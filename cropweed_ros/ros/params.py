@@ -14,6 +14,7 @@ from typing import Any
 from ..config import check_value
 from ..errors import ConfigError
 from ..pipeline import PipelineConfig
+from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, FeederConfig
 from ..types import CameraMount
 
 __all__ = ["SegmenterParams", "ParamSpec", "PARAM_SPECS", "validate_value", "check_params", "parse_override"]
@@ -46,6 +47,7 @@ class SegmenterParams:
     qos_reliability: str = "reliable"         # reliable | best_effort (inputs, policy latest)
     qos_depth: int = 5                        # history depth of input subscriptions (policy latest)
     pair_tolerance: float = 0.005             # max |stamp difference| of an rgb/nir pair, seconds
+    max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS  # larger images are rejected (too_large)
     overlap_margin: float = _PIPE.overlap_margin        # keyframes: allowed footprint overlap
     min_target_area: float = _PIPE.min_weed_area_m2     # weeds smaller than this (m^2): no target
     safety_distance: float = _PIPE.safety_distance_m    # weeds closer to a crop (m): near_crop
@@ -58,6 +60,14 @@ class SegmenterParams:
 
     def mount(self) -> CameraMount:
         return CameraMount(self.camera_height, self.camera_x, self.camera_y, self.camera_yaw)
+
+    def feeder_config(self) -> FeederConfig:
+        """The frame admission these parameters stand for (the same rules as ``cropweed process``)."""
+        return FeederConfig(input_mode=self.input_mode, image_topic=self.image_topic,  # type: ignore[arg-type]
+                            camera_info_topic=self.camera_info_topic, rgb_topic=self.rgb_topic,
+                            nir_topic=self.nir_topic, rgb_camera_info_topic=self.rgb_camera_info_topic,
+                            odom_topic=self.odom_topic, pair_tolerance_s=self.pair_tolerance,
+                            max_image_pixels=self.max_image_pixels)
 
     def pipeline_config(self) -> PipelineConfig:
         """The pipeline settings these parameters stand for (the rest keep PipelineConfig's defaults)."""
@@ -107,6 +117,8 @@ PARAM_SPECS: dict[str, ParamSpec] = {
                                  choices=("reliable", "best_effort")),
     "qos_depth": ParamSpec("input QoS history depth (policy latest; lockstep keeps all)", 1, 1000),
     "pair_tolerance": ParamSpec("max stamp difference of an rgb/nir pair (s)", 0.0, 1.0, read_only=False),
+    "max_image_pixels": ParamSpec("images with more pixels (width x height) are rejected as too_large before "
+                                  "any processing", 1, 1 << 30),
     "overlap_margin": ParamSpec("keyframe selection: allowed footprint overlap (fraction)", 0.0, 0.9),
     "min_target_area": ParamSpec("minimum weed area to report as a target (m^2)", 0.0, 1.0,
                                  read_only=False),

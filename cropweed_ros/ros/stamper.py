@@ -1,8 +1,9 @@
 """The ``stamper`` node: weed targets + odometry -> one stamp trigger per weed (a reference scheduler).
 
 A thin rclpy adapter around :class:`~cropweed_ros.actuator.scheduler.Scheduler`. It subscribes to
-the segmenter's ``~/markers`` (SPHERE markers carry the stable target id as ``id = 2 * target_id``,
-their position in the odometry frame) and to ``/odom``; every odometry message is one planning
+the segmenter's ``~/targets`` (target data: id, position in the odometry frame, near-crop and
+withheld flags per target, :func:`cropweed_ros.codec.targets_msg`; no visual marker is read) and to
+``/odom``; every odometry message is one planning
 step at its stamp. Each stamp is published once on ``~/triggers`` as ``std_msgs/String`` holding
 JSON ``{"id", "fire_time", "impact_time", "x", "y", "lateral", "planned_at"}`` (seconds on the
 odometry clock, metres: target in odom, stamp's lateral position in base_link). Counters go to
@@ -33,9 +34,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
-from visualization_msgs.msg import Marker, MarkerArray
 
+from .. import codec
 from ..actuator.params import STAMPER_SPECS, StamperParams, check_stamper_params, validate_stamper_value
 from ..actuator.scheduler import Scheduler, SchedulerConfig, Target, Trigger
 from ..errors import BagError, ConfigError, CropweedError, InputError
@@ -45,34 +47,23 @@ from .entry import run_node
 from .launcher import NodeProcess, loopback_env, resolve_executable
 from .parameters import coerce, declare_dataclass
 
-__all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_markers", "trigger_message",
+__all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_data", "trigger_message",
            "trigger_from_message", "run_nodes_on_bag"]
 
 NODE_NAME = "stamper"
 LOG_THROTTLE_S = 2.0
-_NEAR_G = convert.NEAR_CROP_COLOUR[1]
 
 
-def targets_from_markers(msg: MarkerArray, odom_frame: str, topic: str = "markers"
-                         ) -> tuple[list[Target], int]:
-    """The segmenter's MarkerArray -> targets (SPHERE + ADD markers, id // 2) and the number of
-    near-crop ones (orange); a sphere in another frame than ``odom_frame`` raises ConversionError."""
-    out: list[Target] = []
-    near = 0
-    for m in msg.markers:
-        if m.type != Marker.SPHERE or m.action != Marker.ADD:
-            continue
-        if m.header.frame_id != odom_frame:
-            raise convert.ConversionError("frame", f"{topic}: marker {m.id} is in frame {m.header.frame_id!r}, "
-                                                   f"expected {odom_frame!r}")
-        if m.id % 2:
-            raise convert.ConversionError("marker_id", f"{topic}: SPHERE marker id {m.id} is odd; the "
-                                                       f"segmenter's spheres have id = 2 * target id")
-        is_near = abs(float(m.color.g) - _NEAR_G) < 0.05 and m.color.r > 0.5
-        near += is_near
-        out.append(Target(m.id // 2, float(m.pose.position.x), float(m.pose.position.y),
-                          convert.stamp_to_sec(m.header.stamp), is_near))
-    return out, near
+def targets_from_data(msg: Any, odom_frame: str, topic: str = "targets") -> tuple[list[Target], int]:
+    """The segmenter's ``~/targets`` -> scheduler targets and the number flagged near a crop (a
+    target is near_crop when the data says near_crop or withheld); data in another frame than
+    ``odom_frame`` raises ConversionError."""
+    if str(msg.header.frame_id) != odom_frame:
+        raise convert.ConversionError(codec.InputIssue.ENCODING, f"{topic}: targets are in frame "
+                                      f"{msg.header.frame_id!r}, expected {odom_frame!r}", topic)
+    stamp = codec.stamp_ns(msg.header.stamp, topic) / codec.NS
+    out = [Target(r.id, r.x, r.y, stamp, r.near_crop or r.withheld) for r in codec.parse_targets(msg, topic)]
+    return out, sum(t.near_crop for t in out)
 
 
 def trigger_message(trigger: Trigger) -> String:
@@ -92,7 +83,7 @@ class StamperNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         p = self.params
         self.scheduler = Scheduler(p.scheduler_config())
-        self.markers_received = 0
+        self.targets_received = 0
         self.near_crop_skipped = 0
         self.errors: dict[str, int] = {}
         self._loggers: dict[str, Any] = {}
@@ -102,13 +93,13 @@ class StamperNode(Node):
             String, p.trigger_topic, QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                                 reliability=ReliabilityPolicy.RELIABLE))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(MarkerArray, p.markers_topic, self._on_markers, qos)
+        self.create_subscription(PointCloud2, p.targets_topic, self._on_targets, qos)
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, qos)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics)
         c = self.scheduler.cfg
         # logged by entry.run_node once the executor spins (a Ctrl-C after it is a clean stop)
         self.ready_message = (
-            f"ready: targets {p.markers_topic}, odometry {p.odom_topic}, triggers "
+            f"ready: targets {p.targets_topic}, odometry {p.odom_topic}, triggers "
             f"{self.pub_trigger.topic_name}; tool {c.tool_offset_x:.3f} m behind the camera, "
             f"{c.tool_offset_y:+.3f} m left, radius {c.tool_radius:.3f} m, reach +-{c.tool_reach:.3f} m, "
             f"delay {c.actuation_delay:.3f} s")
@@ -146,10 +137,10 @@ class StamperNode(Node):
             logger = self._loggers[kind] = self.get_logger().get_child(kind)
         logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
 
-    def _on_markers(self, msg: MarkerArray) -> None:
-        self.markers_received += 1
+    def _on_targets(self, msg: PointCloud2) -> None:
+        self.targets_received += 1
         try:
-            targets, near = targets_from_markers(msg, self.params.odom_frame, self.params.markers_topic)
+            targets, near = targets_from_data(msg, self.params.odom_frame, self.params.targets_topic)
             if self.params.skip_near_crop:
                 self.near_crop_skipped += near
                 targets = [t for t in targets if not t.near_crop]
@@ -158,7 +149,7 @@ class StamperNode(Node):
         except convert.ConversionError as err:
             self._fail(err.kind, str(err))
         except CropweedError as err:
-            self._fail(type(err).__name__, f"{self.params.markers_topic}: {err}")
+            self._fail(type(err).__name__, f"{self.params.targets_topic}: {err}")
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -184,7 +175,7 @@ class StamperNode(Node):
             counts = self.scheduler.counters.as_dict()
             pending = self.scheduler.pending
         values = [(k, str(v)) for k, v in counts.items()]
-        values += [("pending", str(pending)), ("marker arrays", str(self.markers_received)),
+        values += [("pending", str(pending)), ("target messages", str(self.targets_received)),
                    ("near crop skipped", str(self.near_crop_skipped))]
         values += [(f"errors.{k}", str(v)) for k, v in sorted(self.errors.items())]
         if self.errors:

@@ -65,6 +65,11 @@ class NodeStats:
         with self._lock:
             self.received += 1
 
+    def set_received(self, n: int) -> None:
+        """The number of input frames so far (the feeder counts them: rgbn images, rgb/nir pairs)."""
+        with self._lock:
+            self.received = int(n)
+
     def on_dropped(self, reason: str) -> None:
         with self._lock:
             self.dropped[reason] += 1

@@ -27,7 +27,7 @@ def test_defaults_are_valid_and_match_the_scheduler() -> None:
 @pytest.mark.parametrize("name,value,match", [
     ("tool_radius", 0.0, r"tool_radius: 0.0 outside \[0.001, 0.5\]"),
     ("tool_offset_x", "far", "expected float"),
-    ("markers_topic", "", "empty topic name"),
+    ("targets_topic", "", "empty topic name"),
     ("qos_depth", 0, "outside"),
     ("nope", 1, "unknown parameter 'nope'"),
     ("actuation_delay", float("inf"), "not finite"),

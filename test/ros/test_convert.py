@@ -105,7 +105,7 @@ def test_camera_info_round_trip() -> None:
     assert convert.camera_model_from_info(convert.camera_info_from_model(cam, _header())) == cam
     bad = convert.camera_info_from_model(cam, _header())
     bad.k = [0.0] * 9
-    with pytest.raises(InputError, match="camera_info: camera intrinsics must be finite"):
+    with pytest.raises(InputError, match=r"camera_info @ \d+\.\d{9}: camera intrinsics must be finite"):
         convert.camera_model_from_info(bad)
 
 
@@ -117,7 +117,7 @@ def test_odometry_round_trip_and_nan() -> None:
         assert a == pytest.approx(b, abs=1e-9)
     msg = convert.odometry_from_pose(pose)
     msg.pose.pose.position.x = math.nan
-    with pytest.raises(InputError, match="non-finite odometry at t=3.250") as info:
+    with pytest.raises(InputError, match=r"/odom @ 3\.250000000: non-finite odometry") as info:
         convert.pose_from_odometry(msg, "/odom")
     assert info.value.kind == "odometry"  # type: ignore[attr-defined]
     msg = convert.odometry_from_pose(pose)

@@ -169,12 +169,12 @@ def _bad_image(kind: str, good: Image) -> Image:
     return good
 
 
-@pytest.mark.parametrize("kind", ["encoding", "step", "size", "empty", "odometry", "camera_info",
-                                  "stamp_order", "channels_bgra_ok"])
+@pytest.mark.parametrize("kind", ["encoding", "step", "size", "empty", "odometry", "no_camera_info",
+                                  "stamp_order", "duplicate", "channels_bgra_ok"])
 def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kind: str) -> None:
     h = harness_factory(runner)
     img = frames(1)[0]
-    if kind != "camera_info":
+    if kind != "no_camera_info":
         h.camera_info()
     if kind in ("encoding", "step", "size", "empty"):
         msg = convert.image_from_rgbn(img, convert.make_header(1.0, "cam"))
@@ -183,7 +183,7 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         bad = convert.odometry_from_pose(pose(1.0))
         bad.pose.pose.position.y = math.inf
         h.node._on_odom(bad)
-    elif kind == "camera_info":
+    elif kind == "no_camera_info":
         h.image(img, 0.5)  # before any CameraInfo: skipped once the next one comes
         h.image(img, 1.0)  # kept until the CameraInfo comes
         h.camera_info()
@@ -193,6 +193,10 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         h.image(img, 1.5)
         wait_for(lambda: len(h.masks) == 1, what="first mask")
         h.image(img, 1.2)  # older than the previous frame
+    elif kind == "duplicate":
+        h.image(img, 1.5)
+        wait_for(lambda: len(h.masks) == 1, what="first mask")
+        h.image(img, 1.5)  # the same stamp again: no second mask, no second set of targets
     elif kind == "channels_bgra_ok":
         h.image(img, 1.0, "bgra8")
         wait_for(lambda: len(h.masks) == 1, what="bgra8 mask")

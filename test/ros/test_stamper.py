@@ -1,5 +1,5 @@
 """The stamper through the real middleware: segmenter and stamper as their own processes, oracle
-targets (true weed positions of a simulated drive) published as the segmenter's markers, plus
+targets (true weed positions of a simulated drive) published as the segmenter's target data, plus
 odometry; every targeted weed is stamped exactly once and no crop is hit."""
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from cropweed_ros.actuator.fieldscore import drive_for, oracle_batches, run_schedule, score_drive  # noqa: E402
 from cropweed_ros.actuator.scheduler import Scheduler, SchedulerConfig, Trigger  # noqa: E402
@@ -27,7 +27,7 @@ from cropweed_ros.ros import convert  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.stamper import (  # noqa: E402
     stamper_params_for,
-    targets_from_markers,
+    targets_from_data,
     trigger_from_message,
     trigger_message,
 )
@@ -47,15 +47,15 @@ def _weed_targets(batch) -> list[WeedTarget]:
     return [WeedTarget(t.id, t.x, t.y, 1e-4, 1.0, False, t.stamp, 1, 0.0, 0.0) for t in batch.targets]
 
 
-def test_marker_and_trigger_conversion() -> None:
+def test_target_data_and_trigger_conversion() -> None:
     targets = [WeedTarget(3, 1.0, -0.2, 2e-4, 0.9, False, 5.0, 2, 10.0, 20.0),
                WeedTarget(4, 1.5, 0.1, 2e-4, 0.8, True, 5.0, 1, 30.0, 20.0)]
-    msg = convert.marker_array_from_targets(targets, convert.make_header(5.0, "odom"))
-    parsed, near = targets_from_markers(msg, "odom")
+    msg = convert.targets_data_from_targets(targets, convert.make_header(5.0, "odom"), withheld=True)
+    parsed, near = targets_from_data(msg, "odom")
     assert [(t.id, t.x, t.y, t.near_crop) for t in parsed] == [(3, 1.0, -0.2, False), (4, 1.5, 0.1, True)]
     assert near == 1 and parsed[0].stamp == pytest.approx(5.0)
     with pytest.raises(convert.ConversionError, match="frame 'map', expected 'odom'"):
-        targets_from_markers(convert.marker_array_from_targets(targets, convert.make_header(5.0, "map")), "odom")
+        targets_from_data(convert.targets_data_from_targets(targets, convert.make_header(5.0, "map")), "odom")
     trig = Trigger(3, 10.0, 10.1, 1.0, -0.2, -0.19, 9.98)
     assert trigger_from_message(trigger_message(trig)) == trig
 
@@ -92,27 +92,29 @@ def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_
         probe.create_subscription(String, "/stamper/triggers", lambda m: triggers.append(trigger_from_message(m)),
                                   KEEP_ALL)
         probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-        pub_markers = probe.create_publisher(MarkerArray, "/segmenter/markers", KEEP_ALL)
+        pub_targets = probe.create_publisher(PointCloud2, "/segmenter/targets", KEEP_ALL)
         pub_odom = probe.create_publisher(Odometry, "/odom", KEEP_ALL)
         ex = SingleThreadedExecutor(context=rclpy_context)
         ex.add_node(probe)
         spinner = threading.Thread(target=ex.spin, daemon=True)
         spinner.start()
-        wait_for(lambda: pub_markers.get_subscription_count() > 0 and pub_odom.get_subscription_count() > 1,
-                 timeout=20.0, what="stamper (markers, odom) and segmenter (odom) subscriptions")
-        # the stamper listens where the segmenter publishes: its markers topic has both publishers
-        wait_for(lambda: probe.count_publishers("/segmenter/markers") == 2, timeout=10.0,
-                 what="segmenter + probe publishing /segmenter/markers")
+        wait_for(lambda: pub_targets.get_subscription_count() > 0 and pub_odom.get_subscription_count() > 1,
+                 timeout=20.0, what="stamper (targets, odom) and segmenter (odom) subscriptions")
+        # the stamper listens where the segmenter publishes: its targets topic has both publishers
+        wait_for(lambda: probe.count_publishers("/segmenter/targets") == 2, timeout=10.0,
+                 what="segmenter + probe publishing /segmenter/targets")
+        # and it reads no visual marker
+        assert probe.count_subscribers("/segmenter/markers") == 0
 
         pending = sorted(batches, key=lambda b: b.available)
         i = 0
         for pose in drive.odometry:
             while i < len(pending) and pending[i].available <= pose.stamp:
                 header = convert.make_header(pending[i].available, "odom")
-                pub_markers.publish(convert.marker_array_from_targets(_weed_targets(pending[i]), header))
+                pub_targets.publish(convert.targets_data_from_targets(_weed_targets(pending[i]), header))
                 i += 1
             pub_odom.publish(convert.odometry_from_pose(pose))
-            time.sleep(0.002)  # keep markers and odometry in order across the two topics
+            time.sleep(0.002)  # keep targets and odometry in order across the two topics
         n_odom = str(len(drive.odometry))
         wait_for(lambda: diag.get("odometry") == n_odom and len(triggers) == int(diag.get("fired", -1)),
                  timeout=20.0, what=f"the stamper to take all {n_odom} odometry messages")
@@ -151,7 +153,7 @@ def test_node_parameters_in_process(rclpy_context: object) -> None:
         assert node.scheduler.cfg.tool_offset_x == 0.5
         desc = node.describe_parameter("tool_radius")
         assert (desc.floating_point_range[0].from_value, desc.floating_point_range[0].to_value) == (0.001, 0.5)
-        assert node.describe_parameter("markers_topic").read_only
+        assert node.describe_parameter("targets_topic").read_only
         ok = node.set_parameters([Parameter("actuation_delay", value=0.2)])[0]
         assert ok.successful and node.scheduler.cfg.actuation_delay == 0.2
         bad = node.set_parameters([Parameter("tool_radius", value=0.9)])[0]
