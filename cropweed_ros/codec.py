@@ -26,7 +26,7 @@ from .types import CameraModel, Pose2D
 
 __all__ = [
     "TYPESTORE", "InputIssue", "CodecError", "FOUR_CHANNEL_ENCODINGS", "COLOUR_ENCODINGS", "MONO_ENCODINGS",
-    "CHANNELS_OF", "NS", "stamp_ns", "ns_to_sec", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
+    "CHANNELS_OF", "NS", "fmt_ns", "stamp_ns", "ns_to_sec", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
     "parse_mono", "parse_camera_info", "parse_odometry", "header", "image_msg", "rgbn_msg", "mono_msg",
     "camera_info_msg", "odometry_msg", "pose_array_msg", "marker_array_msg", "targets_msg",
     "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport", "TargetRecord",
@@ -135,6 +135,13 @@ def ns_to_sec(ns: int) -> float:
     return ns / NS
 
 
+def fmt_ns(ns: int) -> str:
+    """Integer nanoseconds as exact decimal seconds (``1462871945.078000000``), for messages."""
+    ns = int(ns)
+    sign, ns = ("-", -ns) if ns < 0 else ("", ns)
+    return f"{sign}{ns // NS}.{ns % NS:09d}"
+
+
 def sec_to_ns(t: float) -> int:
     """Seconds -> nanoseconds, rounded (for stamps that exist as seconds only, e.g. simulated poses)."""
     if not math.isfinite(t) or t < 0:
@@ -143,7 +150,7 @@ def sec_to_ns(t: float) -> int:
 
 
 def _where(topic: str, ns: int | None) -> str:
-    return f"{topic} @ {ns / NS:.9f}" if ns is not None else topic
+    return f"{topic} @ {fmt_ns(ns)}" if ns is not None else topic
 
 
 # --- parsing --------------------------------------------------------------------------------------
@@ -195,7 +202,7 @@ def parse_pair(rgb: Any, nir: Any, rgb_topic: str = "rgb", nir_topic: str = "nir
     if col.shape[:2] != mono.shape[:2]:
         ns = stamp_ns(rgb.header.stamp)
         raise CodecError(InputIssue.SIZE, f"{rgb_topic} is {col.shape[1]}x{col.shape[0]} but {nir_topic} is "
-                                          f"{mono.shape[1]}x{mono.shape[0]} (@ {ns / NS:.9f})", rgb_topic, ns)
+                                          f"{mono.shape[1]}x{mono.shape[0]} (@ {fmt_ns(ns)})", rgb_topic, ns)
     out = np.empty((*col.shape[:2], 4), np.uint8)
     out[:, :, :3] = col[:, :, COLOUR_ENCODINGS[str(rgb.encoding)]]
     out[:, :, 3] = mono[:, :, 0]

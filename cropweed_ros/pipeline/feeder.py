@@ -30,6 +30,7 @@ from ..codec import (
     NS,
     CodecError,
     InputIssue,
+    fmt_ns,
     parse_camera_info,
     parse_odometry,
     parse_pair,
@@ -102,7 +103,7 @@ class Rejected:
 
     @property
     def where(self) -> str:
-        return self.topic if self.stamp_ns is None else f"{self.topic} @ {self.stamp_ns / NS:.9f}"
+        return self.topic if self.stamp_ns is None else f"{self.topic} @ {fmt_ns(self.stamp_ns)}"
 
     @classmethod
     def of(cls, err: CodecError, topic: str = "") -> Rejected:
@@ -239,7 +240,7 @@ class FrameFeeder:
         if self._waiting is not None:
             ns, _, _, topic = self._waiting
             self._waiting = None
-            self._reject(Rejected(InputIssue.NO_CAMERA_INFO, topic, ns, f"{topic} @ {ns / NS:.9f}: no "
+            self._reject(Rejected(InputIssue.NO_CAMERA_INFO, topic, ns, f"{topic} @ {fmt_ns(ns)}: no "
                                   f"CameraInfo on {self.cfg.info_topic} came for this frame"))
         out, self._events = self._events, []
         return out
@@ -266,7 +267,7 @@ class FrameFeeder:
     def _unpaired(self, stream: str, ns: Any) -> None:
         topic = self.cfg.rgb_topic if stream == "a" else self.cfg.nir_topic
         other = self.cfg.nir_topic if stream == "a" else self.cfg.rgb_topic
-        rej = Rejected(InputIssue.UNPAIRED, topic, int(ns), f"{topic} @ {int(ns) / NS:.9f}: no image on "
+        rej = Rejected(InputIssue.UNPAIRED, topic, int(ns), f"{topic} @ {fmt_ns(int(ns))}: no image on "
                        f"{other} within {self.cfg.pair_tolerance_s} s; dropped")
         self.counts[rej.issue] += 1
         self._events.append(rej)
@@ -282,23 +283,23 @@ class FrameFeeder:
             older, self._waiting = self._waiting, (ns, frame_id, image, topic)
             if older is not None:
                 out += self._reject(Rejected(InputIssue.NO_CAMERA_INFO, older[3], older[0],
-                                             f"{older[3]} @ {older[0] / NS:.9f}: frame skipped: no CameraInfo "
+                                             f"{older[3]} @ {fmt_ns(older[0])}: frame skipped: no CameraInfo "
                                              f"received on {self.cfg.info_topic} yet"))
             return out
         h, w = image.shape[:2]
         if (cam.width, cam.height) != (w, h):
             return self._reject(Rejected(InputIssue.CAMERA_MISMATCH, topic, ns,
-                                         f"{topic} @ {ns / NS:.9f}: image is {w}x{h} but CameraInfo says "
+                                         f"{topic} @ {fmt_ns(ns)}: image is {w}x{h} but CameraInfo says "
                                          f"{cam.width}x{cam.height}; frame skipped"))
         restart = False
         last = self._last_ns
         if last is not None and ns <= last:
             if ns == last:
-                return self._reject(Rejected(InputIssue.DUPLICATE, topic, ns, f"{topic} @ {ns / NS:.9f}: the "
+                return self._reject(Rejected(InputIssue.DUPLICATE, topic, ns, f"{topic} @ {fmt_ns(ns)}: the "
                                              "previous frame's stamp again; frame skipped"))
             if last - ns < self.cfg.restart_s * NS:
                 return self._reject(Rejected(InputIssue.STAMP_ORDER, topic, ns,
-                                             f"{topic} @ {ns / NS:.9f}: stamp is {(last - ns) / NS:.6f} s before "
+                                             f"{topic} @ {fmt_ns(ns)}: stamp is {(last - ns) / NS:.6f} s before "
                                              "the previous frame's; frame skipped"))
             restart = True
             self.restarts += 1
