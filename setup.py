@@ -16,6 +16,7 @@ ROS_WHEELS = [
     "ros-jazzy-visualization-msgs",
     "ros-jazzy-diagnostic-msgs",
     "ros-jazzy-ament-index-python",
+    "ros-jazzy-rosgraph-msgs",
 ]
 
 setup(

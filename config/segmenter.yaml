@@ -63,3 +63,7 @@
     policy: "latest"
     # period of /diagnostics (s) [0.1, 60]
     diagnostics_period: 1.0
+    # sliding window of the diagnostics level (s): ERROR when frames come in and none is processed, or most input is bad; WARN on any bad input or drop [0.5, 3600]
+    diagnostics_window: 10.0
+    # WARN in /diagnostics when frames are processed slower than this (Hz); 0 = no check [0, 1000]
+    min_rate: 0.0

@@ -46,7 +46,7 @@ from .entry import run_node
 from .pairing import LatestMailbox, Mailbox, QueueMailbox
 from .parameters import coerce, declare_dataclass
 from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
-from .stats import NodeStats
+from .stats import HealthConfig, NodeStats, health
 
 __all__ = ["SegmenterNode", "main", "load_runner", "NODE_NAME"]
 
@@ -88,6 +88,8 @@ class SegmenterNode(Node):
         self.runner = runner if runner is not None else load_runner(p)
         self.pipeline = Pipeline(self.runner, p.pipeline_config())
         self.stats = NodeStats()
+        self.stats.window_s = p.diagnostics_window
+        self._last_seq: dict[str, int] = {}  # per input topic: the last DDS publication sequence number
         self._loggers: dict[str, Any] = {}
         self._lockstep = p.policy == "lockstep"
         self._mailbox: Mailbox[_Job] = QueueMailbox() if self._lockstep else LatestMailbox()
@@ -106,12 +108,13 @@ class SegmenterNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos)
         self.pub_target_data = self.create_publisher(PointCloud2, "~/targets", out_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # two-argument callbacks: rclpy then passes the message info (DDS sequence numbers: lost frames)
         if p.input_mode == "rgbn":
-            self.create_subscription(Image, p.image_topic, self._on_rgbn, in_qos)
+            self.create_subscription(Image, p.image_topic, lambda m, i: self._on_rgbn(m, i), in_qos)
             self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos)
         else:
-            self.create_subscription(Image, p.rgb_topic, self._on_rgb, in_qos)
-            self.create_subscription(Image, p.nir_topic, self._on_nir, in_qos)
+            self.create_subscription(Image, p.rgb_topic, lambda m, i: self._on_rgb(m, i), in_qos)
+            self.create_subscription(Image, p.nir_topic, lambda m, i: self._on_nir(m, i), in_qos)
             self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos)
         odom_qos = in_qos if self._lockstep else QoSProfile(depth=100, reliability=in_qos.reliability)
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos)
@@ -179,14 +182,32 @@ class SegmenterNode(Node):
             self._odom_latest = max(self._odom_latest, got.stamp)
             self._odom_cond.notify_all()
 
-    def _on_rgbn(self, msg: Image) -> None:
+    def _on_rgbn(self, msg: Image, info: Any = None) -> None:
+        self._count_lost(self.params.image_topic, info)
         self._take(self.feeder.on_image(msg))
 
-    def _on_rgb(self, msg: Image) -> None:
+    def _on_rgb(self, msg: Image, info: Any = None) -> None:
+        self._count_lost(self.params.rgb_topic, info)
         self._take(self.feeder.on_rgb(msg))
 
-    def _on_nir(self, msg: Image) -> None:
+    def _on_nir(self, msg: Image, info: Any = None) -> None:
+        self._count_lost(self.params.nir_topic, info)
         self._take(self.feeder.on_nir(msg))
+
+    def _count_lost(self, topic: str, info: Any) -> None:
+        """Frames the middleware dropped before the callback (a full subscription queue at a fast
+        replay, a lossy link): gaps in the publisher's sequence numbers, counted as dropped.lost.
+        One publisher per image topic is assumed (a second one's numbers interleave)."""
+        seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        if not isinstance(seq, int) or seq <= 0:
+            return
+        last = self._last_seq.get(topic)
+        self._last_seq[topic] = seq
+        if last is not None and seq > last + 1:
+            for _ in range(seq - last - 1):
+                self.stats.on_dropped("lost")
+            self._fail("lost", f"{topic}: {seq - last - 1} message(s) lost before the node (publisher "
+                               f"sequence {last} -> {seq}); subscription queue full?", error=False)
 
     def _take(self, events: Sequence[Event]) -> None:
         """Count what the feeder rejected; hand admitted frames to the worker."""
@@ -291,7 +312,8 @@ class SegmenterNode(Node):
             ("model latency (ms)", f"{snap.model_ms:.1f}"),
             ("pipeline latency (ms)", f"{snap.total_ms:.1f}"),
             ("end-to-end latency (ms)", f"{snap.latency_ms:.1f}"),
-            ("stamp-to-publish latency (ms)", f"{snap.stamp_latency_ms:.1f}"),
+            ("stamp-to-publish latency (ms)", f"{snap.stamp_latency_ms:.1f}" if abs(snap.stamp_latency_ms) < 3.6e6
+             else "n/a: stamps are not on the node's clock (a replay? use_sim_time:=true with /clock)"),
             ("history fill", f"{snap.history_fill:.2f}"),
             ("queue", str(len(self._mailbox))),  # type: ignore[arg-type]
             ("policy", self.params.policy),
@@ -300,14 +322,8 @@ class SegmenterNode(Node):
         values += [(f"errors.{k}", str(v)) for k, v in sorted(snap.errors.items())]
         values += [(f"warnings.{k}", str(v)) for k, v in sorted(snap.warnings.items())]
         values += [(f"pipeline.{k}", str(v)) for k, v in dict(self._pipe_counters).items()]
-        if snap.errors_in_period:
-            level, message = 1, f"{snap.errors_in_period} bad input(s) or failure(s) in the last period"
-        elif snap.received == 0:
-            level, message = 1, "no images received yet"
-        elif snap.dropped_in_period and self._lockstep:
-            level, message = 1, "frames dropped in lockstep"
-        else:
-            level, message = 0, f"ok, {snap.rate_hz:.1f} Hz"
+        level, message = health(snap, HealthConfig(window_s=self.params.diagnostics_window,
+                                                   min_rate_hz=self.params.min_rate, lockstep=self._lockstep))
         return convert.DiagnosticReport(f"{self.get_name()}: segmentation", level, message,
                                         self.get_fully_qualified_name(), tuple(values))
 

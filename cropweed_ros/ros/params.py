@@ -57,6 +57,8 @@ class SegmenterParams:
     publish_overlay: bool = True              # compute ~/overlay (only while it has subscribers)
     policy: str = "latest"                    # latest (live, drops) | lockstep (replay, never drops)
     diagnostics_period: float = 1.0           # seconds between /diagnostics messages
+    diagnostics_window: float = 10.0          # seconds the diagnostics level is judged over
+    min_rate: float = 0.0                     # WARN when processing slower than this (Hz); 0 = off
 
     def mount(self) -> CameraMount:
         return CameraMount(self.camera_height, self.camera_x, self.camera_y, self.camera_yaw)
@@ -134,6 +136,11 @@ PARAM_SPECS: dict[str, ParamSpec] = {
                         "lockstep: replay, every frame in order (KEEP_ALL, RELIABLE)",
                         choices=("latest", "lockstep")),
     "diagnostics_period": ParamSpec("period of /diagnostics (s)", 0.1, 60.0),
+    "diagnostics_window": ParamSpec("sliding window of the diagnostics level (s): ERROR when frames come in and "
+                                    "none is processed, or most input is bad; WARN on any bad input or drop",
+                                    0.5, 3600.0),
+    "min_rate": ParamSpec("WARN in /diagnostics when frames are processed slower than this (Hz); 0 = no check",
+                          0.0, 1000.0, read_only=False),
 }
 
 

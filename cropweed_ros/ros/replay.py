@@ -9,6 +9,11 @@ the segmenter has published the ``~/label_mask`` of the previous image (matched 
 timeout; publishers and the mask subscription are RELIABLE + KEEP_ALL. Two facts behind this:
 with KEEP_LAST a fast replay overwrites messages the subscriber has not taken yet (drops), and a
 BEST_EFFORT publisher never delivers to a RELIABLE subscriber.
+
+``/clock`` (rosgraph_msgs/Clock) carries the bag time of each message before it is published
+(``--no-clock`` turns it off), so a node run with ``use_sim_time:=true`` ages frames against the
+bag's clock: a replay at any ``--rate`` is not "stale" against the wall clock and still gives
+targets.
 """
 from __future__ import annotations
 
@@ -26,9 +31,11 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 
 from ..errors import BagError
@@ -120,7 +127,7 @@ class BagReplayer:
     def __init__(self, node: Node, bag: str | Path, *, rate: float = 1.0, lockstep: bool = False,
                  mask_topic: str = DEFAULT_MASK_TOPIC, trigger_topic: str | None = None,
                  topics: Sequence[str] | None = None, timeout: float = 10.0, wait_subscribers: float = 30.0,
-                 keep_masks: bool = False) -> None:
+                 keep_masks: bool = False, clock: bool = True) -> None:
         if not rate > 0:
             raise BagError(f"rate must be > 0, got {rate}")
         self.node = node
@@ -133,6 +140,8 @@ class BagReplayer:
         self.timeout = timeout
         self.wait_subscribers = wait_subscribers
         self.keep_masks = keep_masks
+        # /clock: KEEP_LAST 1 like rosbag2's player; subscribers only need the newest time
+        self._clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock else None
         self.masks: dict[int, Image] = {}
         self._mask_stamps: set[int] = set()
         self._cond = threading.Condition()
@@ -170,8 +179,9 @@ class BagReplayer:
                     self._cond.wait(0.02)
             return True
 
-        if self.lockstep and trigger is not None:
+        if trigger is not None and trigger in pubs:  # paced replays too: no image before anyone listens
             poll(lambda: pubs[trigger].get_subscription_count() > 0, f"a subscriber on {trigger}")
+        if self.lockstep and trigger is not None:
             assert self._mask_sub is not None
             poll(lambda: self._mask_sub.get_publisher_count() > 0, f"a publisher on {self.mask_topic}")
         for topic, pub in pubs.items():
@@ -231,6 +241,9 @@ class BagReplayer:
                             delay = due - time.monotonic()
                             if delay > 0:
                                 time.sleep(delay)  # pacing by the bag's clock
+                        if self._clock_pub is not None:
+                            self._clock_pub.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000,
+                                                                     nanosec=bag_ns % 1_000_000_000)))
                         pubs[conn.topic].publish(bytes(raw))
                         published += 1
                     if pending is not None:
@@ -279,6 +292,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=10.0, help="lockstep: seconds to wait per mask")
     parser.add_argument("--wait-subscribers", type=float, default=30.0,
                         help="seconds to wait for subscribers before publishing")
+    parser.add_argument("--no-clock", action="store_true",
+                        help="do not publish the bag time on /clock (for nodes run with use_sim_time:=true)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -290,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         replayer = BagReplayer(node, args.bag, rate=args.rate, lockstep=args.lockstep,
                                mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
                                topics=args.topics, timeout=args.timeout,
-                               wait_subscribers=args.wait_subscribers)
+                               wait_subscribers=args.wait_subscribers, clock=not args.no_clock)
         stats = replayer.run()
         print(f"cropweed replay: {stats.summary()}")
         node.destroy_node()

@@ -9,7 +9,9 @@ import time
 from collections import Counter, deque
 from dataclasses import dataclass
 
-__all__ = ["NodeStats", "StatsSnapshot"]
+__all__ = ["NodeStats", "StatsSnapshot", "HealthConfig", "health", "OK", "WARN", "ERROR"]
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,13 @@ class StatsSnapshot:
     history_fill: float
     errors_in_period: int
     dropped_in_period: int
+    # over the last ``window_s`` seconds (diagnostic_updater's sliding window), None before any report
+    window_s: float = 0.0
+    received_in_window: int = 0
+    processed_in_window: int = 0
+    errors_in_window: int = 0
+    dropped_in_window: int = 0
+    stale_in_window: int = 0
 
     @property
     def dropped_total(self) -> int:
@@ -57,6 +66,9 @@ class NodeStats:
         self._stamp_latency: deque[float] = deque(maxlen=window)
         self.history_fill = 0.0
         self._last_report = (0, 0)
+        self.window_s = 10.0
+        self._marks: deque[tuple[float, int, int, int, int, int]] = deque()  # (t, received, processed, ...)
+        self._start = self.now()
 
     def now(self) -> float:
         return float(self._clock())  # type: ignore[operator]
@@ -107,9 +119,60 @@ class NodeStats:
                 rate = (len(done) - 1) / span if span > 0 else 0.0
             errs, drops = sum(self.errors.values()), sum(self.dropped.values())
             last_errs, last_drops = self._last_report
+            now = self.now()
+            mark = (now, self.received, self.processed, errs, drops, self.warnings.get("stale", 0))
+            # the window's base: the newest report mark at least window_s old, else the start
+            while len(self._marks) > 1 and self._marks[1][0] <= now - self.window_s:
+                self._marks.popleft()
+            if self._marks and self._marks[0][0] <= now - self.window_s:
+                base = self._marks[0]
+            else:
+                base = (self._start, 0, 0, 0, 0, 0)
             if new_period:
                 self._last_report = (errs, drops)
+                self._marks.append(mark)
+            win = [a - b for a, b in zip(mark[1:], base[1:], strict=True)]
             return StatsSnapshot(self.received, self.processed, dict(self.dropped), dict(self.errors),
                                  dict(self.warnings), rate, mean(self._model), mean(self._total),
                                  mean(self._latency), mean(self._stamp_latency), self.history_fill,
-                                 errs - last_errs, drops - last_drops)
+                                 errs - last_errs, drops - last_drops, now - base[0], *win)
+
+
+@dataclass(frozen=True)
+class HealthConfig:
+    """What the diagnostics level means (in the spirit of diagnostic_updater's FrequencyStatus and
+    TimeStampStatus): judged over the last ``window_s`` seconds and since start."""
+
+    window_s: float = 10.0
+    min_rate_hz: float = 0.0       # WARN below this processed rate (0: not checked)
+    error_ratio: float = 0.5       # ERROR when more than this share of the window's inputs is bad
+    lockstep: bool = False         # in lockstep a drop is an ERROR (nothing may be dropped)
+
+
+def health(snap: StatsSnapshot, cfg: HealthConfig) -> tuple[int, str]:
+    """(level, message) of the node from a snapshot: OK, WARN or ERROR with the reason, the window's
+    figures and the totals since start."""
+    total = f"since start {snap.processed} processed, {snap.errors_total} bad, {snap.dropped_total} dropped"
+    w = f"{snap.window_s:.0f} s"
+    if snap.received == 0:
+        return (ERROR if snap.errors_total else WARN), f"no images received yet; {total}"
+    bad_share = snap.errors_in_window / max(snap.received_in_window, 1)
+    if snap.received_in_window > 0 and snap.processed_in_window == 0 and snap.window_s >= cfg.window_s:
+        return ERROR, f"{snap.received_in_window} frames received in the last {w} but none processed; {total}"
+    if snap.errors_in_window >= 3 and bad_share > cfg.error_ratio:
+        return ERROR, (f"{snap.errors_in_window} bad inputs for {snap.received_in_window} frames in the last {w} "
+                       f"({bad_share:.0%}); {total}")
+    if cfg.lockstep and snap.dropped_in_window:
+        return ERROR, f"{snap.dropped_in_window} frames dropped in lockstep in the last {w}; {total}"
+    reasons = []
+    if snap.errors_in_window:
+        reasons.append(f"{snap.errors_in_window} bad input(s) in the last {w}")
+    if snap.dropped_in_window:
+        reasons.append(f"{snap.dropped_in_window} frame(s) dropped in the last {w}")
+    if snap.stale_in_window:
+        reasons.append(f"{snap.stale_in_window} frame(s) too old for targets in the last {w}")
+    if cfg.min_rate_hz > 0 and snap.window_s >= cfg.window_s and snap.rate_hz < cfg.min_rate_hz:
+        reasons.append(f"rate {snap.rate_hz:.1f} Hz below the minimum {cfg.min_rate_hz:g} Hz")
+    if reasons:
+        return WARN, "; ".join(reasons) + f"; {total}"
+    return OK, f"ok, {snap.rate_hz:.1f} Hz; {total}"

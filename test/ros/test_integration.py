@@ -170,3 +170,47 @@ def test_params_file_resolves_outside_the_repository(ros_env, tmp_path: Path) ->
         assert out.returncode == rc, out.stderr
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("segmenter: fatal: ") and text in lines[0], out.stderr
+
+
+@pytest.mark.parametrize("sim_time", [True, False])
+def test_replay_clock_and_use_sim_time(sim_bag, tiny_model: Path, ros_env, tmp_path: Path,
+                                       rclpy_context: object, sim_time: bool) -> None:
+    """`cropweed replay` publishes the bag time on /clock: a node with use_sim_time:=true ages frames
+    against it, so a fast replay (policy latest) is not stale and gives targets; without it every
+    frame of a 2016 bag is "stale" against the 2026 wall clock (the control)."""
+    bag, _ = sim_bag
+    params = {"model_path": tiny_model, "policy": "latest", "diagnostics_period": 0.2,
+              "use_sim_time": sim_time}
+    node = NodeProcess(resolve_executable("segmenter"), params, ros_env, tmp_path / "segmenter.log")
+    try:
+        node.wait_ready()
+        probe = rclpy.create_node("clock_probe", context=rclpy_context)
+        diags: list[DiagnosticArray] = []
+        probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+        replayer = BagReplayer(probe, bag, rate=5.0, keep_masks=True)
+        replayer.run()
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(probe)
+        th = threading.Thread(target=ex.spin, daemon=True)
+        th.start()
+
+        def counted() -> dict[str, str]:
+            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+
+        wait_for(lambda: int(counted().get("frames processed", "0")) > 0
+                 and int(counted().get("frames processed", "0")) + int(counted().get("frames dropped", "0"))
+                 == N_FRAMES, timeout=20.0, what=f"diagnostics of the replayed frames ({counted()})")
+        values = counted()
+        ex.shutdown()
+        th.join(5.0)
+        probe.destroy_node()
+    finally:
+        rc = node.stop()
+    assert rc == 0, node.output()
+    processed, stale = int(values["frames processed"]), int(values["pipeline.stale_frames"])
+    if sim_time:
+        assert stale == 0, values
+        assert "n/a" not in values["stamp-to-publish latency (ms)"], values
+    else:
+        assert stale == processed, values
+        assert values["stamp-to-publish latency (ms)"].startswith("n/a"), values
