@@ -7,8 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 from pathlib import Path
 from typing import Literal
 
@@ -38,27 +36,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def bonirob_to_bag(chunk: Path, out: Path, *, storage: Literal["mcap", "sqlite3"] = "mcap", separate_channels: bool = False,
                    camera_height: float = 0.85, progress: bool = False) -> str:
     """Convert ``chunk`` into the bag ``out`` (temporary directory + rename); returns a summary line."""
+    from ..atomic import staged_output
     from ..data.bonirob import ODOM_TXT, iter_bonirob_frames, read_odom_txt
-
     if out.exists():
         raise BagError(f"{out}: output exists already, not overwriting")
     odom_path = chunk / ODOM_TXT
     odometry = read_odom_txt(odom_path) if odom_path.is_file() else []
     frames = iter_bonirob_frames(chunk, camera_height=camera_height)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_dir = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp_dir, ignore_errors=True)
-    tmp_dir.mkdir()
-    try:
+    with staged_output(out, error=BagError) as tmp:
         bar = tqdm(frames, unit="frame", desc=chunk.name, disable=not progress)
         try:
-            summary = write_bag(tmp_dir / out.name, bar, odometry, storage=storage,
-                                separate_channels=separate_channels)
+            summary = write_bag(tmp, bar, odometry, storage=storage, separate_channels=separate_channels)
         finally:
             bar.close()
-        (tmp_dir / out.name).rename(out)
-    finally:
-        shutil.rmtree(tmp_dir, ignore_errors=True)
     counts = ", ".join(f"{t} {c}" for t, c in summary.counts)
     return (f"wrote {summary.frames} frames and {summary.odometry} odometry messages to {out} "
             f"({summary.storage}, {summary.end - summary.start:.2f} s): {counts}")

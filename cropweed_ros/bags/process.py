@@ -30,6 +30,7 @@ from typing import Any, Literal
 from tqdm import tqdm
 
 from .. import codec
+from ..atomic import clean_stale, staged_output, staging_dir
 from ..config import from_dict, load_yaml
 from ..errors import BagError, ConfigError, CropweedError
 from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
@@ -197,64 +198,57 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
     scored = 0
     ns = "/" + opts.namespace.strip("/") if opts.namespace.strip("/") else ""
     names = {k: f"{ns}/{v}" for k, v in OUTPUT_TOPICS.items()}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_dir = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    if tmp_dir.exists():
-        shutil.rmtree(tmp_dir)
-    tmp_dir.mkdir()
-    tmp = tmp_dir / out.name
     bar = tqdm(total=_count_images(bag, opts.topics), unit="frame", desc=bag.name[-30:],
                disable=not opts.progress, position=opts.position, leave=opts.position == 0, dynamic_ncols=True)
     t0 = time.perf_counter()
     try:
-        plugin = StoragePlugin.MCAP if opts.storage == "mcap" else StoragePlugin.SQLITE3
-        try:
-            writer = Writer(tmp, version=9, storage_plugin=plugin)
-            writer.open()
-        except Exception as err:  # rosbags' WriterError, OSError
-            raise BagError(f"{out}: cannot create bag: {err}") from err
-        conns: dict[str, Any] = {}
+        with staged_output(out, error=BagError) as tmp:  # OUT appears complete or not at all
+            plugin = StoragePlugin.MCAP if opts.storage == "mcap" else StoragePlugin.SQLITE3
+            try:
+                writer = Writer(tmp, version=9, storage_plugin=plugin)
+                writer.open()
+            except Exception as err:  # rosbags' WriterError, OSError
+                raise BagError(f"{out}: cannot create bag: {err}") from err
+            conns: dict[str, Any] = {}
 
-        def put(key: str, msg: Any, ns: int) -> None:
-            if key not in conns:
-                conns[key] = writer.add_connection(names[key], msg.__msgtype__, typestore=codec.TYPESTORE)
-            writer.write(conns[key], ns, codec.serialize(msg))
+            def put(key: str, msg: Any, ns: int) -> None:
+                if key not in conns:
+                    conns[key] = writer.add_connection(names[key], msg.__msgtype__, typestore=codec.TYPESTORE)
+                writer.write(conns[key], ns, codec.serialize(msg))
 
-        feed = OdometryFeed(odometry, pipe)
-        withhold = opts.pipeline.withhold_near_crop
-        try:
-            events = read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
-                                 pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels)
-            for ev in events:
-                if isinstance(ev, Rejected):
-                    skip(ev)
-                    bar.update(ev.topic in (opts.topics.image, opts.topics.rgb))
-                    continue
-                assert isinstance(ev, BagFrame)
-                frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
-                feed.upto(frame.stamp)
-                res = pipe.process(dataclasses.replace(frame, labels=None))
-                put("labels", codec.mono_msg(res.labels, t, frame.frame_id), t)
-                if opts.overlay:
-                    rgb = make_overlay(frame.image, res.labels, res.targets)
-                    put("overlay", codec.image_msg(rgb, "rgb8", t, frame.frame_id), t)
-                put("targets", codec.pose_array_msg(res.targets, t, opts.odom_frame), t)
-                put("markers", codec.marker_array_msg(res.targets, t, opts.odom_frame), t)
-                put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame, withheld=withhold), t)
-                if metric is not None and frame.labels is not None:
-                    metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
-                    scored += 1
-                bar.update()
-        except CropweedError as err:
-            if isinstance(err, BagError) and str(bag) in str(err):
-                raise
-            raise BagError(f"{bag}: {err}") from err
-        finally:
-            writer.close()
-        tmp.rename(out)
+            feed = OdometryFeed(odometry, pipe)
+            withhold = opts.pipeline.withhold_near_crop
+            try:
+                events = read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
+                                     pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels)
+                for ev in events:
+                    if isinstance(ev, Rejected):
+                        skip(ev)
+                        bar.update(ev.topic in (opts.topics.image, opts.topics.rgb))
+                        continue
+                    assert isinstance(ev, BagFrame)
+                    frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
+                    feed.upto(frame.stamp)
+                    res = pipe.process(dataclasses.replace(frame, labels=None))
+                    put("labels", codec.mono_msg(res.labels, t, frame.frame_id), t)
+                    if opts.overlay:
+                        rgb = make_overlay(frame.image, res.labels, res.targets)
+                        put("overlay", codec.image_msg(rgb, "rgb8", t, frame.frame_id), t)
+                    put("targets", codec.pose_array_msg(res.targets, t, opts.odom_frame), t)
+                    put("markers", codec.marker_array_msg(res.targets, t, opts.odom_frame), t)
+                    put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame, withheld=withhold), t)
+                    if metric is not None and frame.labels is not None:
+                        metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
+                        scored += 1
+                    bar.update()
+            except CropweedError as err:
+                if isinstance(err, BagError) and str(bag) in str(err):
+                    raise
+                raise BagError(f"{bag}: {err}") from err
+            finally:
+                writer.close()
     finally:
         bar.close()
-        shutil.rmtree(tmp_dir, ignore_errors=True)
     seconds = time.perf_counter() - t0
     c = pipe.counters
     return BagReport(bag=bag, out=out, frames=c.frames, keyframes=c.keyframes,
@@ -420,7 +414,9 @@ def run(args: argparse.Namespace) -> int:
                           evaluate=not args.no_eval, device=_device(args.device), threads=args.threads,
                           progress=not args.no_progress, strict=args.strict,
                           max_image_pixels=args.max_image_pixels)
-    target = out.parent / f".{out.name}.tmp-{os.getpid()}" if staged else out
+    if staged:
+        clean_stale(out)
+    target = staging_dir(out) if staged else out
     mine = bags[rank::world]
     jobs = [(b, target if single else target / b.name, dataclasses.replace(base, position=i % args.jobs))
             for i, b in enumerate(mine)]

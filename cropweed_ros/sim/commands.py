@@ -65,21 +65,25 @@ def run(args: argparse.Namespace) -> int:
             yield f
             bar.update()
 
+    from ..atomic import staged_output
     try:
-        if args.format == "dataset":
-            def plants() -> Any:  # evaluated after the frames, when the field is generated
-                yield from sim.plants_until(sim.true_pose(last).x + 1.0)
+        # written beside OUT and renamed at the end: Ctrl-C or a crash never leave a complete-looking OUT
+        with staged_output(args.out, error=ConfigError) as tmp:
+            if args.format == "dataset":
+                def plants() -> Any:  # evaluated after the frames, when the field is generated
+                    yield from sim.plants_until(sim.true_pose(last).x + 1.0)
 
-            summary = write_dataset(args.out, frames(), odometry, plants=plants(),
-                                    metadata={"seed": args.seed, "config": to_dict(cfg)})
-            print(f"wrote {summary.frames} frames, {summary.odometry} odometry samples and "
-                  f"{summary.plants} plants to {summary.root}")
-        else:
-            from ..bags.rosbag_io import write_bag
-            bag = write_bag(args.out, frames(), odometry, storage=args.format,
-                            separate_channels=args.separate_channels)
-            print(f"wrote {bag.frames} frames and {bag.odometry} odometry messages to {bag.path} "
-                  f"({bag.storage}): " + ", ".join(f"{t} {c}" for t, c in bag.counts))
+                summary = write_dataset(tmp, frames(), odometry, plants=plants(),
+                                        metadata={"seed": args.seed, "config": to_dict(cfg)})
+                line = (f"wrote {summary.frames} frames, {summary.odometry} odometry samples and "
+                        f"{summary.plants} plants to {args.out}")
+            else:
+                from ..bags.rosbag_io import write_bag
+                bag = write_bag(tmp, frames(), odometry, storage=args.format,
+                                separate_channels=args.separate_channels)
+                line = (f"wrote {bag.frames} frames and {bag.odometry} odometry messages to {args.out} "
+                        f"({bag.storage}): " + ", ".join(f"{t} {c}" for t, c in bag.counts))
     finally:
         bar.close()
+    print(line)
     return 0
