@@ -323,3 +323,35 @@ def test_lockstep_without_odometry_waits_only_once(harness_factory, runner) -> N
     wait_for(lambda: h.node.stats.processed == 3, timeout=5.0, what="3 frames")
     assert h.node.pipeline.counters.frames_without_pose == 3
     assert h.node._odom_absent
+
+
+def _rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def test_huge_image_is_refused_before_any_copy_and_memory_returns(harness_factory, runner) -> None:
+    """A 6000x4000 rgba8 frame (96 MB) is rejected as too_large (max_image_pixels) without being
+    converted, the next good frame is served, and the process's memory is back near its baseline."""
+    import gc
+    h = harness_factory(runner)
+    h.camera_info()
+    img = frames(1)[0]
+    h.image(img, 1.0)
+    wait_for(lambda: len(h.masks) == 1, what="first mask")
+    gc.collect()
+    base = _rss_mb()
+    msg = Image(header=convert.make_header(2.0, "cam"), height=4000, width=6000, encoding="rgba8", step=24000)
+    msg.data = bytes(6000 * 4000 * 4)
+    peak = _rss_mb()
+    h.node._on_rgbn(msg)
+    del msg
+    gc.collect()
+    h.image(img, 3.0)
+    wait_for(lambda: len(h.masks) == 2, what="the next good frame's mask")
+    assert h.node.stats.snapshot().errors == {"too_large": 1}
+    after = _rss_mb()
+    assert peak - base > 80  # the message itself was resident
+    assert after - base < 20, (base, peak, after)  # and nothing of it stayed
