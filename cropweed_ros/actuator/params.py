@@ -26,7 +26,7 @@ class StamperParams:
     targets_topic: str = "/segmenter/targets"   # sensor_msgs/PointCloud2 target data of the segmenter
     odom_topic: str = "/odom"                   # nav_msgs/Odometry
     trigger_topic: str = "~/triggers"           # std_msgs/String, one JSON trigger per message
-    odom_frame: str = "odom"                    # markers in another frame are rejected
+    odom_frame: str = "odom"                    # target data in another frame is rejected
     skip_near_crop: bool = True                 # ignore targets the segmenter marks near a crop
     qos_depth: int = 200                        # history depth of the (reliable) subscriptions
     diagnostics_period: float = 1.0
@@ -69,7 +69,7 @@ STAMPER_SPECS: dict[str, StamperSpec] = {
     "odom_topic": StamperSpec("topic name: nav_msgs/Odometry; every message is one planning step"),
     "trigger_topic": StamperSpec("topic name: std_msgs/String, a JSON trigger {id, fire_time, impact_time, "
                                  "x, y, lateral, planned_at} per stamp"),
-    "odom_frame": StamperSpec("frame of the targets (the odometry frame); markers in others are rejected"),
+    "odom_frame": StamperSpec("frame of the targets (the odometry frame); target data in others is rejected"),
     "skip_near_crop": StamperSpec("ignore targets that the segmenter marks near a crop", read_only=False),
     "qos_depth": StamperSpec("history depth of the reliable subscriptions", 1, 10000),
     "diagnostics_period": StamperSpec("period of /diagnostics (s)", 0.05, 60.0),
