@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from sensor_msgs.msg import Image  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
 from cropweed_ros.bags.process import lockstep  # noqa: E402
 from cropweed_ros.bags.rosbag_io import read_frames, read_odometry, write_bag  # noqa: E402
@@ -214,3 +214,53 @@ def test_replay_clock_and_use_sim_time(sim_bag, tiny_model: Path, ros_env, tmp_p
     else:
         assert stale == processed, values
         assert values["stamp-to-publish latency (ms)"].startswith("n/a"), values
+
+
+def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_env, tmp_path: Path,
+                                                 rclpy_context: object) -> None:
+    """A burst into a depth-1 subscription: the middleware drops frames the node never sees; the
+    gaps in the publisher's sequence numbers count them (dropped.lost), so received + lost = sent."""
+    bag, _ = sim_bag
+    params = {"model_path": tiny_model, "policy": "latest", "qos_depth": 1, "diagnostics_period": 0.2}
+    node = NodeProcess(resolve_executable("segmenter"), params, ros_env, tmp_path / "segmenter.log")
+    try:
+        node.wait_ready()
+        probe = rclpy.create_node("lost_probe", context=rclpy_context)
+        diags: list[DiagnosticArray] = []
+        probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(probe)
+        th = threading.Thread(target=ex.spin, daemon=True)
+        th.start()
+        pub = probe.create_publisher(Image, "/camera/rgbn/image_raw", KEEP_ALL)
+        wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
+        info = probe.create_publisher(CameraInfo, "/camera/rgbn/camera_info", KEEP_ALL)
+        wait_for(lambda: info.get_subscription_count() > 0, what="segmenter camera_info subscription")
+        first = next(iter(read_frames(bag, with_labels=False)))
+        info.publish(convert.camera_info_from_model(first.camera, convert.make_header(first.stamp, "cam")))
+
+        def counted() -> dict[str, str]:
+            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+
+        # one frame first: the node has seen the publisher's first sequence number (frames sent
+        # before a subscriber matched are not "lost", and cannot be told apart)
+        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp, "cam")))
+        wait_for(lambda: counted().get("frames received") == "1", timeout=20.0, what="the first frame")
+        sent = 41
+        for k in range(1, sent):
+            pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp + 0.1 * k, "cam")))
+        import time
+        time.sleep(1.0)
+        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp + 10.0, "cam")))
+        sent += 1  # the last one reveals a gap at the end of the burst
+
+        wait_for(lambda: int(counted().get("frames received", "0")) + int(counted().get("dropped.lost", "0"))
+                 == sent, timeout=20.0, what=f"received + lost == {sent} ({counted()})")
+        values = counted()
+        ex.shutdown()
+        th.join(5.0)
+        probe.destroy_node()
+    finally:
+        rc = node.stop()
+    assert rc == 0, node.output()
+    assert int(values.get("dropped.lost", "0")) > 0, values  # the burst did overflow the queue
