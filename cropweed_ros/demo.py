@@ -77,8 +77,9 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from visualization_msgs.msg import Marker, MarkerArray
+    from sensor_msgs.msg import PointCloud2
 
+    from . import codec
     from .ros import convert
     from .ros.launcher import NodeProcess, loopback_env, resolve_executable
     from .ros.replay import BagReplayer, spin_for
@@ -98,11 +99,10 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
         targets: dict[int, tuple[float, float]] = {}
         diags: list[dict[str, str]] = []
 
-        def on_markers(msg: Any) -> None:  # spheres carry the stable target id (2 * id)
+        def on_targets(msg: Any) -> None:  # the target data (the markers are for RViz)
             with lock:
-                for m in msg.markers:
-                    if m.type == Marker.SPHERE and m.action == Marker.ADD:
-                        targets[m.id // 2] = (m.pose.position.x, m.pose.position.y)
+                for t in codec.parse_targets(msg):
+                    targets[t.id] = (t.x, t.y)
 
         def on_diag(msg: Any) -> None:
             for rep in convert.reports_from_diagnostic_array(msg):
@@ -110,12 +110,12 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
                     with lock:
                         diags.append(dict(rep.values))
 
-        markers_sub = node.create_subscription(MarkerArray, "/segmenter/markers", on_markers, keep_all)
+        targets_sub = node.create_subscription(PointCloud2, "/segmenter/targets", on_targets, keep_all)
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, keep_all)
         end = time.monotonic() + timeout  # the replayer waits for its own topics only
-        while markers_sub.get_publisher_count() == 0 and time.monotonic() < end:
+        while targets_sub.get_publisher_count() == 0 and time.monotonic() < end:
             time.sleep(0.05)
-        replayer = BagReplayer(node, bag, lockstep=True, keep_masks=True, timeout=timeout)
+        replayer = BagReplayer(node, bag, lockstep=True, keep_masks=True, timeout=timeout, progress=True)
         t0 = time.perf_counter()
         stats = replayer.run()
         seconds = time.perf_counter() - t0

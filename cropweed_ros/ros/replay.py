@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
+from tqdm import tqdm
 
 from ..errors import BagError
 
@@ -127,7 +128,7 @@ class BagReplayer:
     def __init__(self, node: Node, bag: str | Path, *, rate: float = 1.0, lockstep: bool = False,
                  mask_topic: str = DEFAULT_MASK_TOPIC, trigger_topic: str | None = None,
                  topics: Sequence[str] | None = None, timeout: float = 10.0, wait_subscribers: float = 30.0,
-                 keep_masks: bool = False, clock: bool = True) -> None:
+                 keep_masks: bool = False, clock: bool = True, progress: bool = False) -> None:
         if not rate > 0:
             raise BagError(f"rate must be > 0, got {rate}")
         self.node = node
@@ -140,6 +141,7 @@ class BagReplayer:
         self.timeout = timeout
         self.wait_subscribers = wait_subscribers
         self.keep_masks = keep_masks
+        self.progress = progress
         # /clock: KEEP_LAST 1 like rosbag2's player; subscribers only need the newest time
         self._clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock else None
         self.masks: dict[int, Image] = {}
@@ -227,6 +229,9 @@ class BagReplayer:
                     self._wait_graph(pubs, trigger)
                     pending: int | None = None
                     start: tuple[int, float] | None = None  # (bag ns, wall time) of the first message
+                    n_msgs = sum(c.msgcount for c in conns if c.topic in pubs)
+                    bar = tqdm(total=n_msgs, unit="msg", desc="replay", disable=not self.progress,
+                               dynamic_ncols=True)
                     for conn, bag_ns, raw in reader.messages(connections=[c for c in conns if c.topic in pubs]):
                         if self.lockstep and conn.topic == trigger:
                             if pending is not None:
@@ -246,9 +251,11 @@ class BagReplayer:
                                                                      nanosec=bag_ns % 1_000_000_000)))
                         pubs[conn.topic].publish(bytes(raw))
                         published += 1
+                        bar.update(1)
                     if pending is not None:
                         ok = self._await_mask(pending)
                         masks, timeouts = masks + ok, timeouts + (not ok)
+                    bar.close()
                     for pub in pubs.values():
                         pub.wait_for_all_acked(rclpy.duration.Duration(seconds=min(self.timeout, 5.0)))
                 finally:
@@ -292,6 +299,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=10.0, help="lockstep: seconds to wait per mask")
     parser.add_argument("--wait-subscribers", type=float, default=30.0,
                         help="seconds to wait for subscribers before publishing")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-clock", action="store_true",
                         help="do not publish the bag time on /clock (for nodes run with use_sim_time:=true)")
 
@@ -305,7 +313,8 @@ def run(args: argparse.Namespace) -> int:
         replayer = BagReplayer(node, args.bag, rate=args.rate, lockstep=args.lockstep,
                                mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
                                topics=args.topics, timeout=args.timeout,
-                               wait_subscribers=args.wait_subscribers, clock=not args.no_clock)
+                               wait_subscribers=args.wait_subscribers, clock=not args.no_clock,
+                               progress=not args.no_progress)
         stats = replayer.run()
         print(f"cropweed replay: {stats.summary()}")
         node.destroy_node()

@@ -1,0 +1,91 @@
+"""FrameFeeder: the one frame admission of the node and `cropweed process` (ROS-free, rosbags messages)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from cropweed_ros import codec
+from cropweed_ros.codec import InputIssue
+from cropweed_ros.pipeline.feeder import Admitted, FeederConfig, FrameFeeder, Rejected
+from cropweed_ros.types import CameraModel, Pose2D
+
+CAM = CameraModel(8, 6, 10.0, 10.0, 3.5, 2.5)
+T0 = 1_462_871_945_078_000_123  # ns, not representable as float seconds
+IMG = np.arange(6 * 8 * 4, dtype=np.uint8).reshape(6, 8, 4)
+
+
+def _info(ns: int = T0) -> object:
+    return codec.camera_info_msg(CAM, ns, "cam")
+
+
+def _img(ns: int) -> object:
+    return codec.rgbn_msg(IMG, ns, "cam")
+
+
+def test_admits_in_order_with_exact_stamps() -> None:
+    f = FrameFeeder()
+    assert f.on_image(_img(T0)) == []  # waits for the first CameraInfo
+    (ev,) = f.on_camera_info(_info())
+    assert isinstance(ev, Admitted) and ev.stamp_ns == T0 and ev.camera == CAM
+    np.testing.assert_array_equal(ev.image, IMG)
+    (ev,) = f.on_image(_img(T0 + 1))
+    assert isinstance(ev, Admitted) and ev.stamp_ns == T0 + 1  # one nanosecond later is later
+    assert f.frames_in == 2 and f.admitted == 2 and not f.counts
+
+
+def test_rejections_by_kind() -> None:
+    f = FrameFeeder(FeederConfig(max_image_pixels=100))
+    f.on_camera_info(_info())
+    f.on_image(_img(T0))
+    cases = {
+        InputIssue.DUPLICATE: _img(T0),
+        InputIssue.STAMP_ORDER: _img(T0 - 1000),
+        InputIssue.ENCODING: dataclasses.replace(_img(T0 + 5), encoding="yuv422"),
+        InputIssue.SIZE: dataclasses.replace(_img(T0 + 6), data=np.zeros(5, np.uint8)),
+        InputIssue.TOO_LARGE: dataclasses.replace(_img(T0 + 7), width=200, height=100, step=800),
+        InputIssue.CAMERA_MISMATCH: codec.rgbn_msg(IMG[:3], T0 + 8, "cam"),
+    }
+    for issue, msg in cases.items():
+        (ev,) = f.on_image(msg)
+        assert isinstance(ev, Rejected) and ev.issue is issue, (issue, ev)
+        assert ev.topic == "/camera/rgbn/image_raw" and ev.stamp_ns is not None
+    (ev,) = f.on_camera_info(dataclasses.replace(_info(), k=np.zeros(9)))
+    assert isinstance(ev, Rejected) and ev.issue is InputIssue.CAMERA_INFO and f.camera == CAM  # kept the good one
+    bad_odom = codec.odometry_msg(Pose2D(1.0, 0, 0, 0))
+    bad_odom.pose.pose.position.x = float("nan")
+    assert isinstance(f.on_odometry(bad_odom), Rejected)
+    assert sum(f.counts.values()) == len(cases) + 2
+    (ev,) = f.on_image(_img(T0 + 10))  # and the next good frame is admitted
+    assert isinstance(ev, Admitted)
+
+
+def test_restart_is_admitted_and_flagged() -> None:
+    f = FrameFeeder()
+    f.on_camera_info(_info())
+    f.on_image(_img(T0))
+    (ev,) = f.on_image(_img(T0 - 5 * codec.NS))  # more than restart_s back: a bag loop
+    assert isinstance(ev, Admitted) and ev.restart and f.restarts == 1
+
+
+def test_pairing_within_tolerance_and_unpaired() -> None:
+    f = FrameFeeder(FeederConfig(input_mode="separate", pair_tolerance_s=0.005))
+    f.on_camera_info(codec.camera_info_msg(CAM, T0, "cam"))
+    rgb = codec.image_msg(IMG[..., :3], "rgb8", T0, "cam")
+    nir = codec.image_msg(IMG[..., 3], "mono8", T0 + 3_000_000, "cam")  # 3 ms apart: a pair
+    assert f.on_rgb(rgb) == []
+    (ev,) = f.on_nir(nir)
+    assert isinstance(ev, Admitted) and ev.stamp_ns == T0
+    np.testing.assert_array_equal(ev.image, IMG)
+    lone = codec.image_msg(IMG[..., :3], "rgb8", T0 + 100_000_000, "cam")
+    assert f.on_rgb(lone) == []
+    late = codec.image_msg(IMG[..., 3], "mono8", T0 + 200_000_000, "cam")
+    rgb2 = codec.image_msg(IMG[..., :3], "rgb8", T0 + 200_000_000, "cam")
+    f.on_nir(late)
+    events = f.on_rgb(rgb2)  # completes a pair: the older lone rgb can no longer pair
+    assert [type(e).__name__ for e in events] == ["Rejected", "Admitted"], events
+    assert events[0].issue is InputIssue.UNPAIRED and events[0].stamp_ns == T0 + 100_000_000  # type: ignore[union-attr]
+    assert f.on_rgb(codec.image_msg(IMG[..., :3], "rgb8", T0 + 300_000_000, "cam")) == []
+    (left,) = f.finish()  # the stream ended: the last rgb never got its nir
+    assert isinstance(left, Rejected) and left.issue is InputIssue.UNPAIRED
+    assert f.counts[InputIssue.UNPAIRED] == 2
