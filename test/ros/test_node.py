@@ -325,33 +325,68 @@ def test_lockstep_without_odometry_waits_only_once(harness_factory, runner) -> N
     assert h.node._odom_absent
 
 
-def _rss_mb() -> float:
+_MEMORY_PROBE = """
+import gc, json, sys, time
+from pathlib import Path
+import numpy as np, rclpy, torch
+from sensor_msgs.msg import Image
+from cropweed_ros.model.artifact import ModelMetadata, export_model
+from cropweed_ros.model.inference import ModelRunner
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+from cropweed_ros.ros import convert
+from cropweed_ros.ros.node import SegmenterNode
+from cropweed_ros.types import CameraModel
+
+def rss():
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
-    return float("nan")
+
+cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
+torch.manual_seed(0)
+model = export_model(SequentialFCN(cfg), ModelMetadata(network=cfg, input_width=64, input_height=48,
+                                                       ground_resolution_m=0.004), Path(sys.argv[1]))
+rclpy.init()
+node = SegmenterNode(ModelRunner.from_artifact(model, expect_channels=4))
+cam = CameraModel(128, 96, 212.5, 212.5, 63.5, 47.5)
+node._on_camera_info(convert.camera_info_from_model(cam, convert.make_header(0.0, "cam")))
+img = np.random.default_rng(0).integers(0, 256, (96, 128, 4), dtype=np.uint8)
+
+def good(t, n):
+    node._on_rgbn(convert.image_from_rgbn(img, convert.make_header(t, "cam")))
+    end = time.monotonic() + 30
+    while node.stats.processed < n and time.monotonic() < end:
+        time.sleep(0.01)
+
+for k in range(5):
+    good(1.0 + k, k + 1)
+gc.collect()
+base = rss()
+msg = Image(header=convert.make_header(10.0, "cam"), height=4000, width=6000, encoding="rgba8", step=24000)
+msg.data = bytes(6000 * 4000 * 4)
+peak = rss()
+node._on_rgbn(msg)
+del msg
+gc.collect()
+good(11.0, 6)
+after = rss()
+print(json.dumps({"base": base, "peak": peak, "after": after, "errors": node.stats.snapshot().errors,
+                  "processed": node.stats.processed}))
+node.destroy_node()
+rclpy.shutdown()
+"""
 
 
-def test_huge_image_is_refused_before_any_copy_and_memory_returns(harness_factory, runner) -> None:
+def test_huge_image_is_refused_before_any_copy_and_memory_returns(tmp_path: Path, ros_env) -> None:
     """A 6000x4000 rgba8 frame (96 MB) is rejected as too_large (max_image_pixels) without being
-    converted, the next good frame is served, and the process's memory is back near its baseline."""
-    import gc
-    h = harness_factory(runner)
-    h.camera_info()
-    img = frames(1)[0]
-    h.image(img, 1.0)
-    wait_for(lambda: len(h.masks) == 1, what="first mask")
-    gc.collect()
-    base = _rss_mb()
-    msg = Image(header=convert.make_header(2.0, "cam"), height=4000, width=6000, encoding="rgba8", step=24000)
-    msg.data = bytes(6000 * 4000 * 4)
-    peak = _rss_mb()
-    h.node._on_rgbn(msg)
-    del msg
-    gc.collect()
-    h.image(img, 3.0)
-    wait_for(lambda: len(h.masks) == 2, what="the next good frame's mask")
-    assert h.node.stats.snapshot().errors == {"too_large": 1}
-    after = _rss_mb()
-    assert peak - base > 80  # the message itself was resident
-    assert after - base < 20, (base, peak, after)  # and nothing of it stayed
+    converted, the next good frame is served, and the node process's memory is back near its
+    baseline (measured in a fresh process: a long test session's heap would hide it)."""
+    import json
+    import subprocess
+    out = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, str(tmp_path / "tiny.pt")], env=ros_env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["errors"] == {"too_large": 1} and r["processed"] == 6, r
+    assert r["peak"] - r["base"] > 80, r  # the message itself was resident
+    assert r["after"] - r["base"] < 20, r  # and nothing of it stayed
