@@ -24,7 +24,7 @@ from ..errors import ConfigError, CropweedError, InputError
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent
-from .targets import TargetConfig, WeedTarget, extract_targets
+from .targets import TargetConfig, WeedDetection, WeedTarget, extract_targets
 from .tracker import TargetTracker
 
 if TYPE_CHECKING:  # the model layer (torch) is needed once a runner exists, not to import this
@@ -179,6 +179,19 @@ class Pipeline:
         if frame.stamp < self._last_stamp:
             self.reset("time_backwards")
 
+    def _targets(self, labels: np.ndarray, probs: np.ndarray, frame: Frame, pose: Pose2D) -> list[WeedDetection]:
+        """Weed detections from the model-resolution mask (the camera-resolution mask is its
+        nearest-neighbour upscale, so its components are the same, 10-100x cheaper to find:
+        19 ms -> <1 ms per 1296x966 frame); centroids are given back in camera pixels."""
+        cam = frame.camera
+        h, w = labels.shape
+        if (w, h) == (cam.width, cam.height):
+            return extract_targets(labels, probs, frame, self.cfg.mount, self.cfg.targets, pose=pose)
+        dets = extract_targets(labels, probs, frame, self.cfg.mount, self.cfg.targets, pose=pose,
+                               camera=cam.scaled(w, h))
+        sx, sy = cam.width / w, cam.height / h
+        return [dataclasses.replace(d, u=(d.u + 0.5) * sx - 0.5, v=(d.v + 0.5) * sy - 0.5) for d in dets]
+
     def process(self, frame: Frame, now: float | None = None) -> FrameResult:
         """Run one frame; ``now`` (same clock as stamps) enables the latency check."""
         try:
@@ -218,7 +231,7 @@ class Pipeline:
                             f"{self.cfg.max_latency_s}): mask only, no targets")
             c.stale_frames += 1
         else:
-            dets = extract_targets(labels, step.probs, frame, self.cfg.mount, self.cfg.targets, pose=pose)
+            dets = self._targets(step.labels, step.probs, frame, pose)
             tracked = self.tracker.update(dets, frame.stamp)
             withheld = sum(t.near_crop for t in tracked)
             if self.cfg.withhold_near_crop:

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..types import CameraMount, ClassId, Frame, Pose2D
+from ..types import CameraModel, CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["TargetConfig", "WeedDetection", "WeedTarget", "extract_targets"]
 
@@ -79,14 +79,17 @@ class WeedTarget:
 
 
 def extract_targets(labels: np.ndarray, probs: np.ndarray, frame: Frame, mount: CameraMount,
-                    cfg: TargetConfig | None = None, *, pose: Pose2D | None = None) -> list[WeedDetection]:
+                    cfg: TargetConfig | None = None, *, pose: Pose2D | None = None,
+                    camera: CameraModel | None = None) -> list[WeedDetection]:
     """Weed detections in ``labels`` (camera resolution) with ``probs`` (C, h, w) at any resolution.
 
-    ``pose`` overrides ``frame.pose`` (e.g. when it was looked up in an odometry buffer).
+    ``pose`` overrides ``frame.pose`` (e.g. when it was looked up in an odometry buffer);
+    ``camera`` the frame's camera (``frame.camera.scaled(w, h)`` for a mask at the model's size:
+    centroids are then in that image's pixels).
     """
     cfg = cfg or TargetConfig()
     pose = pose or frame.pose
-    cam = frame.camera
+    cam = camera or frame.camera
     if pose is None:
         raise InputError(f"frame at {frame.stamp:.6f} s has no pose; targets need the odometry frame")
     if labels.shape != (cam.height, cam.width):
