@@ -114,7 +114,8 @@ class IntraRowWeightedCE(nn.Module):
         valid = y != self.ignore_index
         y_safe = torch.where(valid, y, torch.zeros_like(y))
         ce = nn.functional.cross_entropy(logits, y_safe, reduction="none")
-        w = self.class_weights[y_safe] * valid * torch.where(intra, self.intra_row_weight, 1.0)
+        weights: torch.Tensor = self.class_weights  # type: ignore[assignment]  # a registered buffer
+        w = weights[y_safe] * valid * torch.where(intra, self.intra_row_weight, 1.0)
         return (ce * w).sum() / w.sum().clamp_min(1e-12)
 
 
