@@ -72,7 +72,7 @@ def write_fuzz_bag(path: str | Path, frames: list[Frame], odometry: list[Pose2D]
     def put(topic: str, msg: Any, ns: int | None = None) -> None:
         if topic not in conns:
             conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=codec.TYPESTORE)
-        stamp = codec.stamp_ns(_header_of(msg).stamp) if ns is None else ns
+        stamp = codec.stamp_ns(msg.header.stamp) if ns is None else ns
         writer.write(conns[topic], stamp, codec.serialize(msg))
 
     stamps = [codec.sec_to_ns(f.stamp) for f in frames]
@@ -99,10 +99,6 @@ def write_fuzz_bag(path: str | Path, frames: list[Frame], odometry: list[Pose2D]
         writer.close()
     restart = [ns for name, _, ns, _ in bad if name == "restart"]
     return FuzzBag(path, tuple(sorted(stamps + restart)), tuple(bad))
-
-
-def _header_of(msg: Any) -> Any:
-    return msg.header
 
 
 def _bad_case(name: str, f: Frame, ns: int, mid: int, put: Any, topics: BagTopics) -> tuple[str, int]:
