@@ -32,7 +32,16 @@ __all__ = [
     "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport", "TargetRecord",
     "serialize", "deserialize", "msgtype", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY",
     "MARKER_ARRAY", "POINT_CLOUD2", "DIAGNOSTIC_ARRAY", "WEED_COLOUR", "NEAR_CROP_COLOUR", "TARGET_FIELDS",
+    "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "RGB_TOPIC", "NIR_TOPIC", "RGB_CAMERA_INFO_TOPIC", "ODOM_TOPIC",
 ]
+
+#: the package's default topic names: node parameters, bag topics and the frame admission share them
+IMAGE_TOPIC = "/camera/rgbn/image_raw"
+CAMERA_INFO_TOPIC = "/camera/rgbn/camera_info"
+RGB_TOPIC = "/camera/jai/rgb/image"
+NIR_TOPIC = "/camera/jai/nir/image"
+RGB_CAMERA_INFO_TOPIC = "/camera/jai/rgb/camera_info"
+ODOM_TOPIC = "/odom"
 
 #: the ROS 2 Jazzy message definitions
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

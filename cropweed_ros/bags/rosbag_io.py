@@ -58,12 +58,12 @@ IMAGE_ENCODINGS: dict[str, int] = {"rgba8": 4, "bgra8": 4, "8UC4": 4, "rgb8": 3,
 class BagTopics:
     """Topic and frame names of camera, odometry and ground truth in a bag."""
 
-    image: str = "/camera/rgbn/image_raw"
-    camera_info: str = "/camera/rgbn/camera_info"
-    rgb: str = "/camera/jai/rgb/image"
-    nir: str = "/camera/jai/nir/image"
-    rgb_camera_info: str = "/camera/jai/rgb/camera_info"
-    odometry: str = "/odom"
+    image: str = codec.IMAGE_TOPIC
+    camera_info: str = codec.CAMERA_INFO_TOPIC
+    rgb: str = codec.RGB_TOPIC
+    nir: str = codec.NIR_TOPIC
+    rgb_camera_info: str = codec.RGB_CAMERA_INFO_TOPIC
+    odometry: str = codec.ODOM_TOPIC
     labels: str = "/ground_truth/label_mask"
     odom_frame: str = "odom"
     base_frame: str = "base_link"

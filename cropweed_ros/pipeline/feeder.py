@@ -26,6 +26,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
+from .. import codec
 from ..codec import (
     NS,
     CodecError,
@@ -54,12 +55,12 @@ class FeederConfig:
     """Topics (for the messages' names in reports) and the admission limits."""
 
     input_mode: Literal["rgbn", "separate"] = "rgbn"
-    image_topic: str = "/camera/rgbn/image_raw"
-    camera_info_topic: str = "/camera/rgbn/camera_info"
-    rgb_topic: str = "/camera/jai/rgb/image"
-    nir_topic: str = "/camera/jai/nir/image"
-    rgb_camera_info_topic: str = "/camera/jai/rgb/camera_info"
-    odom_topic: str = "/odom"
+    image_topic: str = codec.IMAGE_TOPIC
+    camera_info_topic: str = codec.CAMERA_INFO_TOPIC
+    rgb_topic: str = codec.RGB_TOPIC
+    nir_topic: str = codec.NIR_TOPIC
+    rgb_camera_info_topic: str = codec.RGB_CAMERA_INFO_TOPIC
+    odom_topic: str = codec.ODOM_TOPIC
     pair_tolerance_s: float = 0.005
     max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
     restart_s: float = 1.0

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .. import codec
 from ..config import check_value
 from ..errors import ConfigError
 from ..pipeline import PipelineConfig
@@ -37,12 +38,12 @@ class SegmenterParams:
     camera_y: float = _MOUNT.y                # optical centre left of base_link, metres
     camera_yaw: float = _MOUNT.yaw            # image "up" vs robot forward, radians (CCW)
     input_mode: str = "rgbn"                  # rgbn (one 4-channel topic) | separate (rgb + nir)
-    image_topic: str = "/camera/rgbn/image_raw"
-    camera_info_topic: str = "/camera/rgbn/camera_info"
-    rgb_topic: str = "/camera/jai/rgb/image"
-    nir_topic: str = "/camera/jai/nir/image"
-    rgb_camera_info_topic: str = "/camera/jai/rgb/camera_info"
-    odom_topic: str = "/odom"
+    image_topic: str = codec.IMAGE_TOPIC
+    camera_info_topic: str = codec.CAMERA_INFO_TOPIC
+    rgb_topic: str = codec.RGB_TOPIC
+    nir_topic: str = codec.NIR_TOPIC
+    rgb_camera_info_topic: str = codec.RGB_CAMERA_INFO_TOPIC
+    odom_topic: str = codec.ODOM_TOPIC
     odom_frame: str = "odom"
     qos_reliability: str = "reliable"         # reliable | best_effort (inputs, policy latest)
     qos_depth: int = 5                        # history depth of input subscriptions (policy latest)

@@ -39,6 +39,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 from tqdm import tqdm
 
+from .. import codec
 from ..errors import BagError
 
 __all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for", "add_arguments",
@@ -46,7 +47,7 @@ __all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ro
 
 DEFAULT_MASK_TOPIC = "/segmenter/label_mask"
 #: the image topic that paces lockstep: the first of these present in the bag
-DEFAULT_TRIGGER_TOPICS = ("/camera/rgbn/image_raw", "/camera/jai/rgb/image")
+DEFAULT_TRIGGER_TOPICS = (codec.IMAGE_TOPIC, codec.RGB_TOPIC)
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 
 

@@ -29,3 +29,30 @@ def wait_for(cond: Callable[[], bool], timeout: float = 10.0, what: str = "condi
         if time.monotonic() > end:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}")
         time.sleep(0.005)
+
+
+class Spinner:
+    """Spin ``node`` in a background thread of its own executor until :meth:`stop`."""
+
+    def __init__(self, node: object, context: object) -> None:
+        import threading
+
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.executor.shutdown()
+        self.thread.join(5.0)
+
+
+def last_status(diags: list, suffix: str = "segmentation") -> dict[str, str]:
+    """The values of the newest ``... : <suffix>`` status among received DiagnosticArrays ({} if none)."""
+    from cropweed_ros import codec
+    for msg in reversed(diags):
+        for rep in codec.parse_diagnostic_array(msg):
+            if rep.name.endswith(suffix):
+                return dict(rep.values)
+    return {}

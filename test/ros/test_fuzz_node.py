@@ -4,7 +4,6 @@ stamps, and the same rejections by kind; the node never dies."""
 from __future__ import annotations
 
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,6 @@ rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("sensor_msgs")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
@@ -26,7 +24,7 @@ from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.replay import BagReplayer  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from nodetools import wait_for  # noqa: E402
+from nodetools import Spinner, last_status, wait_for  # noqa: E402
 from proc import NodeProcess  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -69,19 +67,15 @@ def test_fuzz_bag_offline_equals_node(fuzz_drive, tiny_model: Path, ros_env, tmp
         # a rejected image never gets a mask: the replay waits `timeout` for it and goes on
         stats = BagReplayer(probe, fuzz.path, lockstep=True, timeout=1.5, keep_masks=True)
         replay = stats.run()
-        ex = SingleThreadedExecutor(context=rclpy_context)
-        ex.add_node(probe)
-        th = threading.Thread(target=ex.spin, daemon=True)
-        th.start()
+        spin = Spinner(probe, rclpy_context)
 
         def counted() -> dict[str, str]:
-            return dict(codec.parse_diagnostic_array(diags[-1])[0].values) if diags else {}
+            return last_status(diags)
 
         n = str(len(fuzz.good_stamps))
         wait_for(lambda: counted().get("frames processed") == n and len(targets) == len(fuzz.good_stamps),
                  timeout=20.0, what=f"the node to report {n} processed frames")
-        ex.shutdown()
-        th.join(5.0)
+        spin.stop()
         errors = {k.removeprefix("errors."): int(v) for k, v in counted().items() if k.startswith("errors.")}
         probe.destroy_node()
     finally:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,6 @@ pytest.importorskip("sensor_msgs")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
@@ -34,7 +32,7 @@ from cropweed_ros.sim.simulator import SIM_EXTRAS_KEY, Simulator  # noqa: E402
 from cropweed_ros.types import ClassId  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from nodetools import wait_for  # noqa: E402
+from nodetools import Spinner, last_status, wait_for  # noqa: E402
 from proc import NodeProcess  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -99,10 +97,7 @@ def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_pat
                                           err_msg=f"mask at {stamp} ns")
 
         # bad input to the running node: counted, and the next good frame is still served
-        ex = SingleThreadedExecutor(context=rclpy_context)
-        ex.add_node(probe)
-        th = threading.Thread(target=ex.spin, daemon=True)
-        th.start()
+        spin = Spinner(probe, rclpy_context)
         pub = probe.create_publisher(Image, "/camera/rgbn/image_raw", KEEP_ALL)
         wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
         first = next(iter(read_frames(bag, with_labels=False)))
@@ -115,14 +110,13 @@ def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_pat
         wait_for(lambda: good_ns in replayer.masks, timeout=20.0, what="mask of the good frame")
 
         def counted() -> dict[str, str]:
-            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+            return last_status(diags)
 
         wait_for(lambda: counted().get("errors.encoding") == "1"
                  and counted().get("frames processed") == str(N_FRAMES + 1), timeout=10.0,
                  what="diagnostics counting the bad and the good frame")
         assert counted()["frames dropped"] == "0"
-        ex.shutdown()
-        th.join(5.0)
+        spin.stop()
 
         if shipped is not None:  # a trained model: targets lie near the simulator's weeds
             pts = [(p.position.x, p.position.y) for m in targets.values() for p in m.poses]
@@ -189,20 +183,16 @@ def test_replay_clock_and_use_sim_time(sim_bag, tiny_model: Path, ros_env, tmp_p
         probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
         replayer = BagReplayer(probe, bag, rate=5.0, keep_masks=True)
         replayer.run()
-        ex = SingleThreadedExecutor(context=rclpy_context)
-        ex.add_node(probe)
-        th = threading.Thread(target=ex.spin, daemon=True)
-        th.start()
+        spin = Spinner(probe, rclpy_context)
 
         def counted() -> dict[str, str]:
-            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+            return last_status(diags)
 
         wait_for(lambda: int(counted().get("frames processed", "0")) > 0
                  and int(counted().get("frames processed", "0")) + int(counted().get("frames dropped", "0"))
                  == N_FRAMES, timeout=20.0, what=f"diagnostics of the replayed frames ({counted()})")
         values = counted()
-        ex.shutdown()
-        th.join(5.0)
+        spin.stop()
         probe.destroy_node()
     finally:
         rc = node.stop()
@@ -228,10 +218,7 @@ def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_
         probe = rclpy.create_node("lost_probe", context=rclpy_context)
         diags: list[DiagnosticArray] = []
         probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
-        ex = SingleThreadedExecutor(context=rclpy_context)
-        ex.add_node(probe)
-        th = threading.Thread(target=ex.spin, daemon=True)
-        th.start()
+        spin = Spinner(probe, rclpy_context)
         pub = probe.create_publisher(Image, "/camera/rgbn/image_raw", KEEP_ALL)
         wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
         info = probe.create_publisher(CameraInfo, "/camera/rgbn/camera_info", KEEP_ALL)
@@ -240,7 +227,7 @@ def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_
         info.publish(convert.camera_info_from_model(first.camera, convert.make_header(first.stamp, "cam")))
 
         def counted() -> dict[str, str]:
-            return dict(convert.reports_from_diagnostic_array(diags[-1])[0].values) if diags else {}
+            return last_status(diags)
 
         # one frame first: the node has seen the publisher's first sequence number (frames sent
         # before a subscriber matched are not "lost", and cannot be told apart)
@@ -257,8 +244,7 @@ def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_
         wait_for(lambda: int(counted().get("frames received", "0")) + int(counted().get("dropped.lost", "0"))
                  == sent, timeout=20.0, what=f"received + lost == {sent} ({counted()})")
         values = counted()
-        ex.shutdown()
-        th.join(5.0)
+        spin.stop()
         probe.destroy_node()
     finally:
         rc = node.stop()
