@@ -165,7 +165,11 @@ def _where(topic: str, ns: int | None) -> str:
 # --- parsing --------------------------------------------------------------------------------------
 def parse_image(msg: Any, allowed: Iterable[str], topic: str = "image", *, max_pixels: int | None = None
                 ) -> np.ndarray:
-    """sensor_msgs/Image of an 8-bit encoding in ``allowed`` -> (H, W, C) uint8 (a copy)."""
+    """sensor_msgs/Image of an 8-bit encoding in ``allowed`` -> (H, W, C) uint8.
+
+    Zero-copy when the rows are not padded: a read-only view of the message's data (which it keeps
+    alive); padded rows are copied out. Nothing downstream writes into a frame's image.
+    """
     ns = stamp_ns(msg.header.stamp, topic)
     where = _where(topic, ns)
     allowed = tuple(allowed)
@@ -193,6 +197,10 @@ def parse_image(msg: Any, allowed: Iterable[str], topic: str = "image", *, max_p
         buf = np.frombuffer(data, dtype=np.uint8)
     except (TypeError, ValueError):  # a plain list of ints
         buf = np.asarray(data, dtype=np.uint8)
+    if step == row:
+        view = buf.reshape(h, w, channels)
+        view.flags.writeable = False  # one rule for rclpy (writable) and bag (read-only) buffers
+        return view
     return buf.reshape(h, step)[:, :row].reshape(h, w, channels).copy()
 
 
