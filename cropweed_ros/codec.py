@@ -399,24 +399,26 @@ class TargetRecord:
     hits: int
 
 
-def targets_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom", *, withheld: bool = False) -> Any:
+def targets_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom", *,
+                withheld: Sequence[Any] = ()) -> Any:
     """Targets -> sensor_msgs/PointCloud2, one point per target with :data:`TARGET_FIELDS`.
 
     ``x``, ``y`` (float64, metres in ``frame_id``), ``z`` 0, ``id`` (the tracker's), ``area_m2``,
-    ``confidence`` (mean weed probability), ``near_crop`` (0/1), ``withheld`` (1: not to be treated;
-    ``withheld`` marks every near-crop target when the node withholds them), ``hits`` (frames seen).
+    ``confidence`` (mean weed probability), ``near_crop`` (0/1), ``withheld`` (1: reported but not
+    to be treated: the ``withheld`` targets, near a crop, follow ``targets``), ``hits`` (frames seen).
     RViz shows it as a point cloud; any program reads it with the field names.
     """
-    rec = np.zeros(len(targets), _TARGET_DTYPE)
-    for i, t in enumerate(targets):
+    items = [(t, False) for t in targets] + [(t, True) for t in withheld]
+    rec = np.zeros(len(items), _TARGET_DTYPE)
+    for i, (t, held) in enumerate(items):
         near = bool(getattr(t, "near_crop", False))
         rec[i] = (float(t.x), float(t.y), 0.0, int(t.id), float(t.area_m2), float(t.confidence), near,
-                  near and withheld, min(int(getattr(t, "hits", 1)), 65535))
+                  held, min(int(getattr(t, "hits", 1)), 65535))
     fields = [_T["sensor_msgs/msg/PointField"](name=n, offset=_TARGET_OFFSETS[n],
                                                datatype=_POINTFIELD[t], count=1) for n, t in TARGET_FIELDS]
-    return _T[POINT_CLOUD2](header=header(ns, frame_id), height=1, width=len(targets), fields=fields,
+    return _T[POINT_CLOUD2](header=header(ns, frame_id), height=1, width=len(items), fields=fields,
                             is_bigendian=False, point_step=_TARGET_DTYPE.itemsize,
-                            row_step=_TARGET_DTYPE.itemsize * len(targets),
+                            row_step=_TARGET_DTYPE.itemsize * len(items),
                             data=np.frombuffer(rec.tobytes(), np.uint8), is_dense=True)
 
 

@@ -217,7 +217,6 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
                 writer.write(conns[key], ns, codec.serialize(msg))
 
             feed = OdometryFeed(odometry, pipe)
-            withhold = opts.pipeline.withhold_near_crop
             try:
                 events = read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
                                      pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels)
@@ -236,7 +235,8 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
                         put("overlay", codec.image_msg(rgb, "rgb8", t, frame.frame_id), t)
                     put("targets", codec.pose_array_msg(res.targets, t, opts.odom_frame), t)
                     put("markers", codec.marker_array_msg(res.targets, t, opts.odom_frame), t)
-                    put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame, withheld=withhold), t)
+                    put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame,
+                                                         withheld=res.withheld_targets), t)
                     if metric is not None and frame.labels is not None:
                         metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
                         scored += 1

@@ -82,6 +82,8 @@ class FrameResult:
     input_size: tuple[int, int]
     pose: Pose2D | None = None
     warnings: tuple[str, ...] = ()
+    #: near-crop targets left out of ``targets`` (withhold_near_crop): reported, never to be treated
+    withheld_targets: tuple[WeedTarget, ...] = ()
 
 
 @dataclass
@@ -221,6 +223,7 @@ class Pipeline:
 
         warnings: list[str] = []
         targets: tuple[WeedTarget, ...] = ()
+        held: tuple[WeedTarget, ...] = ()
         withheld = 0
         c = self.counters
         if pose is None:
@@ -235,6 +238,7 @@ class Pipeline:
             tracked = self.tracker.update(dets, frame.stamp)
             withheld = sum(t.near_crop for t in tracked)
             if self.cfg.withhold_near_crop:
+                held = tuple(t for t in tracked if t.near_crop)
                 tracked = [t for t in tracked if not t.near_crop]
             targets = tuple(tracked)
             c.detections += len(dets)
@@ -250,4 +254,4 @@ class Pipeline:
         return FrameResult(stamp=frame.stamp, labels=labels, probs=step.probs, targets=targets,
                            withheld=withheld, keyframe=keyframe, history_fill=len(past),
                            model_ms=model_ms, total_ms=total_ms, input_size=(w, h), pose=pose,
-                           warnings=tuple(warnings))
+                           warnings=tuple(warnings), withheld_targets=held)

@@ -129,8 +129,8 @@ def marker_array_from_targets(targets: Sequence[Any], header: Header, ns: str = 
     return _rclpy(codec.marker_array_msg(targets, _ns(header), header.frame_id, ns, lifetime_s), MarkerArray)
 
 
-def targets_data_from_targets(targets: Sequence[Any], header: Header, *, withheld: bool = False) -> PointCloud2:
-    """Targets -> ``~/targets`` (:func:`cropweed_ros.codec.targets_msg`)."""
+def targets_data_from_targets(targets: Sequence[Any], header: Header, *, withheld: Sequence[Any] = ()) -> PointCloud2:
+    """Targets (and withheld near-crop ones) -> ``~/targets`` (:func:`cropweed_ros.codec.targets_msg`)."""
     return _rclpy(codec.targets_msg(targets, _ns(header), header.frame_id, withheld=withheld), PointCloud2)
 
 

@@ -297,7 +297,7 @@ class SegmenterNode(Node):
         self.pub_targets.publish(codec.serialize(codec.pose_array_msg(result.targets, ns, odom)))
         self.pub_markers.publish(codec.serialize(codec.marker_array_msg(result.targets, ns, odom)))
         self.pub_target_data.publish(codec.serialize(codec.targets_msg(
-            result.targets, ns, odom, withheld=self.pipeline.cfg.withhold_near_crop)))
+            result.targets, ns, odom, withheld=result.withheld_targets)))
 
     # --- diagnostics --------------------------------------------------------------------------------
 

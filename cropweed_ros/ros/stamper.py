@@ -55,14 +55,16 @@ LOG_THROTTLE_S = 2.0
 
 
 def targets_from_data(msg: Any, odom_frame: str, topic: str = "targets") -> tuple[list[Target], int]:
-    """The segmenter's ``~/targets`` -> scheduler targets and the number flagged near a crop (a
-    target is near_crop when the data says near_crop or withheld); data in another frame than
-    ``odom_frame`` raises ConversionError."""
+    """The segmenter's ``~/targets`` -> scheduler targets and the number flagged near a crop.
+
+    Targets the segmenter withheld (``withheld``: near a crop, never to be treated) are left out
+    here whatever ``skip_near_crop`` says; data in another frame than ``odom_frame`` raises
+    ConversionError."""
     if str(msg.header.frame_id) != odom_frame:
         raise convert.ConversionError(codec.InputIssue.ENCODING, f"{topic}: targets are in frame "
                                       f"{msg.header.frame_id!r}, expected {odom_frame!r}", topic)
     stamp = codec.stamp_ns(msg.header.stamp, topic) / codec.NS
-    out = [Target(r.id, r.x, r.y, stamp, r.near_crop or r.withheld) for r in codec.parse_targets(msg, topic)]
+    out = [Target(r.id, r.x, r.y, stamp, r.near_crop) for r in codec.parse_targets(msg, topic) if not r.withheld]
     return out, sum(t.near_crop for t in out)
 
 

@@ -91,7 +91,10 @@ def test_process_one_bag_equals_the_pipeline(tmp_path: Path, model: Path, capsys
         assert [(p.position.x, p.position.y) for p in poses.poses] == [(t.x, t.y) for t in res.targets]
         data = codec.parse_targets(msgs["/segmenter/targets"][len(pipe_ids)])
         pipe_ids.append(1)
-        assert [(d.id, d.x, d.y, d.near_crop) for d in data] == [(t.id, t.x, t.y, t.near_crop) for t in res.targets]
+        # the targets, then the near-crop ones withheld, flagged
+        want = [(t.id, t.x, t.y, t.near_crop, False) for t in res.targets]
+        want += [(t.id, t.x, t.y, t.near_crop, True) for t in res.withheld_targets]
+        assert [(d.id, d.x, d.y, d.near_crop, d.withheld) for d in data] == want
     report = json.loads((tmp_path / "report.json").read_text())["reports"][0]
     assert report["frames"] == N and report["keyframes"] == 2 and report["metric"]["n_images"] == N
     assert not list(tmp_path.glob(".*tmp*"))

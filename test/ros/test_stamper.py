@@ -50,10 +50,16 @@ def _weed_targets(batch) -> list[WeedTarget]:
 def test_target_data_and_trigger_conversion() -> None:
     targets = [WeedTarget(3, 1.0, -0.2, 2e-4, 0.9, False, 5.0, 2, 10.0, 20.0),
                WeedTarget(4, 1.5, 0.1, 2e-4, 0.8, True, 5.0, 1, 30.0, 20.0)]
-    msg = convert.targets_data_from_targets(targets, convert.make_header(5.0, "odom"), withheld=True)
+    msg = convert.targets_data_from_targets(targets, convert.make_header(5.0, "odom"))  # nothing withheld
     parsed, near = targets_from_data(msg, "odom")
     assert [(t.id, t.x, t.y, t.near_crop) for t in parsed] == [(3, 1.0, -0.2, False), (4, 1.5, 0.1, True)]
     assert near == 1 and parsed[0].stamp == pytest.approx(5.0)
+    held = convert.targets_data_from_targets(targets[:1], convert.make_header(5.0, "odom"), withheld=targets[1:])
+    assert [t.id for t in targets_from_data(held, "odom")[0]] == [3]  # a withheld target is never scheduled
+    from cropweed_ros import codec
+    records = codec.parse_targets(convert.targets_data_from_targets(targets[:1], convert.make_header(5.0, "odom"),
+                                                                    withheld=targets[1:]))
+    assert [(r.id, r.near_crop, r.withheld) for r in records] == [(3, False, False), (4, True, True)]
     with pytest.raises(convert.ConversionError, match="frame 'map', expected 'odom'"):
         targets_from_data(convert.targets_data_from_targets(targets, convert.make_header(5.0, "map")), "odom")
     trig = Trigger(3, 10.0, 10.1, 1.0, -0.2, -0.19, 9.98)
