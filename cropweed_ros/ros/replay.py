@@ -302,7 +302,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds to wait for subscribers before publishing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-clock", action="store_true",
-                        help="do not publish the bag time on /clock (for nodes run with use_sim_time:=true)")
+                        help="do not publish the bag time on /clock (by default it is, so that a node run with "
+                             "use_sim_time:=true ages frames on the bag's clock)")
 
 
 def run(args: argparse.Namespace) -> int:
