@@ -309,7 +309,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections; "
           f"median {real['median_model_ms']} ms/frame in the model, {real['median_pipeline_ms']} ms with "
           f"resizing {real['image_size']} to {real['input_size']}, mask upsampling and targets (offline, "
-          "one thread, 6 frames: the first ones pay the warm-up)")
+          "one thread, median of the 6 frames)")
     print(f"  scored against weak truth (unlabelled frames{', in-sample for this model' if in_sample else ''}):")
     print("  " + "\n  ".join(real.pop("weak_truth_lines")))
     print(f"pictures: {out / 'sim_drive.png'}, {out / 'bonirob_overlay.png'}")
