@@ -62,7 +62,10 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
     The node's ``ready_message`` (if any) is logged here, once the executor holds the node, so a
     signal that follows the ``ready`` line always lands in the spin and stops the node cleanly.
     """
-    from rclpy._rclpy_pybind11 import RCLError
+    try:
+        from rclpy._rclpy_pybind11 import RCLError  # rcl's argument errors derive from it
+    except ImportError:  # another rclpy layout: fall back to any exception rcl raises
+        RCLError = Exception  # type: ignore[assignment,misc]
     try:
         argv, notes = resolve_params_files(argv)
     except CropweedError as err:
