@@ -250,3 +250,20 @@ def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_
         rc = node.stop()
     assert rc == 0, node.output()
     assert int(values.get("dropped.lost", "0")) > 0, values  # the burst did overflow the queue
+
+
+def test_sigint_right_after_ready_is_a_clean_stop(tiny_model: Path, ros_env, tmp_path: Path) -> None:
+    """`ready:` is logged once the executor holds the node, so Ctrl-C at once after it exits 0
+    (it used to land in the constructor now and then: exit 130 under load)."""
+    import signal
+    import time
+    exe = resolve_executable("segmenter")
+    for k in range(3):
+        node = NodeProcess(exe, {"model_path": tiny_model}, ros_env, tmp_path / f"seg{k}.log")
+        while "ready:" not in node.output():  # no sleep between the line and the signal
+            assert node.proc.poll() is None, node.output()
+            time.sleep(0.001)
+        node.proc.send_signal(signal.SIGINT)
+        rc = node.stop()
+        assert rc == 0, node.output()
+        assert "Traceback" not in node.output()
