@@ -102,6 +102,11 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # rclpy's SIGINT handler shuts the context down; a signal that comes while the executor is
+        # building its wait set surfaces as "context is not valid": that is a clean stop too
+        if rclpy.ok():
+            raise
     finally:
         executor.shutdown()
         node.destroy_node()
