@@ -26,11 +26,11 @@ from .types import CameraModel, Pose2D
 
 __all__ = [
     "TYPESTORE", "InputIssue", "CodecError", "FOUR_CHANNEL_ENCODINGS", "COLOUR_ENCODINGS", "MONO_ENCODINGS",
-    "CHANNELS_OF", "NS", "fmt_ns", "stamp_ns", "ns_to_sec", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
+    "CHANNELS_OF", "NS", "fmt_ns", "stamp_ns", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
     "parse_mono", "parse_camera_info", "parse_odometry", "header", "image_msg", "rgbn_msg", "mono_msg",
     "camera_info_msg", "odometry_msg", "pose_array_msg", "marker_array_msg", "targets_msg",
     "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport", "TargetRecord",
-    "serialize", "deserialize", "msgtype", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY",
+    "serialize", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY",
     "MARKER_ARRAY", "POINT_CLOUD2", "DIAGNOSTIC_ARRAY", "WEED_COLOUR", "NEAR_CROP_COLOUR", "TARGET_FIELDS",
     "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "RGB_TOPIC", "NIR_TOPIC", "RGB_CAMERA_INFO_TOPIC", "ODOM_TOPIC",
 ]
@@ -106,28 +106,9 @@ class CodecError(InputError):
         return self.issue.value
 
 
-def msgtype(msg: Any) -> str:
-    """``pkg/msg/Name`` of a rosbags or rclpy message."""
-    name = getattr(msg, "__msgtype__", None)
-    if isinstance(name, str):
-        return name
-    mod = type(msg).__module__.split(".")  # rclpy: sensor_msgs.msg._image
-    return f"{mod[0]}/msg/{type(msg).__name__}"
-
-
 def serialize(msg: Any) -> bytes:
     """CDR bytes of a rosbags message (what rclpy publishes and rosbag2 stores)."""
     return bytes(TYPESTORE.serialize_cdr(msg, msg.__msgtype__))
-
-
-def deserialize(raw: bytes | memoryview, type_name: str, topic: str = "") -> Any:
-    """A rosbags message from CDR bytes; CodecError(DESERIALISE) when they do not decode."""
-    try:
-        return TYPESTORE.deserialize_cdr(raw, type_name)
-    except Exception as err:  # rosbags raises struct.error, IndexError, ValueError, ...
-        raise CodecError(InputIssue.DESERIALISE,
-                         f"{topic or type_name}: cannot deserialise {type_name}: {type(err).__name__}: {err}",
-                         topic) from err
 
 
 # --- time -----------------------------------------------------------------------------------------
@@ -138,10 +119,6 @@ def stamp_ns(stamp: Any, topic: str = "") -> int:
         raise CodecError(InputIssue.STAMP, f"{topic or 'message'}: stamp {sec} s {nsec} ns is not a valid "
                                            "time (sec >= 0, 0 <= nanosec < 1e9)", topic)
     return sec * NS + nsec
-
-
-def ns_to_sec(ns: int) -> float:
-    return ns / NS
 
 
 def fmt_ns(ns: int) -> str:
@@ -163,6 +140,15 @@ def _where(topic: str, ns: int | None) -> str:
 
 
 # --- parsing --------------------------------------------------------------------------------------
+def _uint8(data: Any) -> np.ndarray:
+    """A message's ``data`` (bytes, array.array, numpy, or a list of ints) as a flat uint8 array,
+    a view where the container allows one."""
+    try:
+        return np.frombuffer(data, dtype=np.uint8)
+    except (TypeError, ValueError):  # a plain list of ints
+        return np.asarray(data, dtype=np.uint8)
+
+
 def parse_image(msg: Any, allowed: Iterable[str], topic: str = "image", *, max_pixels: int | None = None
                 ) -> np.ndarray:
     """sensor_msgs/Image of an 8-bit encoding in ``allowed`` -> (H, W, C) uint8.
@@ -193,10 +179,7 @@ def parse_image(msg: Any, allowed: Iterable[str], topic: str = "image", *, max_p
     if n != step * h:
         raise CodecError(InputIssue.SIZE, f"{where}: data has {n} bytes, expected step {step} x height {h} "
                                           f"= {step * h}", topic, ns)
-    try:
-        buf = np.frombuffer(data, dtype=np.uint8)
-    except (TypeError, ValueError):  # a plain list of ints
-        buf = np.asarray(data, dtype=np.uint8)
+    buf = _uint8(data)
     if step == row:
         view = buf.reshape(h, w, channels)
         view.flags.writeable = False  # one rule for rclpy (writable) and bag (read-only) buffers
@@ -431,13 +414,13 @@ def parse_targets(msg: Any, topic: str = "targets") -> list[TargetRecord]:
         raise CodecError(InputIssue.ENCODING, f"{_where(topic, ns)}: PointCloud2 without target fields "
                                               f"{missing}", topic, ns)
     step, n = int(msg.point_step), int(msg.width) * int(msg.height)
-    data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data.tobytes(), np.uint8)
+    data = _uint8(msg.data)
     if data.size < step * n:
         raise CodecError(InputIssue.SIZE, f"{_where(topic, ns)}: {data.size} bytes for {n} targets of "
                                           f"{step}", topic, ns)
     dt = np.dtype({"names": [f for f, _ in TARGET_FIELDS], "formats": [t for _, t in TARGET_FIELDS],
                    "offsets": [offsets[f] for f, _ in TARGET_FIELDS], "itemsize": step})
-    rec = np.frombuffer(data[: step * n].tobytes(), dt)
+    rec = np.frombuffer(data[: step * n], dt)
     return [TargetRecord(int(r["id"]), float(r["x"]), float(r["y"]), float(r["area_m2"]), float(r["confidence"]),
                          bool(r["near_crop"]), bool(r["withheld"]), int(r["hits"])) for r in rec]
 
