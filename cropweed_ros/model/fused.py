@@ -36,7 +36,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN
+from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN, strip_canvas
 
 __all__ = ["FusedFCN", "fuse_network"]
 
@@ -442,6 +442,8 @@ class FusedFCN(nn.Module):
         self.code_aff = self.code_block.out_aff
         self.visual_decoder = _FusedDecoder(net.visual_decoder, _Affine(), skip_affs, skip_pieces)
         self.context = copy.deepcopy(net.context)  # at code resolution: cheap, run as is
+        self.strip = net.strip
+        self.seq_gap = net.seq_gap
         self.context_decoder = _FusedDecoder(net.context_decoder, _Affine(), None, None)
         m1, m3a, m3b, last = net.merge[0], net.merge[1], net.merge[2], net.merge[3]
         assert isinstance(m1, ConvLayer) and isinstance(last, nn.Conv2d)
@@ -489,9 +491,11 @@ class FusedFCN(nn.Module):
                               for i in range(feats[-1].shape[0])], 0)
         code, skips = feats[-1], feats[:-1]
         visual = self.visual_decoder.forward(code, skips)
-        if self.sequential:
-            seq = torch.cat([past_codes, code.unsqueeze(1)], 1)
-            ctx = self.context(seq.transpose(1, 2)).squeeze(2)
+        if self.strip:
+            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap))[:, :, :code.shape[2]]
+        elif self.sequential:
+            seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
+            ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
         else:
             ctx = self.context(code)
         ctx = self.context_decoder.forward(ctx.contiguous(), skips)

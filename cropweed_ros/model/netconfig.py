@@ -27,6 +27,17 @@ class NetworkConfig:
     seq_filters: int = 16
     seq_kernels: tuple[int, ...] = (5, 7, 9)
     seq_dilations: tuple[int, ...] = (1, 2, 4)
+    #: how the sequential module sees the S codes. ``conv3d`` (the paper): stacked on a time axis
+    #: at the same image position, 3D convs [S x k x k]. ``strip``: laid out on the ground, one
+    #: after the other along the image's vertical axis (the current frame on top, the most recent
+    #: keyframe below it, as the robot drives image-up), with a validity channel, and 2D convs
+    #: over that strip; the current frame's part is kept. A crop row then reads as one line of
+    #: plants at a regular distance, which a translation-equivariant conv can follow from the
+    #: history into the current frame.
+    seq_module: Literal["conv3d", "strip"] = "conv3d"
+    #: ``strip`` only: code cells of unseen ground between two consecutive keyframes (the
+    #: keyframe rule takes the first frame past one footprint, so the gap is the overshoot)
+    seq_gap: int = 0
     merge_filters: int = 12
     #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
     #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
@@ -45,6 +56,10 @@ class NetworkConfig:
             raise ValueError("encoder_layers and decoder_layers need the same (non-zero) length")
         if len(self.seq_kernels) != len(self.seq_dilations) or not self.seq_kernels:
             raise ValueError("seq_kernels and seq_dilations need the same (non-zero) length")
+        if self.seq_module not in ("conv3d", "strip"):
+            raise ValueError(f"seq_module must be 'conv3d' or 'strip', got {self.seq_module!r}")
+        if self.seq_gap < 0:
+            raise ValueError(f"seq_gap must be >= 0, got {self.seq_gap}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
         if self.layer_order not in ("paper", "conv_bn_relu"):

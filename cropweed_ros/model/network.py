@@ -33,7 +33,7 @@ from torch import nn
 from .netconfig import NetworkConfig
 from .preprocess import Preprocess
 
-__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters"]
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "strip_canvas"]
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -173,6 +173,23 @@ def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
     return min(range(1, 16 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
 
 
+def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int) -> torch.Tensor:
+    """The ``strip`` module's input: the current code (B, C, h, w) on top, then the past codes
+    (B, S-1, C, h, w; oldest first) below it, most recent first, ``gap`` empty rows between two
+    frames, and a last channel that is 1 where a frame was seen and 0 in the gaps."""
+    b, c, h, w = code.shape
+    n = past_codes.shape[1]
+    step = h + gap
+    canvas = code.new_zeros(b, c + 1, h + n * step, w)
+    canvas[:, :c, :h] = code
+    canvas[:, c, :h] = 1.0
+    for i in range(n):
+        top = (n - i) * step  # the most recent past code (index n - 1) sits right below the current
+        canvas[:, :c, top:top + h] = past_codes[:, i]
+        canvas[:, c, top:top + h] = 1.0
+    return canvas
+
+
 class SequentialFCN(nn.Module):
     """Sequential FCN (or the baseline). ``forward`` recomputes a whole sequence (B, S, C, H, W);
     ``encode`` + ``segment`` are the cached, per-frame path used at run time."""
@@ -190,9 +207,15 @@ class SequentialFCN(nn.Module):
         c = cc
         width = cfg.seq_filters if cfg.sequential else _baseline_width(cfg, cc)
         n = len(cfg.seq_kernels)
+        self.strip = cfg.sequential and cfg.seq_module == "strip"
+        self.seq_gap = cfg.seq_gap
+        if self.strip:
+            c += 1  # the validity channel
         for i, (k, d) in enumerate(zip(cfg.seq_kernels, cfg.seq_dilations, strict=False)):
             sp = d * (k - 1) // 2
-            if cfg.sequential:
+            if self.strip:
+                ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
+            elif cfg.sequential:
                 tpad = cfg.seq_len // 2 if i < n - 1 else 0
                 ctx.append(ConvLayer(c, width, (cfg.seq_len, k, k), cfg, dilation=(1, d, d),
                                      padding=(tpad, sp, sp), dims=3))
@@ -229,7 +252,9 @@ class SequentialFCN(nn.Module):
         code = feats[-1]
         skips = feats[:-1]
         visual = self.visual_decoder(code, skips)
-        if self.sequential:
+        if self.strip:
+            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap))[:, :, :code.shape[2]]
+        elif self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
         else:

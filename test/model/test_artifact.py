@@ -36,6 +36,18 @@ def artifact(tmp_path: Path) -> tuple[Path, SequentialFCN]:
     return export_model(net, _meta(), tmp_path / "m.pt"), net
 
 
+def test_strip_module_round_trip(tmp_path: Path) -> None:
+    """The strip sequential module scripts, and its artifact names it and computes as the eager net."""
+    cfg = dataclasses.replace(CFG, seq_module="strip", seq_gap=3)
+    torch.manual_seed(0)
+    net = SequentialFCN(cfg)
+    module, meta = load_artifact(export_model(net, _meta(cfg), tmp_path / "strip.pt"))
+    assert meta.network.seq_module == "strip" and meta.network.seq_gap == 3
+    seq = torch.rand(2, 5, 4, 48, 64) * 255
+    with torch.no_grad():
+        torch.testing.assert_close(module(seq), DeployModule(net.eval())(seq))
+
+
 def test_scripted_equals_eager(artifact: tuple[Path, SequentialFCN]) -> None:
     path, net = artifact
     module, meta = load_artifact(path)

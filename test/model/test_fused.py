@@ -33,10 +33,11 @@ def _reference(net: SequentialFCN, x: torch.Tensor, past: torch.Tensor) -> tuple
 
 
 @pytest.mark.parametrize("layer_order", ["paper", "conv_bn_relu"])
-@pytest.mark.parametrize("sequential", [True, False])
+@pytest.mark.parametrize("sequential", [True, "strip", False])
 @pytest.mark.parametrize("size", [(64, 32), (48, 80), (16, 16)])
-def test_fused_matches_eager(layer_order: str, sequential: bool, size: tuple[int, int]) -> None:
-    cfg = dataclasses.replace(SMALL, layer_order=layer_order, sequential=sequential)  # type: ignore[arg-type]
+def test_fused_matches_eager(layer_order: str, sequential: bool | str, size: tuple[int, int]) -> None:
+    cfg = dataclasses.replace(SMALL, layer_order=layer_order, sequential=bool(sequential),  # type: ignore[arg-type]
+                              seq_module="strip" if sequential == "strip" else "conv3d", seq_gap=2)
     net = _trained_like(cfg)
     fused = fuse_network(net)
     w, h = size

@@ -8,7 +8,7 @@ import torch
 
 from cropweed_ros.model.artifact import DeployModule, ModelMetadata
 from cropweed_ros.model.inference import ModelRunner
-from cropweed_ros.model.network import NetworkConfig, SequentialFCN, count_parameters
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN, count_parameters, strip_canvas
 from cropweed_ros.model.profile import count_macs
 
 SMALL = NetworkConfig(encoder_layers=(2, 2, 2), decoder_layers=(2, 2, 2), code_layers=2)
@@ -64,11 +64,53 @@ def test_rejects_bad_config() -> None:
         NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2,))
     with pytest.raises(ValueError, match="layer_order"):
         NetworkConfig(layer_order="bn_first")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="seq_module"):
+        NetworkConfig(seq_module="lstm")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="seq_gap"):
+        NetworkConfig(seq_gap=-1)
 
 
+def test_strip_canvas_lays_the_frames_out_along_the_drive() -> None:
+    """Current code on top, the most recent keyframe below it, the oldest at the bottom, ``gap``
+    empty rows between frames, and a validity channel that is 1 on frames and 0 in the gaps."""
+    b, c, h, w, gap = 2, 3, 4, 5, 2
+    code = torch.full((b, c, h, w), 9.0)
+    past = torch.stack([torch.full((b, c, h, w), float(i)) for i in range(4)], 1)  # 0 = oldest
+    canvas = strip_canvas(code, past, gap)
+    assert canvas.shape == (b, c + 1, h + 4 * (h + gap), w)
+    rows = canvas[0, 0, :, 0].tolist()
+    valid = canvas[0, c, :, 0].tolist()
+    step = h + gap
+    assert rows[:h] == [9.0] * h
+    for j, value in enumerate([3.0, 2.0, 1.0, 0.0], start=1):  # most recent first, downwards
+        assert rows[j * step:j * step + h] == [value] * h
+        assert rows[j * step - gap:j * step] == [0.0] * gap
+        assert valid[j * step - gap:j * step] == [0.0] * gap
+        assert valid[j * step:j * step + h] == [1.0] * h
+    assert valid[:h] == [1.0] * h
+
+
+def test_strip_module_uses_the_history_and_keeps_the_shapes() -> None:
+    cfg = dataclasses.replace(SMALL, seq_module="strip", seq_gap=1)
+    torch.manual_seed(0)
+    net = SequentialFCN(cfg).eval()
+    seq = torch.rand(2, 5, 4, 32, 48) * 255
+    other = seq.clone()
+    other[:, :4] = torch.rand(2, 4, 4, 32, 48) * 255
+    with torch.no_grad():
+        out = net(seq)
+        assert out.shape == (2, 3, 32, 48)
+        assert (out - net(other)).abs().max() > 1e-4  # the history reaches the current frame
+        # the baseline's context does not change with the module kind
+        base = dataclasses.replace(cfg, sequential=False)
+        assert count_parameters(SequentialFCN(base)) == count_parameters(
+            SequentialFCN(dataclasses.replace(SMALL, sequential=False)))
+
+
+@pytest.mark.parametrize("seq_module", ["conv3d", "strip"])
 @pytest.mark.parametrize("layer_order", ["paper", "conv_bn_relu"])
-def test_cached_equals_full_recomputation(layer_order: str) -> None:
-    cfg = dataclasses.replace(SMALL, layer_order=layer_order)  # type: ignore[arg-type]
+def test_cached_equals_full_recomputation(layer_order: str, seq_module: str) -> None:
+    cfg = dataclasses.replace(SMALL, layer_order=layer_order, seq_module=seq_module, seq_gap=2)  # type: ignore[arg-type]
     torch.manual_seed(0)
     net = SequentialFCN(cfg)
     # non-trivial BatchNorm statistics, then eval
