@@ -74,7 +74,7 @@ from cropweed_ros.eval.commands import (
 from cropweed_ros.eval.metric import MetricResult, ObjectMetric, format_table
 from cropweed_ros.model.inference import ModelRunner, model_input_size
 from cropweed_ros.sim.simulator import Simulator, sim_info
-from cropweed_ros.train.data import drive_sequences
+from cropweed_ros.train.data import drive_offsets, drive_sequences
 from cropweed_ros.types import ClassId, Frame
 
 CROP, WEED, SOIL = int(ClassId.CROP), int(ClassId.WEED), int(ClassId.SOIL)
@@ -201,8 +201,10 @@ def _counts(r: MetricResult) -> list[int]:
             *((iw.tp, iw.fp, iw.fn) if iw is not None else (0, 0, 0))]
 
 
-def run_model(runner: ModelRunner, data: str, progress: bool) -> Collected:
-    """Segment every sequence of ``data`` with the three histories (one encoding per frame)."""
+def run_model(runner: ModelRunner, data: str, progress: bool, odometry: bool = True) -> Collected:
+    """Segment every sequence of ``data`` with the three histories (one encoding per frame).
+    ``odometry``: a ``strip`` model is given where the past frames lie (False: its nominal spacing)."""
+    use_offsets = odometry and runner.uses_offsets
     spec = parse_data_spec(data)
     if spec.kind != "sim" or spec.name != "arrangement":
         raise SystemExit(f"{data}: this diagnosis needs sim:arrangement:N:SEED data")
@@ -215,6 +217,8 @@ def run_model(runner: ModelRunner, data: str, progress: bool) -> Collected:
     seq_rows: list[dict[str, float]] = []
     deferred: list[tuple[int, list[torch.Tensor], np.ndarray, np.ndarray, float]] = []
     prev_history: list[torch.Tensor] | None = None   # last sequence's past codes, previous field
+    prev_offsets: list[float] | None = None
+    offsets: list[float] | None = None
     size, res = (meta.input_width, meta.input_height), math.nan
     bar = tqdm(total=spec.count, unit="seq", desc="diagnose", disable=not progress, dynamic_ncols=True)
     drives = _drives(spec, meta.input_width, meta.input_height, length, runner.channels)
@@ -241,13 +245,15 @@ def run_model(runner: ModelRunner, data: str, progress: bool) -> Collected:
             info = sim_info(memo(target))
             image, labels, intra = cache.frame(target)
             assert labels is not None and intra is not None
-            history = [cache.code(i) for i in seq[-runner.seq_len:-1]] if runner.seq_len > 1 else []
+            hist_idx = seq[-runner.seq_len:-1] if runner.seq_len > 1 else ()
+            history = [cache.code(i) for i in hist_idx]
+            offsets = drive_offsets(drive, hist_idx, target) if use_offsets else None
             feats = runner.encode(image)
             cache.codes[target] = feats[-1]
             preds: dict[str, np.ndarray | None] = {
-                "history": runner.segment(feats, history).argmax(0).astype(np.uint8),
-                "no_history": runner.segment(feats, []).argmax(0).astype(np.uint8),
-                "other_field": (runner.segment(feats, prev_history).argmax(0).astype(np.uint8)
+                "history": runner.segment(feats, history, offsets).argmax(0).astype(np.uint8),
+                "no_history": runner.segment(feats, [], [] if use_offsets else None).argmax(0).astype(np.uint8),
+                "other_field": (runner.segment(feats, prev_history, prev_offsets).argmax(0).astype(np.uint8)
                                 if prev_history is not None else None)}
             if prev_history is None:  # field 0: scored with the last field's history at the end
                 deferred.append((len(objects), feats, labels, intra, res))
@@ -268,13 +274,13 @@ def run_model(runner: ModelRunner, data: str, progress: bool) -> Collected:
                              "gap_last": xs[-1] - xs[-2], "gap_total": xs[-1] - xs[0]})
             bar.update(1)
         field_counts.append(_counts(field_metric.result()))
-        prev_history = history
+        prev_history, prev_offsets = history, offsets
     bar.close()
     n_fields = len(field_counts)
     if n_fields > 1:
         assert prev_history is not None
         for k, feats, labels, intra, res0 in deferred:
-            pred = runner.segment(feats, prev_history).argmax(0).astype(np.uint8)
+            pred = runner.segment(feats, prev_history, prev_offsets).argmax(0).astype(np.uint8)
             metrics["other_field"].update(pred, labels, res0, intra_row_mask=intra)
             o = objects[k]
             # the same objects as before, now matched against this prediction
@@ -503,6 +509,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check-cli", action="store_true",
                    help="also run cropweed evaluate's evaluate() and fail unless its metrics equal ours")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--nominal-offsets", action="store_true",
+                   help="a strip model gets its nominal keyframe spacing, not the odometry's (no effect on "
+                        "a conv3d model)")
     a = p.parse_args(argv)
     if a.sequences < 1 or a.fields_per_subset < 1:
         p.error("--sequences and --fields-per-subset must be >= 1")
@@ -511,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
     data = f"sim:arrangement:{a.sequences}:{a.seed}"
     t0 = time.perf_counter()
     runner = ModelRunner.from_artifact(a.model, "cpu")
-    col = run_model(runner, data, progress=not a.no_progress)
+    col = run_model(runner, data, progress=not a.no_progress, odometry=not a.nominal_offsets)
     t_model = time.perf_counter() - t0
     variants = list(col.metrics)
     k = a.fields_per_subset

@@ -113,11 +113,12 @@ class DeployModule(nn.Module):
         return self.net.encode(x)
 
     @torch.jit.export
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.net.segment(feats, past_codes), 1)
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
+                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+        return torch.softmax(self.net.segment(feats, past_codes, past_offsets), 1)
 
-    def forward(self, seq: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.net(seq), 1)
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+        return torch.softmax(self.net(seq, past_offsets), 1)
 
 
 def export_model(net: SequentialFCN, meta: ModelMetadata, path: str | Path) -> Path:

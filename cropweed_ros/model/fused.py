@@ -485,14 +485,16 @@ class FusedFCN(nn.Module):
         code = self.code_aff.apply(self.code_block.forward(buf)[:, 1:])  # without the ones channel
         return skips + [code.contiguous()]
 
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
+                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         if feats[-1].shape[0] != 1:
-            return torch.cat([self.segment([f[i:i + 1] for f in feats], past_codes[i:i + 1])
+            return torch.cat([self.segment([f[i:i + 1] for f in feats], past_codes[i:i + 1],
+                                           None if past_offsets is None else past_offsets[i:i + 1])
                               for i in range(feats[-1].shape[0])], 0)
         code, skips = feats[-1], feats[:-1]
         visual = self.visual_decoder.forward(code, skips)
         if self.strip:
-            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap))[:, :, :code.shape[2]]
+            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
         elif self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
@@ -503,14 +505,14 @@ class FusedFCN(nn.Module):
         m = self.merge3b.forward(self.merge3a.forward(m))
         return torch.softmax(self.classify.forward([m]), 1)
 
-    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         b, s = seq.shape[0], seq.shape[1]
         if not self.sequential:
             return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0))
         feats = self.encode(seq.flatten(0, 1))
         codes = feats[-1].unflatten(0, (b, s))
         current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]] + [codes[:, -1]]
-        return self.segment(current, codes[:, :-1])
+        return self.segment(current, codes[:, :-1], past_offsets)
 
 
 def fuse_network(net: SequentialFCN) -> FusedFCN:

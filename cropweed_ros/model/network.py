@@ -173,20 +173,38 @@ def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
     return min(range(1, 16 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
 
 
-def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int) -> torch.Tensor:
-    """The ``strip`` module's input: the current code (B, C, h, w) on top, then the past codes
-    (B, S-1, C, h, w; oldest first) below it, most recent first, ``gap`` empty rows between two
-    frames, and a last channel that is 1 where a frame was seen and 0 in the gaps."""
+def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int,
+                 offsets: torch.Tensor | None = None) -> torch.Tensor:
+    """The ``strip`` module's input (B, C + 1, h + (S-1) (h + gap), w): the current code (B, C, h, w)
+    on top, the past codes (B, S-1, C, h, w; oldest first) below it, and a last channel that is 1
+    where a frame was seen and 0 elsewhere.
+
+    ``offsets`` (B, S-1): how far behind the current frame each past frame lies, in frame lengths
+    (:func:`cropweed_ros.keyframes.along_offsets`, from odometry); a frame goes ``round(offset h)``
+    rows below the current one's top. Rows of the current frame are never overwritten, a more recent
+    frame overwrites an older one, and what falls outside the strip is dropped (a frame ahead, or
+    far behind). Without offsets the frames are laid out at the nominal keyframe spacing: the most
+    recent right below the current one, ``gap`` empty rows between two frames."""
     b, c, h, w = code.shape
     n = past_codes.shape[1]
     step = h + gap
-    canvas = code.new_zeros(b, c + 1, h + n * step, w)
+    rows = h + n * step
+    canvas = code.new_zeros(b, c + 1, rows, w)
     canvas[:, :c, :h] = code
     canvas[:, c, :h] = 1.0
-    for i in range(n):
-        top = (n - i) * step  # the most recent past code (index n - 1) sits right below the current
-        canvas[:, :c, top:top + h] = past_codes[:, i]
-        canvas[:, c, top:top + h] = 1.0
+    if offsets is None:
+        for i in range(n):
+            top = (n - i) * step  # the most recent past code (index n - 1) sits right below the current
+            canvas[:, :c, top:top + h] = past_codes[:, i]
+            canvas[:, c, top:top + h] = 1.0
+        return canvas
+    for k in range(b):
+        for i in range(n):  # oldest first: a more recent frame overwrites an older one
+            top = int(torch.round(offsets[k, i] * h).item())
+            lo, hi = max(top, h), min(top + h, rows)
+            if hi > lo:
+                canvas[k, :c, lo:hi] = past_codes[k, i, :, lo - top:hi - top]
+                canvas[k, c, lo:hi] = 1.0
     return canvas
 
 
@@ -246,14 +264,17 @@ class SequentialFCN(nn.Module):
         return self.encoder(x)
 
     @torch.jit.export
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
+                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         """Logits (B, classes, H, W) of the current frame from its ``encode`` output and the
-        S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline)."""
+        S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline).
+        ``past_offsets`` (B, S-1): where the past frames lie behind the current one, in frame lengths
+        (used by the ``strip`` module only; None: the nominal keyframe spacing)."""
         code = feats[-1]
         skips = feats[:-1]
         visual = self.visual_decoder(code, skips)
         if self.strip:
-            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap))[:, :, :code.shape[2]]
+            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
         elif self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
@@ -262,14 +283,15 @@ class SequentialFCN(nn.Module):
         ctx = self.context_decoder(ctx, skips)
         return self.merge(torch.cat([visual, ctx], 1))
 
-    def forward(self, seq: torch.Tensor) -> torch.Tensor:
-        """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it."""
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+        """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it
+        (``past_offsets`` as in :meth:`segment`)."""
         b, s = seq.shape[0], seq.shape[1]
         if self.sequential:
             feats = self.encode(seq.flatten(0, 1))
             codes = feats[-1].unflatten(0, (b, s))
             current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]]
             current.append(codes[:, -1])
-            return self.segment(current, codes[:, :-1])
+            return self.segment(current, codes[:, :-1], past_offsets)
         feats = self.encode(seq[:, -1])
         return self.segment(feats, feats[-1].unsqueeze(1)[:, :0])

@@ -212,10 +212,11 @@ class Pipeline:
         if (w, h) != (cam.width, cam.height):
             image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
         past = self.history.past_codes()
-        t1 = time.perf_counter()
-        step = self.runner.step(image, past)
-        model_ms = (time.perf_counter() - t1) * 1e3
         pose = frame.pose if frame.pose is not None else self.odometry.at(frame.stamp)
+        offsets = self.history.offsets(pose, cam, len(past)) if self.runner.uses_offsets else None
+        t1 = time.perf_counter()
+        step = self.runner.step(image, past, offsets)
+        model_ms = (time.perf_counter() - t1) * 1e3
         keyframe = self.history.offer(pose, step.code, cam)
         labels = step.labels
         if labels.shape != (cam.height, cam.width):

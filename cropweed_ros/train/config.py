@@ -272,6 +272,10 @@ class TrainConfig:
             raise ConfigError(f"past_frames must be backprop or no_grad, got {self.past_frames!r}")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
+        if self.network.sequential and self.network.seq_module == "strip" and self.augment.vflip:
+            raise ConfigError("augment.vflip must be false with network.seq_module 'strip': the strip lays "
+                              "the earlier frames out below the current one (the robot drives image-up), "
+                              "and a vertical flip would reverse the drive inside each frame")
 
     @property
     def seq_len(self) -> int:

@@ -15,7 +15,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import cv2
 import numpy as np
@@ -23,6 +23,7 @@ import torch
 
 from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
+from ..keyframes import Footprint, along_offsets
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
 
@@ -32,7 +33,12 @@ if TYPE_CHECKING:
     from ..data.dataset import LabelledDataset
     from ..sim.config import SimConfig
 
+_T = TypeVar("_T")
+
 __all__ = [
+    "batch_offsets",
+    "drive_offsets",
+    "pose_offsets",
     "SeqSample",
     "Drive",
     "field_seed",
@@ -79,6 +85,8 @@ class SeqSample:
     images: np.ndarray
     labels: np.ndarray
     intra_row: np.ndarray | None = None
+    #: (S-1,) where the earlier frames lie behind the last, in frame lengths (odometry), or None
+    offsets: np.ndarray | None = None
 
 
 def field_seed(*key: int) -> int:
@@ -160,14 +168,16 @@ def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
         vignetting=float(np.clip(r.vignetting + rng.uniform(-0.1, 0.1), 0.0, 0.5)))
 
 
-def _sample_from_frames(frames: Sequence[Frame]) -> SeqSample:
+def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount) -> SeqSample:
     from ..sim.simulator import SIM_EXTRAS_KEY
     last = frames[-1]
     if last.labels is None:
         raise InputError(f"frame at stamp {last.stamp} has no labels")
     info = last.extras.get(SIM_EXTRAS_KEY)
     intra = getattr(info, "intra_row_mask", None) if info is not None else None
-    return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra)
+    offs = pose_offsets([f.pose for f in frames[:-1]], last.pose, last.camera, mount)
+    return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra,
+                     None if offs is None else np.asarray(offs, np.float32))
 
 
 def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
@@ -186,7 +196,7 @@ def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVa
         sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
         start = int(np.random.default_rng([seed, 79]).integers(0, START_SPREAD_FRAMES))
         for frames in sim.sequences(seq_len, count=per_field, start=start):
-            yield _sample_from_frames(frames)
+            yield _sample_from_frames(frames, sim.mount)
         k += 1
 
 
@@ -231,6 +241,21 @@ def dataset_drive(root: str | Path | LabelledDataset, *, mm_per_px: float | None
 def drive_sequences(drive: Drive, seq_len: int, *, pad: bool = False) -> list[tuple[int, ...]]:
     """Sequences of non-overlapping keyframes (the data/sequences rule), oldest first."""
     return build_sequences(list(drive.poses), seq_len, camera=drive.camera, mount=drive.mount, pad=pad)
+
+
+def drive_offsets(drive: Drive, history: Sequence[int], target: int) -> list[float] | None:
+    """Where the ``history`` frames (oldest first) lie behind ``target``, in frame lengths
+    (:func:`cropweed_ros.keyframes.along_offsets`); None when a pose is missing."""
+    return pose_offsets([drive.poses[i] for i in history], drive.poses[target], drive.camera, drive.mount)
+
+
+def pose_offsets(history: Sequence[Pose2D | None], target: Pose2D | None, camera: CameraModel,
+                 mount: CameraMount) -> list[float] | None:
+    """:func:`drive_offsets` from poses; None when a pose is missing."""
+    if target is None or any(p is None for p in history):
+        return None
+    return along_offsets(Footprint.of(target, camera, mount),
+                         [Footprint.of(p, camera, mount) for p in history if p is not None])
 
 
 def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, height: int,
@@ -288,7 +313,9 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 
     def load(seq: tuple[int, ...]) -> SeqSample:
         items = [frame(i) for i in seq]
-        return SeqSample(np.stack([im for im, _ in items]), items[-1][1])
+        offs = drive_offsets(drive, seq[:-1], seq[-1])
+        return SeqSample(np.stack([im for im, _ in items]), items[-1][1],
+                         offsets=None if offs is None else np.asarray(offs, np.float32))
 
     res = drive.camera.scaled(width, height).ground_resolution(drive.mount.height)
     return seqs, load, res
@@ -310,12 +337,20 @@ def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> 
         mean = images.mean(axis=(1, 2), keepdims=True)
         images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
     return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
-                     None if intra is None else np.ascontiguousarray(intra))
+                     None if intra is None else np.ascontiguousarray(intra), sample.offsets)
 
 
 #: training label of a weed pixel inside the crop row (``optim.intra_row_weight`` != 1): the loss
 #: scores it as a weed with that extra weight (:func:`cropweed_ros.train.loop.make_loss`)
 INTRA_ROW_LABEL = 3
+
+
+def batch_offsets(samples: Sequence[SeqSample]) -> torch.Tensor | None:
+    """(B, S-1) float32 offsets of the samples (:attr:`SeqSample.offsets`), or None unless every
+    sample has them (the ``strip`` module then lays the frames out at its nominal spacing)."""
+    if not samples or any(s.offsets is None for s in samples):
+        return None
+    return torch.from_numpy(np.stack([np.asarray(s.offsets, np.float32) for s in samples]))
 
 
 def to_batch(samples: Sequence[SeqSample], *, mark_intra_row: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
@@ -394,8 +429,9 @@ class TrainStream:
         src = self._sim_source((d.val_seed, 0xBEEF))
         return [next(src) for _ in range(d.val_sequences)]
 
-    def epoch(self, epoch: int) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-        """``steps_per_epoch`` batches of epoch ``epoch`` (0-based)."""
+    def epoch(self, epoch: int) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]]:
+        """``steps_per_epoch`` batches of epoch ``epoch`` (0-based): images, labels and the past
+        frames' offsets (:func:`batch_offsets`)."""
         cfg, d = self.cfg, self.cfg.data
         rng = np.random.default_rng([d.seed, self.rank, epoch, 5])
         source: Iterator[SeqSample]
@@ -415,18 +451,18 @@ class TrainStream:
         else:
             source = self._sim_source((d.seed, self.rank, epoch))
 
-        def batches() -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        def batches() -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]]:
             for _ in range(self.steps_per_epoch):
-                yield to_batch([augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)],
-                               mark_intra_row=cfg.optim.intra_row_weight != 1.0)
+                samples = [augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)]
+                x, y = to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0)
+                yield x, y, batch_offsets(samples)
         return prefetch(batches(), d.prefetch)
 
 
 _END = object()
 
 
-def prefetch(it: Iterator[tuple[torch.Tensor, torch.Tensor]], depth: int
-             ) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+def prefetch(it: Iterator[_T], depth: int) -> Iterator[_T]:
     """Run ``it`` in a background thread, at most ``depth`` items ahead (0: inline)."""
     if depth <= 0:
         yield from it

@@ -36,7 +36,7 @@ from ..model.artifact import ModelMetadata, export_model
 from ..model.network import NetworkConfig, SequentialFCN, count_parameters
 from . import distributed
 from .config import TrainConfig
-from .data import SeqSample, TrainStream, field_seed, to_batch
+from .data import SeqSample, TrainStream, batch_offsets, field_seed, to_batch
 
 __all__ = ["TrainResult", "train", "make_optimizer", "make_loss", "evaluate_samples", "git_commit",
            "load_checkpoint", "CSV_FIELDS"]
@@ -148,7 +148,8 @@ def evaluate_samples(net: nn.Module, samples: Sequence[SeqSample], m_per_px: flo
         for i in range(0, len(samples), batch):
             chunk = samples[i:i + batch]
             x, _ = to_batch(chunk)
-            pred = net(x.to(device)).argmax(1).cpu().numpy()
+            offs = batch_offsets(chunk)
+            pred = net(x.to(device), None if offs is None else offs.to(device)).argmax(1).cpu().numpy()
             for p, s in zip(pred, chunk, strict=True):
                 metric.update(p, s.labels, m_per_px, intra_row_mask=s.intra_row)
     net.train(was)
@@ -185,14 +186,14 @@ class PastNoGrad(nn.Module):
         super().__init__()
         self.net = net
 
-    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         net = self.net
         if not net.sequential or seq.shape[1] == 1:
-            return net(seq)
+            return net(seq, past_offsets)
         b, s = seq.shape[0], seq.shape[1]
         with torch.no_grad():
             past = net.encode(seq[:, :-1].flatten(0, 1))[-1].unflatten(0, (b, s - 1))
-        return net.segment(net.encode(seq[:, -1]), past)
+        return net.segment(net.encode(seq[:, -1]), past, past_offsets)
 
 
 def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
@@ -284,9 +285,9 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         model.train()
         t0 = time.perf_counter()
         losses: list[float] = []
-        for x, y in stream.epoch(epoch):
+        for x, y, offs in stream.epoch(epoch):
             x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
-            loss = loss_fn(model(x), y)
+            loss = loss_fn(model(x, None if offs is None else offs.to(device)), y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.optim.grad_clip:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from cropweed_ros.errors import InputError
 from cropweed_ros.model.artifact import DeployModule, ModelMetadata
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN, count_parameters, strip_canvas
@@ -90,6 +91,55 @@ def test_strip_canvas_lays_the_frames_out_along_the_drive() -> None:
     assert valid[:h] == [1.0] * h
 
 
+def test_strip_canvas_places_frames_by_odometry() -> None:
+    """Offsets in frame lengths put each past code round(offset h) rows below the current one's top;
+    the current frame's rows are never overwritten; what falls outside the strip is dropped."""
+    b, c, h, w, gap = 1, 1, 4, 3, 1
+    code = torch.full((b, c, h, w), 9.0)
+    past = torch.stack([torch.full((b, c, h, w), float(i + 1)) for i in range(4)], 1)
+    rows = h + 4 * (h + gap)
+    # nominal offsets reproduce the default layout exactly
+    nominal = torch.tensor([[(4 - i) * (h + gap) / h for i in range(4)]])
+    torch.testing.assert_close(strip_canvas(code, past, gap, nominal), strip_canvas(code, past, gap))
+    # frame 3 (most recent) half over the current frame, frame 2 two frames back, frame 1 ahead,
+    # frame 0 beyond the strip
+    offs = torch.tensor([[100.0, -1.0, 2.0, 0.5]])
+    canvas = strip_canvas(code, past, gap, offs)
+    col = canvas[0, 0, :, 0].tolist()
+    valid = canvas[0, c, :, 0].tolist()
+    assert col[:h] == [9.0] * h  # the current frame wins where the most recent overlaps it
+    assert col[h:h + 2] == [4.0, 4.0]  # the lower half of the overlapping frame (rows 2..5)
+    assert col[2 * h:3 * h] == [3.0] * h  # two frames back
+    assert 1.0 not in col and 2.0 not in col  # ahead / beyond the strip: dropped
+    assert valid[:h + 2] == [1.0] * (h + 2) and valid[h + 2:2 * h] == [0.0] * (h - 2)
+    assert len(col) == rows
+
+
+def test_strip_runner_start_up_sees_the_current_frame_alone() -> None:
+    """With odometry and no history, the padded slots lie on the current frame, so they add nothing:
+    the same as every past slot empty. One past frame fills every slot at its own place."""
+    cfg = dataclasses.replace(SMALL, seq_module="strip", seq_gap=2)
+    torch.manual_seed(0)
+    net = SequentialFCN(cfg).eval()
+    runner = ModelRunner(DeployModule(net), ModelMetadata(network=cfg, input_width=32, input_height=32,
+                                                          ground_resolution_m=0.004))
+    assert runner.uses_offsets
+    rng = np.random.default_rng(3)
+    a, b = (rng.integers(0, 256, (32, 32, 4), dtype=np.uint8) for _ in range(2))
+    code_a = runner.step(a, []).code
+    feats = runner.encode(b)
+    zeros = torch.zeros(1, 4, *feats[-1].shape[1:])
+    with torch.no_grad():
+        alone = torch.softmax(net.segment(feats, zeros, torch.full((1, 4), -9.0)), 1)[0].numpy()
+        one = torch.softmax(net.segment(feats, torch.cat([zeros[:, :3], code_a.unsqueeze(1)], 1),
+                                        torch.tensor([[-9.0, -9.0, -9.0, 1.25]])), 1)[0].numpy()
+    np.testing.assert_allclose(runner.segment(feats, [], []), alone, atol=1e-6)
+    np.testing.assert_allclose(runner.segment(feats, [code_a], [1.25]), one, atol=1e-6)
+    assert np.abs(runner.segment(feats, [code_a], [1.25]) - runner.segment(feats, [code_a], [3.0])).max() > 1e-5
+    with pytest.raises(InputError, match="past offsets"):
+        runner.segment(feats, [code_a], [1.0, 2.0])
+
+
 def test_strip_module_uses_the_history_and_keeps_the_shapes() -> None:
     cfg = dataclasses.replace(SMALL, seq_module="strip", seq_gap=1)
     torch.manual_seed(0)
@@ -110,6 +160,7 @@ def test_strip_module_uses_the_history_and_keeps_the_shapes() -> None:
 @pytest.mark.parametrize("seq_module", ["conv3d", "strip"])
 @pytest.mark.parametrize("layer_order", ["paper", "conv_bn_relu"])
 def test_cached_equals_full_recomputation(layer_order: str, seq_module: str) -> None:
+    """The node's cached path equals a full recomputation (for ``strip`` also with offsets)."""
     cfg = dataclasses.replace(SMALL, layer_order=layer_order, seq_module=seq_module, seq_gap=2)  # type: ignore[arg-type]
     torch.manual_seed(0)
     net = SequentialFCN(cfg)
@@ -128,6 +179,10 @@ def test_cached_equals_full_recomputation(layer_order: str, seq_module: str) -> 
         if i >= 4:
             full = runner.full(frames[i - 4:i + 1])
             torch.testing.assert_close(torch.from_numpy(step.probs), torch.from_numpy(full),
+                                       atol=1e-5, rtol=1e-4)
+            offs = [4.4, 3.3, 2.2, 1.1]
+            torch.testing.assert_close(torch.from_numpy(runner.step(img, codes[-5:-1], offs).probs),
+                                       torch.from_numpy(runner.full(frames[i - 4:i + 1], offs)),
                                        atol=1e-5, rtol=1e-4)
 
 

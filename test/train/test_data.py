@@ -18,9 +18,13 @@ def test_batches_have_the_training_shapes(tiny_config: Callable[..., TrainConfig
     stream = TrainStream(cfg)
     batches = list(stream.epoch(0))
     assert len(batches) == 2
-    x, y = batches[0]
+    x, y, offsets = batches[0]
     assert x.shape == (2, 5, 4, 48, 64) and x.dtype == torch.float32
     assert y.shape == (2, 48, 64) and y.dtype == torch.int64
+    # simulated drives have odometry: where the 4 earlier keyframes lie behind the last one, in frame
+    # lengths, oldest first; non-overlapping, so each at least one frame behind the next
+    assert offsets is not None and offsets.shape == (2, 4) and offsets.dtype == torch.float32
+    assert bool((offsets[:, -1] >= 1.0).all()) and bool((offsets[:, :-1] - offsets[:, 1:] >= 1.0).all())
     assert 0 <= float(x.min()) and float(x.max()) <= 255 and set(y.unique().tolist()) <= {0, 1, 2}
     assert stream.m_per_px == pytest.approx(0.008, rel=0.01)  # 64x48 -> 8 mm/px
 
