@@ -31,6 +31,11 @@ def run(args: argparse.Namespace) -> int:
                                         in enumerate(zip(meta.classes, meta.class_colours, strict=False))))
     print(f"architecture: levels {net.levels}, growth {net.growth}, encoder {list(net.encoder_layers)}, "
           f"decoder {list(net.decoder_layers)}, dropout {net.dropout:.3f}")
+    if net.sequential:
+        how = ("codes stacked in time, 3D convs" if net.seq_module == "conv3d" else
+               f"codes laid out along the drive by odometry (nominal gap {net.seq_gap} cells), 2D convs")
+        print(f"sequential:   {net.seq_module}: {how}; {net.seq_filters} kernels, k {list(net.seq_kernels)}, "
+              f"dilation {list(net.seq_dilations)}")
     print(f"preprocess:   {meta.preprocessing}")
     print(f"package:      cropweed_ros {meta.package_version}, created {meta.created}")
     for line in training_summary(meta.training):
