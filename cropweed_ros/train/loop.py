@@ -214,6 +214,7 @@ def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch
         weights = {k.removeprefix("net."): v for k, v in module.state_dict().items()
                    if k.removeprefix("net.") in keys}
     ours = dataclasses.asdict(network)
+    theirs = dataclasses.asdict(from_dict(NetworkConfig, theirs))  # fields added since: their defaults
     diff = sorted(k for k in ours if ours[k] != theirs.get(k))
     if diff:
         raise ConfigError(f"init_from: {p}: its network differs from the config's in {', '.join(diff)}")
@@ -257,7 +258,8 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         if not last_path.is_file():
             raise ConfigError(f"{last_path}: no checkpoint to resume from")
         ckpt = load_checkpoint(last_path)
-        if ckpt["network"] != dataclasses.asdict(cfg.network):
+        # a checkpoint written before a network field existed has that field's default
+        if dataclasses.asdict(from_dict(NetworkConfig, ckpt["network"])) != dataclasses.asdict(cfg.network):
             raise ConfigError(f"{last_path}: checkpoint network differs from the config's network")
         net.load_state_dict(ckpt["model"], strict=True)
         opt.load_state_dict(ckpt["optimizer"])
