@@ -508,7 +508,7 @@ class FusedFCN(nn.Module):
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         b, s = seq.shape[0], seq.shape[1]
         if not self.sequential:
-            return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0))
+            return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0), None)
         feats = self.encode(seq.flatten(0, 1))
         codes = feats[-1].unflatten(0, (b, s))
         current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]] + [codes[:, -1]]

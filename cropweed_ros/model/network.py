@@ -294,4 +294,4 @@ class SequentialFCN(nn.Module):
             current.append(codes[:, -1])
             return self.segment(current, codes[:, :-1], past_offsets)
         feats = self.encode(seq[:, -1])
-        return self.segment(feats, feats[-1].unsqueeze(1)[:, :0])
+        return self.segment(feats, feats[-1].unsqueeze(1)[:, :0], None)
