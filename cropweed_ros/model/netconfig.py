@@ -38,6 +38,9 @@ class NetworkConfig:
     #: ``strip`` only: code cells of unseen ground between two consecutive keyframes (the
     #: keyframe rule takes the first frame past one footprint, so the gap is the overshoot)
     seq_gap: int = 0
+    #: ``strip`` only: a 1x1 head on the strip features that classifies every frame of the strip at
+    #: code resolution, for the training loss ``optim.strip_aux_weight`` (unused at run time)
+    strip_aux: bool = False
     merge_filters: int = 12
     #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
     #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
@@ -58,6 +61,8 @@ class NetworkConfig:
             raise ValueError("seq_kernels and seq_dilations need the same (non-zero) length")
         if self.seq_module not in ("conv3d", "strip"):
             raise ValueError(f"seq_module must be 'conv3d' or 'strip', got {self.seq_module!r}")
+        if self.strip_aux and self.seq_module != "strip":
+            raise ValueError("strip_aux needs seq_module 'strip'")
         if self.seq_gap < 0:
             raise ValueError(f"seq_gap must be >= 0, got {self.seq_gap}")
         if not 0.0 <= self.dropout < 1.0:

@@ -241,6 +241,8 @@ class SequentialFCN(nn.Module):
                 ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
             c = width
         self.context = nn.Sequential(*ctx)
+        # training-time head of the auxiliary strip loss (see segment_with_strip)
+        self.strip_aux = nn.Conv2d(width, cfg.num_classes, 1) if self.strip and cfg.strip_aux else None
         self.context_decoder = Decoder(width, cfg, None)
         m = cfg.merge_filters
         self.merge = nn.Sequential(
@@ -282,6 +284,18 @@ class SequentialFCN(nn.Module):
             ctx = self.context(code)
         ctx = self.context_decoder(ctx, skips)
         return self.merge(torch.cat([visual, ctx], 1))
+
+    @torch.jit.unused
+    def segment_with_strip(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
+                           past_offsets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training only (``strip`` with ``strip_aux``): the logits of :meth:`segment` and the
+        auxiliary head's logits over the whole strip (B, classes, h + (S-1)(h + gap), w)."""
+        assert self.strip and self.strip_aux is not None
+        code, skips = feats[-1], feats[:-1]
+        visual = self.visual_decoder(code, skips)
+        strip = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
+        ctx = self.context_decoder(strip[:, :, :code.shape[2]], skips)
+        return self.merge(torch.cat([visual, ctx], 1)), self.strip_aux(strip)
 
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it

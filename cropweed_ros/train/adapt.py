@@ -320,8 +320,8 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
         y = torch.from_numpy(np.stack(ys).astype(np.int64))
         loss = loss_fn(net(x), y)
         if replay is not None:
-            xr, yr, offr = next(replay)
-            loss = loss + cfg.replay_weight * sim_loss(net(xr, offr), yr)
+            rb = next(replay)
+            loss = loss + cfg.replay_weight * sim_loss(net(rb.images, rb.offsets), rb.labels)
         opt.zero_grad(set_to_none=True)
         if torch.isfinite(loss):
             loss.backward()
@@ -385,7 +385,7 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
 
 
 def _replay_stream(training: dict[str, Any], cfg: AdaptConfig, log: Any) -> Any:
-    """An endless iterator of (x, y, offsets) simulated batches of the model's training recipe, or None."""
+    """An endless iterator of simulated :class:`~.data.Batch` es of the model's training recipe, or None."""
     if cfg.replay_sequences <= 0:
         return None
     from ..config import from_dict

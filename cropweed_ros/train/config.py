@@ -187,6 +187,11 @@ class OptimConfig:
     #: extra loss weight of weed pixels inside the crop row (simulated data flags them), on top of
     #: the weed class weight: the weeds only the arrangement tells apart (1 = plain class weights)
     intra_row_weight: float = 1.0
+    #: weight of the auxiliary loss of a ``strip`` model with ``network.strip_aux``: every frame of
+    #: the strip (the earlier keyframes too, which have labels in training) is classified at code
+    #: resolution from the strip features, so those features must say crop or weed all along the
+    #: row (0 = off)
+    strip_aux_weight: float = 0.0
     grad_clip: float | None = 5.0
 
     def __post_init__(self) -> None:
@@ -201,6 +206,8 @@ class OptimConfig:
         if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ConfigError(f"optim: need warmup_steps >= 0 and 0 <= min_lr_ratio <= 1; got "
                               f"{self.warmup_steps}, {self.min_lr_ratio}")
+        if not self.strip_aux_weight >= 0:
+            raise ConfigError(f"optim.strip_aux_weight must be >= 0, got {self.strip_aux_weight}")
         if not self.intra_row_weight > 0:
             raise ConfigError(f"optim.intra_row_weight must be > 0, got {self.intra_row_weight}")
         if any(w < 0 for w in self.class_weights):
@@ -272,6 +279,12 @@ class TrainConfig:
             raise ConfigError(f"past_frames must be backprop or no_grad, got {self.past_frames!r}")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
+        if self.optim.strip_aux_weight > 0 and not (self.network.sequential and self.network.strip_aux):
+            raise ConfigError("optim.strip_aux_weight needs a sequential network with seq_module 'strip' "
+                              "and strip_aux: true")
+        if self.optim.strip_aux_weight > 0 and self.past_frames == "no_grad":
+            raise ConfigError("optim.strip_aux_weight needs past_frames: backprop (the earlier frames' "
+                              "codes are trained by it)")
         if self.network.sequential and self.network.seq_module == "strip" and self.augment.vflip:
             raise ConfigError("augment.vflip must be false with network.seq_module 'strip': the strip lays "
                               "the earlier frames out below the current one (the robot drives image-up), "

@@ -15,7 +15,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import cv2
 import numpy as np
@@ -36,7 +36,9 @@ if TYPE_CHECKING:
 _T = TypeVar("_T")
 
 __all__ = [
+    "Batch",
     "batch_offsets",
+    "batch_past_labels",
     "drive_offsets",
     "pose_offsets",
     "SeqSample",
@@ -87,6 +89,19 @@ class SeqSample:
     intra_row: np.ndarray | None = None
     #: (S-1,) where the earlier frames lie behind the last, in frame lengths (odometry), or None
     offsets: np.ndarray | None = None
+    #: (S-1, H, W) labels of the earlier frames when known (for ``optim.strip_aux_weight``)
+    past_labels: np.ndarray | None = None
+
+
+class Batch(NamedTuple):
+    """One training batch: images (B, S, C, H, W) float32 in uint8 range, labels of the last frames
+    (B, H, W) int64, the earlier frames' offsets (B, S-1) float32 or None
+    (:func:`batch_offsets`), their labels (B, S-1, H, W) int64 or None."""
+
+    images: torch.Tensor
+    labels: torch.Tensor
+    offsets: torch.Tensor | None
+    past_labels: torch.Tensor | None
 
 
 def field_seed(*key: int) -> int:
@@ -176,8 +191,10 @@ def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount) -> SeqSampl
     info = last.extras.get(SIM_EXTRAS_KEY)
     intra = getattr(info, "intra_row_mask", None) if info is not None else None
     offs = pose_offsets([f.pose for f in frames[:-1]], last.pose, last.camera, mount)
+    past = [f.labels for f in frames[:-1] if f.labels is not None]
+    past_labels = np.stack(past).astype(np.uint8) if past and len(past) == len(frames) - 1 else None
     return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra,
-                     None if offs is None else np.asarray(offs, np.float32))
+                     None if offs is None else np.asarray(offs, np.float32), past_labels)
 
 
 def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
@@ -315,7 +332,8 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
         items = [frame(i) for i in seq]
         offs = drive_offsets(drive, seq[:-1], seq[-1])
         return SeqSample(np.stack([im for im, _ in items]), items[-1][1],
-                         offsets=None if offs is None else np.asarray(offs, np.float32))
+                         offsets=None if offs is None else np.asarray(offs, np.float32),
+                         past_labels=np.stack([lab for _, lab in items[:-1]]) if len(items) > 1 else None)
 
     res = drive.camera.scaled(width, height).ground_resolution(drive.mount.height)
     return seqs, load, res
@@ -324,20 +342,23 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 # ------------------------------------------------------------------------------- augmentation
 def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
     """Flips (same for every frame and the labels) and a per-sequence brightness/contrast jitter."""
-    images, labels, intra = sample.images, sample.labels, sample.intra_row
+    images, labels, intra, past = sample.images, sample.labels, sample.intra_row, sample.past_labels
     if cfg.hflip and rng.random() < 0.5:
         images, labels = images[:, :, ::-1], labels[:, ::-1]
         intra = None if intra is None else intra[:, ::-1]
+        past = None if past is None else past[:, :, ::-1]
     if cfg.vflip and rng.random() < 0.5:
         images, labels = images[:, ::-1], labels[::-1]
         intra = None if intra is None else intra[::-1]
+        past = None if past is None else past[:, ::-1]
     if cfg.brightness > 0 or cfg.contrast > 0:
         gain = 1.0 + rng.uniform(-cfg.contrast, cfg.contrast)
         bias = rng.uniform(-cfg.brightness, cfg.brightness)
         mean = images.mean(axis=(1, 2), keepdims=True)
         images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
     return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
-                     None if intra is None else np.ascontiguousarray(intra), sample.offsets)
+                     None if intra is None else np.ascontiguousarray(intra), sample.offsets,
+                     None if past is None else np.ascontiguousarray(past))
 
 
 #: training label of a weed pixel inside the crop row (``optim.intra_row_weight`` != 1): the loss
@@ -351,6 +372,13 @@ def batch_offsets(samples: Sequence[SeqSample]) -> torch.Tensor | None:
     if not samples or any(s.offsets is None for s in samples):
         return None
     return torch.from_numpy(np.stack([np.asarray(s.offsets, np.float32) for s in samples]))
+
+
+def batch_past_labels(samples: Sequence[SeqSample]) -> torch.Tensor | None:
+    """(B, S-1, H, W) int64 labels of the earlier frames, or None unless every sample has them."""
+    if not samples or any(s.past_labels is None for s in samples):
+        return None
+    return torch.from_numpy(np.stack([np.asarray(s.past_labels) for s in samples]).astype(np.int64))
 
 
 def to_batch(samples: Sequence[SeqSample], *, mark_intra_row: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
@@ -429,9 +457,9 @@ class TrainStream:
         src = self._sim_source((d.val_seed, 0xBEEF))
         return [next(src) for _ in range(d.val_sequences)]
 
-    def epoch(self, epoch: int) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]]:
-        """``steps_per_epoch`` batches of epoch ``epoch`` (0-based): images, labels and the past
-        frames' offsets (:func:`batch_offsets`)."""
+    def epoch(self, epoch: int) -> Iterator[Batch]:
+        """``steps_per_epoch`` :class:`Batch` es of epoch ``epoch`` (0-based); past labels only
+        with ``optim.strip_aux_weight``."""
         cfg, d = self.cfg, self.cfg.data
         rng = np.random.default_rng([d.seed, self.rank, epoch, 5])
         source: Iterator[SeqSample]
@@ -451,11 +479,13 @@ class TrainStream:
         else:
             source = self._sim_source((d.seed, self.rank, epoch))
 
-        def batches() -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]]:
+        aux = cfg.optim.strip_aux_weight > 0
+
+        def batches() -> Iterator[Batch]:
             for _ in range(self.steps_per_epoch):
                 samples = [augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)]
                 x, y = to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0)
-                yield x, y, batch_offsets(samples)
+                yield Batch(x, y, batch_offsets(samples), batch_past_labels(samples) if aux else None)
         return prefetch(batches(), d.prefetch)
 
 

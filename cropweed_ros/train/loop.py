@@ -33,7 +33,7 @@ from ..config import from_dict
 from ..errors import ConfigError, InputError, ModelLoadError
 from ..eval.metric import MetricResult, ObjectMetric
 from ..model.artifact import ModelMetadata, export_model
-from ..model.network import NetworkConfig, SequentialFCN, count_parameters
+from ..model.network import NetworkConfig, SequentialFCN, count_parameters, strip_canvas
 from . import distributed
 from .config import TrainConfig
 from .data import SeqSample, TrainStream, batch_offsets, field_seed, to_batch
@@ -196,6 +196,42 @@ class PastNoGrad(nn.Module):
         return net.segment(net.encode(seq[:, -1]), past, past_offsets)
 
 
+class StripAux(nn.Module):
+    """Training forward of a ``strip`` model with ``strip_aux``: (logits, strip logits) from
+    :meth:`SequentialFCN.segment_with_strip` (``optim.strip_aux_weight``)."""
+
+    def __init__(self, net: SequentialFCN) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        net = self.net
+        b, s = seq.shape[0], seq.shape[1]
+        feats = net.encode(seq.flatten(0, 1))
+        codes = feats[-1].unflatten(0, (b, s))
+        current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]] + [codes[:, -1]]
+        return net.segment_with_strip(current, codes[:, :-1], past_offsets)
+
+
+def strip_targets(labels: torch.Tensor, past_labels: torch.Tensor, offsets: torch.Tensor | None, gap: int,
+                  stride: int, num_classes: int) -> torch.Tensor:
+    """(B, rows, w) targets of the auxiliary strip loss: each frame's labels (B, H, W) and
+    (B, S-1, H, W) at code resolution (a cell is vegetation when at least a quarter of it is, then
+    of its larger class), laid out as :func:`strip_canvas` lays out the codes; -100 (ignored) where
+    no frame was seen."""
+    b, s1 = past_labels.shape[0], past_labels.shape[1]
+    every = torch.cat([past_labels, labels.unsqueeze(1)], 1).clamp(0, num_classes - 1)  # intra-row -> weed
+    onehot = nn.functional.one_hot(every.flatten(0, 1), num_classes).permute(0, 3, 1, 2).float()
+    frac = nn.functional.avg_pool2d(onehot, stride)
+    veg = frac[:, 1:].sum(1) >= 0.25
+    cls = torch.where(veg, frac[:, 1:].argmax(1) + 1, torch.zeros_like(veg, dtype=torch.long))
+    small = nn.functional.one_hot(cls, num_classes).permute(0, 3, 1, 2).float().unflatten(0, (b, s1 + 1))
+    canvas = strip_canvas(small[:, -1], small[:, :-1], gap, offsets)
+    target = canvas[:, :num_classes].argmax(1)
+    return torch.where(canvas[:, num_classes] > 0.5, target, torch.full_like(target, -100))
+
+
 def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
     """The state dict of a run's checkpoint (.ckpt) or of a model artifact (.pt), checked to be of
     the same ``network``."""
@@ -245,11 +281,15 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     torch.manual_seed(cfg.seed)
     net = SequentialFCN(cfg.network).to(device)
     stream = TrainStream(cfg, info.rank, info.world_size)
-    model = distributed.wrap(PastNoGrad(net) if cfg.past_frames == "no_grad" else net, info)
+    aux_w = cfg.optim.strip_aux_weight
+    wrapped = StripAux(net) if aux_w > 0 else PastNoGrad(net) if cfg.past_frames == "no_grad" else net
+    model = distributed.wrap(wrapped, info)
     steps_per_epoch = stream.steps_per_epoch
     total_steps = cfg.epochs * steps_per_epoch
     opt, sched = make_optimizer(cfg, model.parameters(), total_steps)
     loss_fn = make_loss(cfg, device)
+    aux_loss_fn = nn.CrossEntropyLoss(weight=torch.tensor(cfg.optim.class_weights, dtype=torch.float32,
+                                                          device=device), ignore_index=-100)
 
     start_epoch, step, best, history, prior_s = 0, 0, -math.inf, [], 0.0
     if cfg.init_from and not resume:
@@ -287,9 +327,19 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         model.train()
         t0 = time.perf_counter()
         losses: list[float] = []
-        for x, y, offs in stream.epoch(epoch):
-            x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
-            loss = loss_fn(model(x, None if offs is None else offs.to(device)), y)
+        for batch in stream.epoch(epoch):
+            x, y = batch.images.to(device, non_blocking=True), batch.labels.to(device, non_blocking=True)
+            offs = None if batch.offsets is None else batch.offsets.to(device)
+            if aux_w > 0:
+                if batch.past_labels is None:
+                    raise ConfigError("optim.strip_aux_weight needs the labels of every frame of a "
+                                      "sequence; this data has none for the earlier frames")
+                logits, aux = model(x, offs)
+                target = strip_targets(y, batch.past_labels.to(device), offs, cfg.network.seq_gap,
+                                       cfg.network.stride, cfg.network.num_classes)
+                loss = loss_fn(logits, y) + aux_w * aux_loss_fn(aux, target)
+            else:
+                loss = loss_fn(model(x, offs), y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.optim.grad_clip:

@@ -18,7 +18,8 @@ def test_batches_have_the_training_shapes(tiny_config: Callable[..., TrainConfig
     stream = TrainStream(cfg)
     batches = list(stream.epoch(0))
     assert len(batches) == 2
-    x, y, offsets = batches[0]
+    x, y, offsets, past_labels = batches[0]
+    assert past_labels is None  # only with optim.strip_aux_weight
     assert x.shape == (2, 5, 4, 48, 64) and x.dtype == torch.float32
     assert y.shape == (2, 48, 64) and y.dtype == torch.int64
     # simulated drives have odometry: where the 4 earlier keyframes lie behind the last one, in frame

@@ -207,7 +207,7 @@ def test_validation_is_a_seeded_random_holdout(tiny_config: Callable[..., TrainC
     counted = TrainStream(folder_config(tiny_config, folder,
                                         data=dataclasses.replace(cfg.data, val_fraction=None, val_sequences=5)))
     assert len(counted.val_index) == 5 and counted.sequences_per_epoch == 19
-    x, y, _ = next(iter(a.epoch(0)))
+    x, y, *_ = next(iter(a.epoch(0)))
     assert x.shape == (2, 1, 3, H, W) and y.shape == (2, H, W)
 
 

@@ -178,3 +178,39 @@ def test_past_frames_no_grad_equals_the_full_forward_and_trains(tiny_config: Cal
     assert res.steps == 2 and res.model_path is not None
     with pytest.raises(ConfigError, match="past_frames"):
         tiny_config(past_frames="sometimes")
+
+
+def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_config: Callable[..., TrainConfig],
+                                                                       tmp_path: Path) -> None:
+    """A strip model trains with odometry offsets and the auxiliary strip loss; its logits equal the
+    plain forward's, and the exported model loads; the configs that cannot work are refused."""
+    import dataclasses
+
+    from cropweed_ros.model.inference import ModelRunner
+    from cropweed_ros.model.network import SequentialFCN
+    from cropweed_ros.train.config import AugmentConfig, OptimConfig
+    from cropweed_ros.train.loop import StripAux, strip_targets
+    net_cfg = dataclasses.replace(tiny_config().network, seq_module="strip", seq_gap=1, strip_aux=True)
+    aug = AugmentConfig(vflip=False)
+    cfg = tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), epochs=1)
+    torch.manual_seed(0)
+    net = SequentialFCN(net_cfg).eval()
+    x = torch.rand(2, 5, 4, 48, 64) * 255
+    offs = torch.tensor([[5.0, 3.9, 2.6, 1.2], [4.8, 3.6, 2.4, 1.2]])
+    logits, aux = StripAux(net)(x, offs)
+    torch.testing.assert_close(logits, net(x, offs))
+    assert aux.shape == (2, 3, 12 + 4 * 13, 16)
+    labels = torch.randint(0, 3, (2, 48, 64))
+    target = strip_targets(labels, torch.randint(0, 3, (2, 4, 48, 64)), offs, 1, 4, 3)
+    assert target.shape == (2, 12 + 4 * 13, 16) and bool((target[:, :12] >= 0).all())
+    assert bool((target == -100).any())  # the unseen ground between keyframes is ignored
+    res = train(cfg, tmp_path / "run")
+    assert res.steps == 2 and res.model_path is not None
+    runner = ModelRunner.from_artifact(res.model_path)
+    assert runner.uses_offsets and runner.meta.network.strip_aux
+    with pytest.raises(ConfigError, match="strip_aux"):
+        tiny_config(optim=OptimConfig(strip_aux_weight=0.5))  # a conv3d network has no strip head
+    with pytest.raises(ConfigError, match="vflip"):
+        tiny_config(network=net_cfg)
+    with pytest.raises(ConfigError, match="past_frames"):
+        tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), past_frames="no_grad")
