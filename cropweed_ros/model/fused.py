@@ -444,6 +444,7 @@ class FusedFCN(nn.Module):
         self.context = copy.deepcopy(net.context)  # at code resolution: cheap, run as is
         self.strip = net.strip
         self.seq_gap = net.seq_gap
+        self.lattice = copy.deepcopy(net.lattice)
         self.context_decoder = _FusedDecoder(net.context_decoder, _Affine(), None, None)
         m1, m3a, m3b, last = net.merge[0], net.merge[1], net.merge[2], net.merge[3]
         assert isinstance(m1, ConvLayer) and isinstance(last, nn.Conv2d)
@@ -494,7 +495,11 @@ class FusedFCN(nn.Module):
         code, skips = feats[-1], feats[:-1]
         visual = self.visual_decoder.forward(code, skips)
         if self.strip:
-            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
+            canvas = strip_canvas(code, past_codes, self.seq_gap, past_offsets)
+            ctx = self.context(canvas)
+            if self.lattice is not None:
+                ctx = self.lattice(ctx, canvas[:, -1:])
+            ctx = ctx[:, :, :code.shape[2]]
         elif self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w

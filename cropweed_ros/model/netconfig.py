@@ -41,6 +41,14 @@ class NetworkConfig:
     #: ``strip`` only: a 1x1 head on the strip features that classifies every frame of the strip at
     #: code resolution, for the training loss ``optim.strip_aux_weight`` (unused at run time)
     strip_aux: bool = False
+    #: ``strip`` only: groups of the lattice layer after the strip convs (0 = none). Per group and
+    #: strip column it scores a learnt plant evidence against every candidate spacing along the
+    #: drive (``seq_periods`` cells, the Fourier amplitude of the evidence over the whole strip),
+    #: and gives each cell the phase agreement with the dominant spacing: "a plant a whole number of
+    #: spacings away" in one operation
+    seq_lattice: int = 0
+    #: candidate spacings of the lattice layer, in code cells (min, max, count)
+    seq_periods: tuple[float, float, int] = (7.0, 19.0, 49)
     merge_filters: int = 12
     #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
     #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
@@ -61,6 +69,11 @@ class NetworkConfig:
             raise ValueError("seq_kernels and seq_dilations need the same (non-zero) length")
         if self.seq_module not in ("conv3d", "strip"):
             raise ValueError(f"seq_module must be 'conv3d' or 'strip', got {self.seq_module!r}")
+        if self.seq_lattice and self.seq_module != "strip":
+            raise ValueError("seq_lattice needs seq_module 'strip'")
+        if self.seq_lattice < 0 or not (0 < self.seq_periods[0] < self.seq_periods[1] and self.seq_periods[2] >= 2):
+            raise ValueError(f"need seq_lattice >= 0 and seq_periods (min, max, count) with 0 < min < max, "
+                             f"count >= 2; got {self.seq_lattice}, {self.seq_periods}")
         if self.strip_aux and self.seq_module != "strip":
             raise ValueError("strip_aux needs seq_module 'strip'")
         if self.seq_gap < 0:

@@ -25,6 +25,7 @@ Layers are conv-ReLU-BN-dropout as in the paper (``layer_order='paper'``) or con
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import torch
@@ -173,6 +174,46 @@ def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
     return min(range(1, 16 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
 
 
+class LatticeLayer(nn.Module):
+    """Periodicity along the drive on the strip (``seq_lattice``; see NetworkConfig).
+
+    For each of ``groups`` learnt evidence maps e = sigmoid(1x1 conv) (zero where no frame was
+    seen) and each strip column: the Fourier coefficients A_k = sum_y e(y) exp(-i w_k y) over the
+    strip's rows for the candidate spacings 2 pi / w_k, smoothed over +-2 columns (the row is a few
+    cells wide and drifts a little), their amplitudes |A_k| / sum_y e, a softmax over k (learnt
+    temperature) and at every row y the phase agreement sum_k p_k cos(w_k y - arg A_k) plus the
+    confidence sum_k p_k |A_k| / sum e. Both (2 x groups channels) join the input through a 1x1
+    conv with a residual."""
+
+    def __init__(self, cin: int, groups: int, periods: tuple[float, float, int]) -> None:
+        super().__init__()
+        self.evidence = nn.Conv2d(cin, groups, 1)
+        self.log_temp = nn.Parameter(torch.full((groups, 1, 1), math.log(20.0)))
+        spacing = torch.linspace(float(periods[0]), float(periods[1]), int(periods[2]))
+        self.register_buffer("omega", 2.0 * math.pi / spacing)
+        self.mix = nn.Conv2d(cin + 2 * groups, cin, 1)
+
+    def forward(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        r = x.shape[2]
+        e = torch.sigmoid(self.evidence(x)) * valid  # B, G, R, W
+        y = torch.arange(r, dtype=x.dtype, device=x.device)
+        phase = self.omega.unsqueeze(1) * y.unsqueeze(0)  # K, R
+        cos, sin = torch.cos(phase), torch.sin(phase)
+        ac = torch.einsum("bgrw,kr->bgkw", e, cos)
+        asn = torch.einsum("bgrw,kr->bgkw", e, sin)
+        ac = nn.functional.avg_pool2d(ac, (1, 5), stride=1, padding=(0, 2), count_include_pad=False)
+        asn = nn.functional.avg_pool2d(asn, (1, 5), stride=1, padding=(0, 2), count_include_pad=False)
+        mass = nn.functional.avg_pool2d(e.sum(2, keepdim=True), (1, 5), stride=1, padding=(0, 2),
+                                        count_include_pad=False)  # B, G, 1, W
+        norm = torch.sqrt(ac * ac + asn * asn + 1e-8)
+        amp = norm / (mass + 1e-3)
+        p = torch.softmax(amp * torch.exp(self.log_temp), 2)  # B, G, K, W
+        agree = (torch.einsum("bgkw,kr->bgrw", p * ac / norm, cos)
+                 + torch.einsum("bgkw,kr->bgrw", p * asn / norm, sin))
+        conf = (p * amp).sum(2, keepdim=True).expand(-1, -1, r, -1)
+        return x + torch.relu(self.mix(torch.cat([x, agree, conf], 1)))
+
+
 def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int,
                  offsets: torch.Tensor | None = None) -> torch.Tensor:
     """The ``strip`` module's input (B, C + 1, h + (S-1) (h + gap), w): the current code (B, C, h, w)
@@ -241,6 +282,8 @@ class SequentialFCN(nn.Module):
                 ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
             c = width
         self.context = nn.Sequential(*ctx)
+        self.lattice = (LatticeLayer(width, cfg.seq_lattice, cfg.seq_periods)
+                        if self.strip and cfg.seq_lattice > 0 else None)
         # training-time head of the auxiliary strip loss (see segment_with_strip)
         self.strip_aux = nn.Conv2d(width, cfg.num_classes, 1) if self.strip and cfg.strip_aux else None
         self.context_decoder = Decoder(width, cfg, None)
@@ -276,7 +319,7 @@ class SequentialFCN(nn.Module):
         skips = feats[:-1]
         visual = self.visual_decoder(code, skips)
         if self.strip:
-            ctx = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
+            ctx = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
         elif self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
@@ -284,6 +327,13 @@ class SequentialFCN(nn.Module):
             ctx = self.context(code)
         ctx = self.context_decoder(ctx, skips)
         return self.merge(torch.cat([visual, ctx], 1))
+
+    def run_strip(self, canvas: torch.Tensor) -> torch.Tensor:
+        """The strip module's convs (and lattice layer) over :func:`strip_canvas` output."""
+        x = self.context(canvas)
+        if self.lattice is not None:
+            x = self.lattice(x, canvas[:, -1:])
+        return x
 
     @torch.jit.unused
     def segment_with_strip(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
@@ -293,7 +343,7 @@ class SequentialFCN(nn.Module):
         assert self.strip and self.strip_aux is not None
         code, skips = feats[-1], feats[:-1]
         visual = self.visual_decoder(code, skips)
-        strip = self.context(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
+        strip = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
         ctx = self.context_decoder(strip[:, :, :code.shape[2]], skips)
         return self.merge(torch.cat([visual, ctx], 1)), self.strip_aux(strip)
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -210,3 +211,57 @@ def test_baseline_ignores_history() -> None:
     img[5:9, 5:9] = 200
     other = runner.step(np.flipud(img).copy(), []).code
     np.testing.assert_allclose(runner.step(img, []).probs, runner.step(img, [other] * 4).probs)
+
+
+def test_lattice_layer_finds_the_spacing_and_phase_along_the_strip() -> None:
+    """On evidence that is 1 every 12 rows from row 5 in one column (plants at a regular distance),
+    the phase agreement is highest on those rows and on their continuation where nothing was seen,
+    and lowest half a spacing away; the confidence is higher in that column than in a column of
+    irregular evidence."""
+    from cropweed_ros.model.network import LatticeLayer
+    torch.manual_seed(0)
+    layer = LatticeLayer(1, 1, (7.0, 19.0, 49))
+    with torch.no_grad():
+        layer.evidence.weight.fill_(20.0)
+        layer.evidence.bias.fill_(-10.0)  # e = sigmoid(20 x - 10): ~1 where x = 1, ~0 where x = 0
+    r, w = 96, 11
+    x = torch.zeros(1, 1, r, w)
+    x[0, 0, 5:72:12, 2] = 1.0  # a regular row, seen up to row 72
+    rng = np.random.default_rng(0)
+    x[0, 0, torch.from_numpy(rng.choice(r, 6, replace=False)), 9] = 1.0  # irregular plants
+    valid = torch.ones(1, 1, r, w)
+    valid[:, :, 72:] = 0.0
+    with torch.no_grad():
+        e = torch.sigmoid(layer.evidence(x)) * valid
+        y = torch.arange(r, dtype=torch.float32)
+        ph = layer.omega.unsqueeze(1) * y.unsqueeze(0)
+        ac = torch.einsum("bgrw,kr->bgkw", e, torch.cos(ph))
+        asn = torch.einsum("bgrw,kr->bgkw", e, torch.sin(ph))
+    assert abs(float(2 * math.pi / layer.omega[torch.hypot(ac, asn)[0, 0, :, 2].argmax()]) - 12.0) < 0.3
+    feats: dict[str, torch.Tensor] = {}
+    layer.mix.register_forward_hook(lambda _m, inp, _o: feats.update(cat=inp[0].detach()))
+    with torch.no_grad():
+        layer(x, valid)
+    agree, conf = feats["cat"][0, 1, :, 2], feats["cat"][0, 2]
+    assert float(agree[77]) > 0.8 and float(agree[83]) < -0.5  # row 77 = 5 + 6 x 12, unseen; 83 half-way
+    assert float(agree[41]) > 0.8 and float(agree[47]) < -0.5
+    assert float(conf[0, 2]) > float(conf[0, 9]) + 0.1
+
+
+def test_lattice_strip_model_fused_and_scripted_equal_eager(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from cropweed_ros.model.artifact import export_model, load_artifact
+    from cropweed_ros.model.fused import fuse_network
+    cfg = dataclasses.replace(SMALL, seq_module="strip", seq_gap=2, seq_lattice=2)
+    torch.manual_seed(0)
+    net = SequentialFCN(cfg).eval()
+    x = torch.rand(1, 5, 4, 32, 48) * 255
+    offs = torch.tensor([[5.1, 3.9, 2.5, 1.2]])
+    with torch.no_grad():
+        ref = torch.softmax(net(x, offs), 1)
+        torch.testing.assert_close(fuse_network(net)(x, offs), ref, atol=1e-5, rtol=0)
+        module, meta = load_artifact(export_model(net, ModelMetadata(network=cfg, input_width=48, input_height=32,
+                                                                     ground_resolution_m=0.004), tmp_path / "m.pt"))
+        torch.testing.assert_close(module(x, offs), ref)
+    assert meta.network.seq_lattice == 2
+    with pytest.raises(ValueError, match="seq_lattice"):
+        NetworkConfig(seq_lattice=2)
