@@ -1,0 +1,47 @@
+"""scripts/compare_curves.py: window means of validation avg F1 from log.csv files, and a plot."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "compare_curves.py"
+
+
+def _load():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("compare_curves", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _log(path: Path, rows: list[tuple[int, str]]) -> Path:
+    path.write_text("epoch,step,loss,lr,val_avg_f1,val_pixel_iou,seconds,wall_s,steps_per_s\n"
+                    + "".join(f"1,{s},0.1,0.001,{f},0.5,1,1,1\n" for s, f in rows))
+    return path
+
+
+def test_window_means_table_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mod = _load()
+    a = _log(tmp_path / "a.csv", [(100, "0.2"), (200, "0.4"), (300, "0.6"), (400, "0.8")])
+    b = _log(tmp_path / "b.csv", [(100, "0.5"), (200, ""), (300, "0.7")])  # a row without validation
+    out = tmp_path / "c.png"
+    assert mod.main([f"{a}:first", f"{b}:second", "--window", "200", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    first = next(line for line in text.splitlines() if line.startswith("first"))
+    second = next(line for line in text.splitlines() if line.startswith("second"))
+    assert first.split()[1:3] == ["30.0", "70.0"] and first.endswith("80.0 (400)")
+    assert second.split()[1:3] == ["50.0", "70.0"]
+    assert out.is_file() and out.stat().st_size > 1000
+
+
+def test_bad_logs_are_one_line_errors(tmp_path: Path) -> None:
+    mod = _load()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(SystemExit, match="not a cropweed train log"):
+        mod.main([str(bad)])
+    with pytest.raises(SystemExit, match="cannot read"):
+        mod.main([str(tmp_path / "missing.csv")])
