@@ -14,6 +14,11 @@ Shape of the network (``NetworkConfig`` sets every number):
   last has no time padding and collapses it, so every output sees the whole sequence. A separate
   spatio-temporal decoder (same structure as the visual decoder, no skips, no shared weights)
   brings the sequence code to full resolution.
+* **Strip module** (``seq_module='strip'``, an option, not the paper's): the S codes laid out on
+  the ground along the drive (current on top, the keyframes below it where odometry puts them,
+  :func:`strip_canvas`), 2D convs with the same kernels over the strip, optionally a
+  :class:`LatticeLayer`; the current frame's rows go to the spatio-temporal decoder. Measured
+  against the paper's module in docs/experiments.md (not better on the arrangement data).
 * **Merge**: concatenation, 1x1 conv to 12, two 3x3 conv layers, 1x1 conv to 3 class logits
   (softmax is applied by the caller / the exported artifact).
 * **Baseline** (``sequential=False``): identical, but the 3D module is replaced by 2D convs with
