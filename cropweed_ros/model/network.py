@@ -194,15 +194,19 @@ class LatticeLayer(nn.Module):
         super().__init__()
         self.evidence = nn.Conv2d(cin, groups, 1)
         self.log_temp = nn.Parameter(torch.full((groups, 1, 1), math.log(20.0)))
-        spacing = torch.linspace(float(periods[0]), float(periods[1]), int(periods[2]))
-        self.register_buffer("omega", 2.0 * math.pi / spacing)
+        self.periods = (float(periods[0]), float(periods[1]), int(periods[2]))
         self.mix = nn.Conv2d(cin + 2 * groups, cin, 1)
+
+    def omega(self, like: torch.Tensor) -> torch.Tensor:
+        """(K,) angular frequencies 2 pi / spacing of the candidate spacings."""
+        lo, hi, n = self.periods
+        return 2.0 * math.pi / torch.linspace(lo, hi, n, dtype=like.dtype, device=like.device)
 
     def forward(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         r = x.shape[2]
         e = torch.sigmoid(self.evidence(x)) * valid  # B, G, R, W
         y = torch.arange(r, dtype=x.dtype, device=x.device)
-        phase = self.omega.unsqueeze(1) * y.unsqueeze(0)  # K, R
+        phase = self.omega(x).unsqueeze(1) * y.unsqueeze(0)  # K, R
         cos, sin = torch.cos(phase), torch.sin(phase)
         ac = torch.einsum("bgrw,kr->bgkw", e, cos)
         asn = torch.einsum("bgrw,kr->bgkw", e, sin)

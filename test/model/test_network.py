@@ -234,10 +234,11 @@ def test_lattice_layer_finds_the_spacing_and_phase_along_the_strip() -> None:
     with torch.no_grad():
         e = torch.sigmoid(layer.evidence(x)) * valid
         y = torch.arange(r, dtype=torch.float32)
-        ph = layer.omega.unsqueeze(1) * y.unsqueeze(0)
+        omega = layer.omega(x)
+        ph = omega.unsqueeze(1) * y.unsqueeze(0)
         ac = torch.einsum("bgrw,kr->bgkw", e, torch.cos(ph))
         asn = torch.einsum("bgrw,kr->bgkw", e, torch.sin(ph))
-    assert abs(float(2 * math.pi / layer.omega[torch.hypot(ac, asn)[0, 0, :, 2].argmax()]) - 12.0) < 0.3
+    assert abs(float(2 * math.pi / omega[torch.hypot(ac, asn)[0, 0, :, 2].argmax()]) - 12.0) < 0.3
     feats: dict[str, torch.Tensor] = {}
     layer.mix.register_forward_hook(lambda _m, inp, _o: feats.update(cat=inp[0].detach()))
     with torch.no_grad():
