@@ -108,10 +108,29 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
         if rclpy.ok():
             raise
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        _stop_quietly([_ignore_sigint, executor.shutdown, node.destroy_node, rclpy.try_shutdown])
     return 0
+
+
+def _stop_quietly(steps: Sequence[Callable[[], object]]) -> None:
+    """Run the clean-up steps to the end although a second Ctrl-C (or a supervisor's repeated
+    SIGINT) comes while the node stops: it used to surface as a KeyboardInterrupt traceback from
+    the clean-up, exit status -2. A step that a signal interrupts is run again (each is safe to
+    repeat; the node's worker join is bounded); the first step ignores SIGINT from then on."""
+    for step in steps:
+        while True:
+            try:
+                step()
+                break
+            except KeyboardInterrupt:
+                continue
+
+
+def _ignore_sigint() -> None:
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _rcl_reason(err: Exception) -> str:
