@@ -36,7 +36,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN, strip_canvas
+from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN, split_sequence, strip_canvas
 
 __all__ = ["FusedFCN", "fuse_network"]
 
@@ -514,10 +514,8 @@ class FusedFCN(nn.Module):
         b, s = seq.shape[0], seq.shape[1]
         if not self.sequential:
             return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0), None)
-        feats = self.encode(seq.flatten(0, 1))
-        codes = feats[-1].unflatten(0, (b, s))
-        current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]] + [codes[:, -1]]
-        return self.segment(current, codes[:, :-1], past_offsets)
+        current, past = split_sequence(self.encode(seq.flatten(0, 1)), b, s)
+        return self.segment(current, past, past_offsets)
 
 
 def fuse_network(net: SequentialFCN) -> FusedFCN:

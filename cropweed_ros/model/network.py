@@ -39,7 +39,7 @@ from torch import nn
 from .netconfig import NetworkConfig
 from .preprocess import Preprocess
 
-__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "strip_canvas"]
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "split_sequence", "strip_canvas"]
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -258,6 +258,15 @@ def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int,
     return canvas
 
 
+def split_sequence(feats: list[torch.Tensor], b: int, s: int) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """``encode`` output of a whole sequence (B x S frames, current last) -> the current frame's
+    features (skips and code) and the earlier codes (B, S-1, C, h, w), oldest first."""
+    codes = feats[-1].unflatten(0, (b, s))
+    current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]]
+    current.append(codes[:, -1])
+    return current, codes[:, :-1]
+
+
 class SequentialFCN(nn.Module):
     """Sequential FCN (or the baseline). ``forward`` recomputes a whole sequence (B, S, C, H, W);
     ``encode`` + ``segment`` are the cached, per-frame path used at run time."""
@@ -325,8 +334,6 @@ class SequentialFCN(nn.Module):
         ``past_offsets`` (B, S-1): where the past frames lie behind the current one, in frame lengths
         (used by the ``strip`` module only; None: the nominal keyframe spacing)."""
         code = feats[-1]
-        skips = feats[:-1]
-        visual = self.visual_decoder(code, skips)
         if self.strip:
             ctx = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
         elif self.sequential:
@@ -334,8 +341,14 @@ class SequentialFCN(nn.Module):
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
         else:
             ctx = self.context(code)
-        ctx = self.context_decoder(ctx, skips)
-        return self.merge(torch.cat([visual, ctx], 1))
+        return self.decode(feats, ctx)
+
+    def decode(self, feats: list[torch.Tensor], ctx: torch.Tensor) -> torch.Tensor:
+        """Logits from the current frame's ``encode`` output and the context at code resolution:
+        both decoders, then the merge."""
+        skips = feats[:-1]
+        visual = self.visual_decoder(feats[-1], skips)
+        return self.merge(torch.cat([visual, self.context_decoder(ctx, skips)], 1))
 
     def run_strip(self, canvas: torch.Tensor) -> torch.Tensor:
         """The strip module's convs (and lattice layer) over :func:`strip_canvas` output."""
@@ -350,21 +363,16 @@ class SequentialFCN(nn.Module):
         """Training only (``strip`` with ``strip_aux``): the logits of :meth:`segment` and the
         auxiliary head's logits over the whole strip (B, classes, h + (S-1)(h + gap), w)."""
         assert self.strip and self.strip_aux is not None
-        code, skips = feats[-1], feats[:-1]
-        visual = self.visual_decoder(code, skips)
+        code = feats[-1]
         strip = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
-        ctx = self.context_decoder(strip[:, :, :code.shape[2]], skips)
-        return self.merge(torch.cat([visual, ctx], 1)), self.strip_aux(strip)
+        return self.decode(feats, strip[:, :, :code.shape[2]]), self.strip_aux(strip)
 
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it
         (``past_offsets`` as in :meth:`segment`)."""
         b, s = seq.shape[0], seq.shape[1]
         if self.sequential:
-            feats = self.encode(seq.flatten(0, 1))
-            codes = feats[-1].unflatten(0, (b, s))
-            current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]]
-            current.append(codes[:, -1])
-            return self.segment(current, codes[:, :-1], past_offsets)
+            current, past = split_sequence(self.encode(seq.flatten(0, 1)), b, s)
+            return self.segment(current, past, past_offsets)
         feats = self.encode(seq[:, -1])
         return self.segment(feats, feats[-1].unsqueeze(1)[:, :0], None)

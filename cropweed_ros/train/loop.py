@@ -33,7 +33,7 @@ from ..config import from_dict
 from ..errors import ConfigError, InputError, ModelLoadError
 from ..eval.metric import MetricResult, ObjectMetric
 from ..model.artifact import ModelMetadata, export_model
-from ..model.network import NetworkConfig, SequentialFCN, count_parameters, strip_canvas
+from ..model.network import NetworkConfig, SequentialFCN, count_parameters, split_sequence, strip_canvas
 from . import distributed
 from .config import TrainConfig
 from .data import SeqSample, TrainStream, batch_offsets, field_seed, to_batch
@@ -206,12 +206,8 @@ class StripAux(nn.Module):
 
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        net = self.net
-        b, s = seq.shape[0], seq.shape[1]
-        feats = net.encode(seq.flatten(0, 1))
-        codes = feats[-1].unflatten(0, (b, s))
-        current = [f.unflatten(0, (b, s))[:, -1] for f in feats[:-1]] + [codes[:, -1]]
-        return net.segment_with_strip(current, codes[:, :-1], past_offsets)
+        current, past = split_sequence(self.net.encode(seq.flatten(0, 1)), seq.shape[0], seq.shape[1])
+        return self.net.segment_with_strip(current, past, past_offsets)
 
 
 def strip_targets(labels: torch.Tensor, past_labels: torch.Tensor, offsets: torch.Tensor | None, gap: int,
