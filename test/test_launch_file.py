@@ -3,13 +3,13 @@ ones given, typed, to the node (launch/launch_ros are stubbed: their wheels are 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import sys
 import types
 from pathlib import Path
 from typing import Any
 
 import pytest
+from script_loader import load_module
 
 from cropweed_ros.errors import ConfigError
 from cropweed_ros.ros.params import SegmenterParams
@@ -53,11 +53,7 @@ def launch_module(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> types.Modu
         for key, value in attrs.items():
             setattr(mod, key, value)
         monkeypatch.setitem(sys.modules, name, mod)
-    spec = importlib.util.spec_from_file_location("segmenter_launch", LAUNCH_FILE)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_module(LAUNCH_FILE, "segmenter_launch")
 
 
 def _context(entities: list[Any], **given: str) -> dict[str, str]:

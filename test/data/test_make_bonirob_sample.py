@@ -1,25 +1,20 @@
 """scripts/make_bonirob_sample.py on a tiny chunk, and the shipped sample's size and provenance."""
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
+from script_loader import load_script
 
 from cropweed_ros.data import bonirob as br
 from cropweed_ros.data.samples import bonirob_sample_dir
 from cropweed_ros.types import CameraModel, Pose2D
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "make_bonirob_sample.py"
 
-
-def _script():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("make_bonirob_sample", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _script() -> ModuleType:
+    return load_script("make_bonirob_sample")
 
 
 def test_script_halves_a_chunk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

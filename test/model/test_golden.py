@@ -3,11 +3,12 @@ still give the stored probabilities on a fixed input (scripts/update_golden.py w
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
+from script_loader import load_script
 
 from cropweed_ros.model.inference import InferenceOptions, ModelRunner
 
@@ -15,12 +16,8 @@ ROOT = Path(__file__).resolve().parents[2]
 MODELS = sorted((ROOT / "models").glob("*.pt"))
 
 
-def _script():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("update_golden", ROOT / "scripts" / "update_golden.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _script() -> ModuleType:
+    return load_script("update_golden")
 
 
 def test_every_shipped_model_has_a_golden_output() -> None:

@@ -1,20 +1,15 @@
 """scripts/compare_curves.py: window means of validation avg F1 from log.csv files, and a plot."""
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import pytest
+from script_loader import load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "compare_curves.py"
 
-
-def _load():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("compare_curves", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _load() -> ModuleType:
+    return load_script("compare_curves")
 
 
 def _log(path: Path, rows: list[tuple[int, str]]) -> Path:
