@@ -47,6 +47,11 @@ class NetworkConfig:
     #: and gives each cell the phase agreement with the dominant spacing: "a plant a whole number of
     #: spacings away" in one operation
     seq_lattice: int = 0
+    #: a 1x1 head on the sequential module's output (code resolution) that regresses the crop
+    #: lattice under the current frame (slot, cos and sin of the along-row phase, on the row
+    #: lines), for the training loss ``optim.lattice_aux_weight`` (simulated data; unused at run
+    #: time). It asks the module directly where along the row the next crops must be.
+    lattice_aux: bool = False
     #: candidate spacings of the lattice layer, in code cells (min, max, count)
     seq_periods: tuple[float, float, int] = (7.0, 19.0, 49)
     merge_filters: int = 12
@@ -76,6 +81,8 @@ class NetworkConfig:
                              f"count >= 2; got {self.seq_lattice}, {self.seq_periods}")
         if self.strip_aux and self.seq_module != "strip":
             raise ValueError("strip_aux needs seq_module 'strip'")
+        if self.lattice_aux and not self.sequential:
+            raise ValueError("lattice_aux needs a sequential network")
         if self.seq_gap < 0:
             raise ValueError(f"seq_gap must be >= 0, got {self.seq_gap}")
         if not 0.0 <= self.dropout < 1.0:

@@ -39,11 +39,49 @@ from torch import nn
 from .netconfig import NetworkConfig
 from .preprocess import Preprocess
 
-__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "split_sequence", "strip_canvas"]
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "dilated_conv", "split_sequence", "strip_canvas"]
 
 
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
+
+
+def dilated_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int,
+                 time_padding: int) -> torch.Tensor:
+    """A conv with spatial dilation ``d`` and 'same' spatial padding d (k - 1) / 2 (2D: ``x`` (N, C,
+    H, W); 3D: (N, C, T, H, W), no dilation in time, ``time_padding`` in time), computed exactly as a
+    dense conv on the d x d interleaved sub-grids of ``x`` ("space to batch").
+
+    Why: oneDNN runs dilated convs on AVX2 CPUs (no AVX-512) through a slow path. Measured on the
+    2-core AMD EPYC development machine, one thread, the sequential module's 3D conv [5 x 7 x 7],
+    dilation 2, 16 -> 16 channels at 5 x 24 x 32: 1.3-1.8 s per call for one sequence, against 6 ms
+    without dilation; the whole model (128x96, cached step) went from 1.9 s to 0.12 s and a training
+    step from 2.9 to 1.7 s. The sub-grid of residue (r, c) only ever meets itself under a dilated
+    kernel, and the zero padding of the dilated conv is the zero padding of the sub-grid conv, so the
+    result is the same up to float rounding (test: max |diff| ~ 1e-5).
+    """
+    d = dilation
+    k = weight.shape[-1]
+    h_in, w_in = x.shape[-2], x.shape[-1]
+    hp, wp = (h_in + d - 1) // d * d, (w_in + d - 1) // d * d
+    if hp != h_in or wp != w_in:
+        # the dilated conv reads zeros there too: pad to whole sub-grids, crop after
+        x = nn.functional.pad(x, [0, wp - w_in, 0, hp - h_in])
+    h, w = hp // d, wp // d
+    n, c = x.shape[0], x.shape[1]
+    sp = (k - 1) // 2
+    if x.dim() == 5:
+        t = x.shape[2]
+        xs = x.reshape(n, c, t, h, d, w, d).permute(0, 4, 6, 1, 2, 3, 5).reshape(n * d * d, c, t, h, w)
+        y = nn.functional.conv3d(xs, weight, bias, 1, [time_padding, sp, sp])
+        o, to = y.shape[1], y.shape[2]
+        y = y.reshape(n, d, d, o, to, h, w).permute(0, 3, 4, 5, 1, 6, 2).reshape(n, o, to, hp, wp)
+    else:
+        xs = x.reshape(n, c, h, d, w, d).permute(0, 3, 5, 1, 2, 4).reshape(n * d * d, c, h, w)
+        y = nn.functional.conv2d(xs, weight, bias, 1, [sp, sp])
+        o = y.shape[1]
+        y = y.reshape(n, d, d, o, h, w).permute(0, 3, 4, 1, 5, 2).reshape(n, o, hp, wp)
+    return y[..., :h_in, :w_in]
 
 
 class ConvLayer(nn.Module):
@@ -60,12 +98,24 @@ class ConvLayer(nn.Module):
             padding = dilation * (kernel - 1) // 2
         self.conv = conv_t(cin, cout, kernel, stride=stride, padding=padding,
                            dilation=dilation, bias=cfg.layer_order == "paper")
+        # dilated 'same' convs run as dense convs on sub-grids (dilated_conv: the same numbers,
+        # 10-200x faster on AVX2 CPUs); the parameters stay those of the plain conv
+        conv = self.conv
+        d = int(conv.dilation[-1])
+        same = all(int(p) == d * (int(k) - 1) // 2 for p, k in zip(conv.padding[-2:], conv.kernel_size[-2:], strict=True))
+        square = len(set(conv.dilation[-2:])) == 1 and len(set(conv.kernel_size[-2:])) == 1
+        time_ok = dims == 2 or int(conv.dilation[0]) == 1
+        self.dense_dilation = d if d > 1 and same and square and time_ok and all(int(v) == 1 for v in conv.stride) else 1
+        self.time_padding = int(conv.padding[0]) if dims == 3 else 0
         self.bn = bn_t(cout)
         self.paper_order = cfg.layer_order == "paper"
         self.drop = nn.Dropout(cfg.dropout) if cfg.dropout > 0 else nn.Identity()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.conv(x)
+        if self.dense_dilation > 1:
+            x = dilated_conv(x, self.conv.weight, self.conv.bias, self.dense_dilation, self.time_padding)
+        else:
+            x = self.conv(x)
         if self.paper_order:
             x = self.bn(torch.relu(x))
         else:
@@ -304,6 +354,8 @@ class SequentialFCN(nn.Module):
                         if self.strip and cfg.seq_lattice > 0 else None)
         # training-time head of the auxiliary strip loss (see segment_with_strip)
         self.strip_aux = nn.Conv2d(width, cfg.num_classes, 1) if self.strip and cfg.strip_aux else None
+        # training-time head of the auxiliary lattice loss (see segment_with_context)
+        self.lattice_head = nn.Conv2d(width, 3, 1) if cfg.sequential and cfg.lattice_aux else None
         self.context_decoder = Decoder(width, cfg, None)
         m = cfg.merge_filters
         self.merge = nn.Sequential(
@@ -333,15 +385,18 @@ class SequentialFCN(nn.Module):
         S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline).
         ``past_offsets`` (B, S-1): where the past frames lie behind the current one, in frame lengths
         (used by the ``strip`` module only; None: the nominal keyframe spacing)."""
-        code = feats[-1]
+        return self.decode(feats, self.context_of(feats[-1], past_codes, past_offsets))
+
+    def context_of(self, code: torch.Tensor, past_codes: torch.Tensor,
+                   past_offsets: torch.Tensor | None) -> torch.Tensor:
+        """The sequential module's (or the baseline's context convs') output (B, C', h, w) for the
+        current code and the S-1 earlier ones."""
         if self.strip:
-            ctx = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
-        elif self.sequential:
+            return self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
+        if self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
-            ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
-        else:
-            ctx = self.context(code)
-        return self.decode(feats, ctx)
+            return self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
+        return self.context(code)
 
     def decode(self, feats: list[torch.Tensor], ctx: torch.Tensor) -> torch.Tensor:
         """Logits from the current frame's ``encode`` output and the context at code resolution:
@@ -366,6 +421,15 @@ class SequentialFCN(nn.Module):
         code = feats[-1]
         strip = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
         return self.decode(feats, strip[:, :, :code.shape[2]]), self.strip_aux(strip)
+
+    @torch.jit.unused
+    def segment_with_lattice(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
+                             past_offsets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training only (``lattice_aux``): the logits of :meth:`segment` and the lattice head's
+        map (B, 3, h, w) at code resolution."""
+        assert self.lattice_head is not None
+        ctx = self.context_of(feats[-1], past_codes, past_offsets)
+        return self.decode(feats, ctx), self.lattice_head(ctx)
 
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
         """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it

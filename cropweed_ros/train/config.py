@@ -192,6 +192,10 @@ class OptimConfig:
     #: resolution from the strip features, so those features must say crop or weed all along the
     #: row (0 = off)
     strip_aux_weight: float = 0.0
+    #: weight of the auxiliary lattice loss of a network with ``network.lattice_aux`` (mean squared
+    #: error of the head against the simulator's crop lattice map of the current frame, averaged
+    #: to code resolution; simulated data only; 0 = off)
+    lattice_aux_weight: float = 0.0
     grad_clip: float | None = 5.0
 
     def __post_init__(self) -> None:
@@ -206,6 +210,8 @@ class OptimConfig:
         if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ConfigError(f"optim: need warmup_steps >= 0 and 0 <= min_lr_ratio <= 1; got "
                               f"{self.warmup_steps}, {self.min_lr_ratio}")
+        if not self.lattice_aux_weight >= 0:
+            raise ConfigError(f"optim.lattice_aux_weight must be >= 0, got {self.lattice_aux_weight}")
         if not self.strip_aux_weight >= 0:
             raise ConfigError(f"optim.strip_aux_weight must be >= 0, got {self.strip_aux_weight}")
         if not self.intra_row_weight > 0:
@@ -282,6 +288,15 @@ class TrainConfig:
         if self.optim.strip_aux_weight > 0 and not (self.network.sequential and self.network.strip_aux):
             raise ConfigError("optim.strip_aux_weight needs a sequential network with seq_module 'strip' "
                               "and strip_aux: true")
+        if self.optim.lattice_aux_weight > 0 and not (self.network.sequential and self.network.lattice_aux):
+            raise ConfigError("optim.lattice_aux_weight needs a sequential network with lattice_aux: true")
+        if self.optim.lattice_aux_weight > 0 and self.data.source != "sim":
+            raise ConfigError("optim.lattice_aux_weight needs simulated data (data.source: sim): the "
+                              "target is the simulator's crop lattice")
+        if self.optim.lattice_aux_weight > 0 and self.optim.strip_aux_weight > 0:
+            raise ConfigError("optim.lattice_aux_weight and optim.strip_aux_weight cannot be combined")
+        if self.optim.lattice_aux_weight > 0 and self.past_frames == "no_grad":
+            raise ConfigError("optim.lattice_aux_weight needs past_frames: backprop")
         if self.optim.strip_aux_weight > 0 and self.past_frames == "no_grad":
             raise ConfigError("optim.strip_aux_weight needs past_frames: backprop (the earlier frames' "
                               "codes are trained by it)")

@@ -38,6 +38,7 @@ _T = TypeVar("_T")
 __all__ = [
     "Batch",
     "batch_offsets",
+    "batch_lattice",
     "batch_past_labels",
     "drive_offsets",
     "pose_offsets",
@@ -91,17 +92,22 @@ class SeqSample:
     offsets: np.ndarray | None = None
     #: (S-1, H, W) labels of the earlier frames when known (for ``optim.strip_aux_weight``)
     past_labels: np.ndarray | None = None
+    #: (3, H, W) the crop lattice under the last frame (simulated data, for
+    #: ``optim.lattice_aux_weight``; :meth:`cropweed_ros.sim.simulator.Simulator.lattice_target`)
+    lattice: np.ndarray | None = None
 
 
 class Batch(NamedTuple):
     """One training batch: images (B, S, C, H, W) float32 in uint8 range, labels of the last frames
     (B, H, W) int64, the earlier frames' offsets (B, S-1) float32 or None
-    (:func:`batch_offsets`), their labels (B, S-1, H, W) int64 or None."""
+    (:func:`batch_offsets`), their labels (B, S-1, H, W) int64 or None, the last frames' crop
+    lattice maps (B, 3, H, W) float32 or None."""
 
     images: torch.Tensor
     labels: torch.Tensor
     offsets: torch.Tensor | None
     past_labels: torch.Tensor | None
+    lattice: torch.Tensor | None = None
 
 
 def field_seed(*key: int) -> int:
@@ -183,7 +189,7 @@ def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
         vignetting=float(np.clip(r.vignetting + rng.uniform(-0.1, 0.1), 0.0, 0.5)))
 
 
-def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount) -> SeqSample:
+def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount, lattice: np.ndarray | None = None) -> SeqSample:
     from ..sim.simulator import SIM_EXTRAS_KEY
     last = frames[-1]
     if last.labels is None:
@@ -194,12 +200,14 @@ def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount) -> SeqSampl
     past = [f.labels for f in frames[:-1] if f.labels is not None]
     past_labels = np.stack(past).astype(np.uint8) if past and len(past) == len(frames) - 1 else None
     return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra,
-                     None if offs is None else np.asarray(offs, np.float32), past_labels)
+                     None if offs is None else np.asarray(offs, np.float32), past_labels, lattice)
 
 
 def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
-                  seq_len: int, per_field: int, key: Sequence[int]) -> Iterator[SeqSample]:
-    """Endless training sequences: field k has seed ``field_seed(*key, k)``.
+                  seq_len: int, per_field: int, key: Sequence[int], *, lattice: bool = False
+                  ) -> Iterator[SeqSample]:
+    """Endless training sequences: field k has seed ``field_seed(*key, k)``; ``lattice``: with
+    :attr:`SeqSample.lattice`.
 
     Each field's sequences start at a random frame of the first ``START_SPREAD_FRAMES``: starting
     every field at frame 0 showed the model one phase of the robot's steering and speed wander
@@ -213,7 +221,7 @@ def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVa
         sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
         start = int(np.random.default_rng([seed, 79]).integers(0, START_SPREAD_FRAMES))
         for frames in sim.sequences(seq_len, count=per_field, start=start):
-            yield _sample_from_frames(frames, sim.mount)
+            yield _sample_from_frames(frames, sim.mount, sim.lattice_target(frames[-1]) if lattice else None)
         k += 1
 
 
@@ -343,14 +351,18 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
     """Flips (same for every frame and the labels) and a per-sequence brightness/contrast jitter."""
     images, labels, intra, past = sample.images, sample.labels, sample.intra_row, sample.past_labels
+    lattice = sample.lattice
     if cfg.hflip and rng.random() < 0.5:
         images, labels = images[:, :, ::-1], labels[:, ::-1]
         intra = None if intra is None else intra[:, ::-1]
         past = None if past is None else past[:, :, ::-1]
+        lattice = None if lattice is None else lattice[:, :, ::-1]
     if cfg.vflip and rng.random() < 0.5:
         images, labels = images[:, ::-1], labels[::-1]
         intra = None if intra is None else intra[::-1]
         past = None if past is None else past[:, ::-1]
+        # the drive reverses in the picture: the phase runs the other way
+        lattice = None if lattice is None else lattice[:, ::-1] * np.array([1, 1, -1], np.float32)[:, None, None]
     if cfg.brightness > 0 or cfg.contrast > 0:
         gain = 1.0 + rng.uniform(-cfg.contrast, cfg.contrast)
         bias = rng.uniform(-cfg.brightness, cfg.brightness)
@@ -358,7 +370,8 @@ def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> 
         images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
     return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
                      None if intra is None else np.ascontiguousarray(intra), sample.offsets,
-                     None if past is None else np.ascontiguousarray(past))
+                     None if past is None else np.ascontiguousarray(past),
+                     None if lattice is None else np.ascontiguousarray(lattice))
 
 
 #: training label of a weed pixel inside the crop row (``optim.intra_row_weight`` != 1): the loss
@@ -372,6 +385,13 @@ def batch_offsets(samples: Sequence[SeqSample]) -> torch.Tensor | None:
     if not samples or any(s.offsets is None for s in samples):
         return None
     return torch.from_numpy(np.stack([np.asarray(s.offsets, np.float32) for s in samples]))
+
+
+def batch_lattice(samples: Sequence[SeqSample]) -> torch.Tensor | None:
+    """(B, 3, H, W) float32 lattice maps of the samples, or None unless every sample has one."""
+    if not samples or any(s.lattice is None for s in samples):
+        return None
+    return torch.from_numpy(np.stack([np.asarray(s.lattice, np.float32) for s in samples]))
 
 
 def batch_past_labels(samples: Sequence[SeqSample]) -> torch.Tensor | None:
@@ -435,16 +455,16 @@ class TrainStream:
             return self.cfg.steps_per_epoch
         return max(1, self.sequences_per_epoch // (self.cfg.batch_size * self.world))
 
-    def _sim_source(self, key: Sequence[int]) -> Iterator[SeqSample]:
+    def _sim_source(self, key: Sequence[int], lattice: bool = False) -> Iterator[SeqSample]:
         d, i = self.cfg.data, self.cfg.input
         return sim_sequences(d.mode, d.preset, i.width, i.height, self._vary, self.cfg.seq_len,
-                             d.sequences_per_field, key)
+                             d.sequences_per_field, key, lattice=lattice)
 
     def _pool_samples(self) -> list[SeqSample]:
         if self._pool is None:
             d = self.cfg.data
             n = max(1, (d.train_sequences or 1) // self.world)
-            src = self._sim_source((d.seed, self.rank, 0xF00D))
+            src = self._sim_source((d.seed, self.rank, 0xF00D), self.cfg.optim.lattice_aux_weight > 0)
             self._pool = [next(src) for _ in range(n)]
         return self._pool
 
@@ -477,7 +497,7 @@ class TrainStream:
                         yield load(it) if load is not None else it  # type: ignore[arg-type,misc]
             source = cycle()
         else:
-            source = self._sim_source((d.seed, self.rank, epoch))
+            source = self._sim_source((d.seed, self.rank, epoch), cfg.optim.lattice_aux_weight > 0)
 
         aux = cfg.optim.strip_aux_weight > 0
 
@@ -485,7 +505,8 @@ class TrainStream:
             for _ in range(self.steps_per_epoch):
                 samples = [augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)]
                 x, y = to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0)
-                yield Batch(x, y, batch_offsets(samples), batch_past_labels(samples) if aux else None)
+                yield Batch(x, y, batch_offsets(samples), batch_past_labels(samples) if aux else None,
+                            batch_lattice(samples))
         return prefetch(batches(), d.prefetch)
 
 

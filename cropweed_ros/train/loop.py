@@ -210,6 +210,27 @@ class StripAux(nn.Module):
         return self.net.segment_with_strip(current, past, past_offsets)
 
 
+class LatticeAux(nn.Module):
+    """Training forward of a network with ``lattice_aux``: (logits, lattice map at code
+    resolution) from :meth:`SequentialFCN.segment_with_lattice` (``optim.lattice_aux_weight``)."""
+
+    def __init__(self, net: SequentialFCN) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        current, past = split_sequence(self.net.encode(seq.flatten(0, 1)), seq.shape[0], seq.shape[1])
+        return self.net.segment_with_lattice(current, past, past_offsets)
+
+
+def lattice_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean squared error of the lattice head (B, 3, h, w) against the simulator's map
+    (B, 3, H, W), averaged to the head's resolution."""
+    small = nn.functional.adaptive_avg_pool2d(target, pred.shape[-2:])
+    return nn.functional.mse_loss(pred, small)
+
+
 def strip_targets(labels: torch.Tensor, past_labels: torch.Tensor, offsets: torch.Tensor | None, gap: int,
                   stride: int, num_classes: int) -> torch.Tensor:
     """(B, rows, w) targets of the auxiliary strip loss: each frame's labels (B, H, W) and
@@ -277,8 +298,9 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     torch.manual_seed(cfg.seed)
     net = SequentialFCN(cfg.network).to(device)
     stream = TrainStream(cfg, info.rank, info.world_size)
-    aux_w = cfg.optim.strip_aux_weight
-    wrapped = StripAux(net) if aux_w > 0 else PastNoGrad(net) if cfg.past_frames == "no_grad" else net
+    aux_w, lat_w = cfg.optim.strip_aux_weight, cfg.optim.lattice_aux_weight
+    wrapped = (StripAux(net) if aux_w > 0 else LatticeAux(net) if lat_w > 0
+               else PastNoGrad(net) if cfg.past_frames == "no_grad" else net)
     model = distributed.wrap(wrapped, info)
     steps_per_epoch = stream.steps_per_epoch
     total_steps = cfg.epochs * steps_per_epoch
@@ -334,6 +356,12 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
                 target = strip_targets(y, batch.past_labels.to(device), offs, cfg.network.seq_gap,
                                        cfg.network.stride, cfg.network.num_classes)
                 loss = loss_fn(logits, y) + aux_w * aux_loss_fn(aux, target)
+            elif lat_w > 0:
+                if batch.lattice is None:
+                    raise ConfigError("optim.lattice_aux_weight needs the simulator's lattice maps; "
+                                      "this data has none")
+                logits, lat = model(x, offs)
+                loss = loss_fn(logits, y) + lat_w * lattice_loss(lat, batch.lattice.to(device))
             else:
                 loss = loss_fn(model(x, offs), y)
             opt.zero_grad(set_to_none=True)

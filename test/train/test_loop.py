@@ -214,3 +214,38 @@ def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_confi
         tiny_config(network=net_cfg)
     with pytest.raises(ConfigError, match="past_frames"):
         tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), past_frames="no_grad")
+
+
+def test_lattice_auxiliary_loss_trains_and_exports(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
+    """A sequential model with the lattice head trains against the simulator's crop lattice; its
+    logits equal the plain forward's, the exported model loads and segments, and the configs that
+    cannot work are refused."""
+    import dataclasses
+
+    from cropweed_ros.model.inference import ModelRunner
+    from cropweed_ros.model.network import SequentialFCN
+    from cropweed_ros.train.config import OptimConfig
+    from cropweed_ros.train.loop import LatticeAux, lattice_loss
+    net_cfg = dataclasses.replace(tiny_config().network, lattice_aux=True)
+    torch.manual_seed(0)
+    net = SequentialFCN(net_cfg).eval()
+    x = torch.rand(2, 5, 4, 48, 64) * 255
+    logits, lat = LatticeAux(net)(x)
+    torch.testing.assert_close(logits, net(x))
+    assert lat.shape == (2, 3, 12, 16)
+    target = torch.zeros(2, 3, 48, 64)
+    target[:, 0, :4, :4] = 1.0  # one cell at code resolution: mean 1.0
+    small = torch.zeros(2, 3, 12, 16)
+    small[:, 0, 0, 0] = 1.0
+    assert float(lattice_loss(small, target)) == pytest.approx(0.0, abs=1e-7)
+    cfg = tiny_config(network=net_cfg, optim=OptimConfig(lattice_aux_weight=1.0), epochs=1)
+    res = train(cfg, tmp_path / "run")
+    assert res.steps == 2 and res.model_path is not None
+    runner = ModelRunner.from_artifact(res.model_path)
+    assert runner.meta.network.lattice_aux
+    with pytest.raises(ConfigError, match="lattice_aux"):
+        tiny_config(optim=OptimConfig(lattice_aux_weight=1.0))  # no lattice head
+    with pytest.raises(ConfigError, match="past_frames"):
+        tiny_config(network=net_cfg, optim=OptimConfig(lattice_aux_weight=1.0), past_frames="no_grad")
+    with pytest.raises(ValueError, match="lattice_aux"):
+        dataclasses.replace(net_cfg, sequential=False)
