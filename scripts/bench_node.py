@@ -41,6 +41,7 @@ from cropweed_ros.model.artifact import ModelMetadata, export_model, read_metada
 from cropweed_ros.model.bench import measure
 from cropweed_ros.model.inference import ModelRunner, configure_threads, model_input_size
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+from cropweed_ros.model.profile import cpu_model
 from cropweed_ros.ros.benchtools import (
     LatencySummary,
     RssSample,
@@ -303,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench_node: {stats.masks}/{args.frames} masks, {stats.timeouts} timeouts, replay {stats.seconds:.1f} s "
           f"({replay_rate:.2f} frames/s), node exit code {res['node_exit_code']}")
     print(f"  model {model.name} ({model_kind}), input {w}x{h} from {args.width}x{args.height}, {threads} "
-          f"thread(s), load average {load_before[0]:.1f} -> {load_after[0]:.1f} on {os.cpu_count()} CPU(s)")
+          f"thread(s), load average {load_before[0]:.1f} -> {load_after[0]:.1f} on {os.cpu_count()} CPU(s): "
+          f"{cpu_model()}")
     print(f"  {'latency (ms), after warm-up':<42} {'mean':>8} {'median':>8} {'p95':>8}")
     print(f"  {'model alone (this process, per step)':<42} {_fmt(model_alone)}")
     print(f"  {'model in the node (diagnostics windows)':<42} {_fmt(node_model)}")
@@ -361,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
             "drive": drive, "camera": f"{args.width}x{args.height}",
             "host": {"cpu_count": os.cpu_count(), "load_before": [round(v, 2) for v in load_before],
                      "load_after": [round(v, 2) for v in load_after], "torch": torch.__version__,
-                     "threads": threads, "python": platform.python_version(), "machine": platform.machine()},
+                     "threads": threads, "python": platform.python_version(), "machine": platform.machine(), "cpu": cpu_model()},
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(doc, indent=2, default=str) + "\n")

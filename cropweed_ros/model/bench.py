@@ -32,7 +32,7 @@ from .commands_bench import add_arguments  # the options live there, torch-free
 from .fused import fuse_network
 from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters
-from .profile import count_macs, machine_peaks, roofline_counts
+from .profile import count_macs, cpu_model, machine_peaks, roofline_counts
 
 __all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "PATHS", "TOLERANCE",
            "BF16_MAX_ABS_PROB"]
@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         train["model"] = str(model)
     bar.close()
     print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32, "
-          f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}")
+          f"{os.cpu_count()} CPU(s), {cpu_model()}")
     print(f"{'model':<11} {'path':<6} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
           f"{'naive/cached':>12} {'MAC bound':>9}")
     for r in rows:
@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
                   + ("" if best["default"] else f" (the default is {default_path()})"))
     if args.json:
         out = {"package_version": __version__, "torch": torch.__version__, "threads": threads,
-               "cpu_count": os.cpu_count(), "machine": platform.machine(), "results": rows,
+               "cpu_count": os.cpu_count(), "machine": platform.machine(), "cpu": cpu_model(), "results": rows,
                "roofline": roof, "paths": paths, "tolerance": TOLERANCE,
                "training_step": train}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

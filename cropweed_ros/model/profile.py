@@ -107,6 +107,27 @@ def roofline_counts(net: SequentialFCN, width: int, height: int) -> dict[str, fl
     return {k: float(v) for k, v in acc.items()}
 
 
+def cpu_model() -> str:
+    """The CPU's model name and vector extensions (from /proc/cpuinfo on Linux, else
+    ``platform.processor()``): benchmark figures compare only on the same kind of CPU (oneDNN takes
+    other paths on AVX2 than on AVX-512 / AMX machines)."""
+    import platform
+    fields: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                fields.setdefault(key.strip(), value.strip())
+                if "model name" in fields and "flags" in fields:
+                    break
+    except OSError:
+        pass
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    have = set(fields.get("flags", "").split())
+    isa = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16") if f in have]
+    return f"{name} ({', '.join(isa)})" if isa else name
+
+
 def machine_peaks(seconds: float = 0.5) -> dict[str, float]:
     """Measured fp32 GEMM rate (GMAC/s) and copy bandwidth (GB/s, read + write) at the current
     torch thread count: the two roofs."""

@@ -27,6 +27,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -118,7 +119,9 @@ class SegmenterNode(Node):
             self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos)
         odom_qos = in_qos if self._lockstep else QoSProfile(depth=100, reliability=in_qos.reliability)
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos)
-        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        # on the steady clock: with use_sim_time the ROS clock stops when a replay pauses or ends,
+        # and /diagnostics must go on reporting (the frames still being processed, a stalled input)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         self._worker = threading.Thread(target=self._work, name="segmenter_worker", daemon=True)
         self._worker.start()

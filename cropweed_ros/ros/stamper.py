@@ -30,6 +30,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -97,7 +98,9 @@ class StamperNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(PointCloud2, p.targets_topic, self._on_targets, qos)
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, qos)
-        self.create_timer(p.diagnostics_period, self.publish_diagnostics)
+        # on the steady clock: with use_sim_time the ROS clock stops when a replay pauses or ends,
+        # and /diagnostics must go on reporting (the frames still being processed, a stalled input)
+        self.create_timer(p.diagnostics_period, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         c = self.scheduler.cfg
         # logged by entry.run_node once the executor spins (a Ctrl-C after it is a clean stop)
         self.ready_message = (
