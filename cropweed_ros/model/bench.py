@@ -31,7 +31,7 @@ from ..errors import ConfigError
 from .commands_bench import add_arguments  # the options live there, torch-free
 from .fused import fuse_network
 from .inference import InferenceOptions, ModelRunner, configure_threads
-from .network import NetworkConfig, SequentialFCN, count_parameters
+from .network import ConvLayer, NetworkConfig, SequentialFCN, count_parameters
 from .profile import count_macs, cpu_model, machine_peaks, roofline_counts
 
 __all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "PATHS", "TOLERANCE",
@@ -46,7 +46,12 @@ PATHS: dict[str, tuple[InferenceOptions, int | None]] = {
     "eager-fp32-cl": (InferenceOptions(backend="eager", channels_last=True), None),
     "eager-bf16-cl": (InferenceOptions(backend="eager", precision="bf16", channels_last=True), None),
     "fused-fp32-2thr": (InferenceOptions(backend="fused"), 2),
+    # the eager network with its dilated convs run as dilated convs (oneDNN), not as dense convs on
+    # sub-grids (network.dilated_conv, the package's way): what that rewrite saves on this CPU
+    "eager-fp32-dilated": (InferenceOptions(backend="eager"), None),
 }
+#: paths that switch the dense sub-grid form of the dilated convs off
+ONEDNN_DILATED = {"eager-fp32-dilated"}
 #: a path may be a default only within this distance of fp32: max |dp| and label agreement
 TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
 #: the looser bound the opt-in bf16 path is tested against (labels must still agree >= 99.5 %)
@@ -177,6 +182,11 @@ def run(args: argparse.Namespace) -> int:
             n = train["s_per_step"]["no_grad"]
             print(f"  past frames under no_grad:                {n:.3f} s/step ({1 / n:.2f} steps/s), "
                   f"{train['ratio_no_grad_to_backprop']:.2f}x the backprop step")
+        if "backprop_onednn_dilated" in train["s_per_step"]:
+            o = train["s_per_step"]["backprop_onednn_dilated"]
+            print(f"  dilated convs as oneDNN runs them:        {o:.3f} s/step ({1 / o:.2f} steps/s), "
+                  f"{train['ratio_onednn_dilated_to_backprop']:.2f}x the backprop step (which runs them as "
+                  "dense convs on sub-grids)")
     paths: list[dict[str, Any]] = []
     if args.paths:
         for w, h in sizes:
@@ -228,6 +238,10 @@ def compare_paths(model: Path, width: int, height: int, repeats: int, threads: i
         if n > (os.cpu_count() or 1) or (want is not None and want == threads):
             continue
         runner = ModelRunner.from_artifact(model, options=opts)
+        if name in ONEDNN_DILATED:
+            for mod in runner.module.modules():
+                if isinstance(mod, ConvLayer):
+                    mod.dense_dilation = 1
         codes: list[torch.Tensor] = []
         probs = []
         for im in images:

@@ -1,5 +1,8 @@
 """The cost of one training step: forward + backward + Adam on a batch of sequences, with gradients
-through every frame (``past_frames: backprop``) and with the past frames under ``no_grad``.
+through every frame (``past_frames: backprop``), with the past frames under ``no_grad``, and (for a
+network with dilated convs) with gradients through every frame but the dilated convs run as oneDNN
+runs them rather than as dense convs on sub-grids (``backprop_onednn_dilated``: what
+:func:`cropweed_ros.model.network.dilated_conv` saves).
 
 Used by ``cropweed bench`` (beside inference) and ``scripts/bench_train_step.py``. The variants are
 interleaved (``repeats`` rounds) so that a noisy machine affects both alike; the figures are medians
@@ -16,12 +19,12 @@ from typing import Any
 import torch
 from torch import nn
 
-from ..model.network import NetworkConfig, SequentialFCN
+from ..model.network import ConvLayer, NetworkConfig, SequentialFCN
 from .loop import PastNoGrad
 
 __all__ = ["measure_train_step", "timed_steps", "VARIANTS"]
 
-VARIANTS = ("backprop", "no_grad")
+VARIANTS = ("backprop", "no_grad", "backprop_onednn_dilated")
 
 
 def measure_train_step(network: NetworkConfig, width: int, height: int, *, batch: int = 2, steps: int = 5,
@@ -35,7 +38,15 @@ def measure_train_step(network: NetworkConfig, width: int, height: int, *, batch
     models: dict[str, nn.Module] = {"backprop": net}
     if network.sequential:
         models["no_grad"] = PastNoGrad(net)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-4)
+    plain = SequentialFCN(network).train()
+    dilated = [m for m in plain.modules() if isinstance(m, ConvLayer) and m.dense_dilation > 1]
+    for m in dilated:
+        m.dense_dilation = 1
+    if dilated:
+        plain.load_state_dict(net.state_dict())
+        models["backprop_onednn_dilated"] = plain
+    opts = {name: torch.optim.Adam((plain if name == "backprop_onednn_dilated" else net).parameters(), lr=1e-4)
+            for name in models}
     weights = torch.tensor(class_weights[:network.num_classes], dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weights)
     s = network.seq_len if network.sequential else 1
@@ -47,6 +58,7 @@ def measure_train_step(network: NetworkConfig, width: int, height: int, *, batch
         for name, model in models.items():
             for i in range(steps + 2):
                 t0 = time.perf_counter()
+                opt = opts[name]
                 loss = loss_fn(model(x), y)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -61,9 +73,12 @@ def measure_train_step(network: NetworkConfig, width: int, height: int, *, batch
                            "s_per_step": med, "steps_per_s": {k: 1.0 / v for k, v in med.items()}}
     if "no_grad" in med:
         out["ratio_no_grad_to_backprop"] = med["no_grad"] / med["backprop"]
+    if "backprop_onednn_dilated" in med:
+        out["ratio_onednn_dilated_to_backprop"] = med["backprop_onednn_dilated"] / med["backprop"]
     return out
 
 
 def timed_steps(network: NetworkConfig, steps: int, repeats: int) -> int:
     """How many ``tick`` calls :func:`measure_train_step` makes (for a progress bar)."""
-    return steps * repeats * (2 if network.sequential else 1)
+    dilated = any(d > 1 for d in network.seq_dilations)
+    return steps * repeats * ((2 if network.sequential else 1) + int(dilated))

@@ -29,7 +29,8 @@ def test_bench_paths_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-un
     data = json.loads(out.read_text())
     train = data["training_step"]
     assert train["size"] == "64x48" and train["batch"] == 2 and train["seq_len"] == 5  # the model's own size
-    assert set(train["s_per_step"]) == {"backprop", "no_grad"} and all(v > 0 for v in train["s_per_step"].values())
+    assert set(train["s_per_step"]) == {"backprop", "no_grad", "backprop_onednn_dilated"}
+    assert all(v > 0 for v in train["s_per_step"].values()) and train["ratio_onednn_dilated_to_backprop"] > 0
     assert {(r["model"], r["path"]) for r in data["results"]} == {("sequential", "eager"), ("sequential", "fused")}
     names = [r["path"] for r in data["paths"]]
     expected = [n for n, (_, thr) in PATHS.items() if thr is None or thr <= (os.cpu_count() or 1)]
