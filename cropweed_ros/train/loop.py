@@ -227,7 +227,7 @@ class LatticeAux(nn.Module):
 def lattice_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared error of the lattice head (B, 3, h, w) against the simulator's map
     (B, 3, H, W), averaged to the head's resolution."""
-    small = nn.functional.adaptive_avg_pool2d(target, pred.shape[-2:])
+    small = nn.functional.adaptive_avg_pool2d(target, (int(pred.shape[-2]), int(pred.shape[-1])))
     return nn.functional.mse_loss(pred, small)
 
 
