@@ -200,3 +200,25 @@ def test_allocator_tuning_on_glibc() -> None:
     from cropweed_ros.model.inference import tune_allocator
     if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
         assert tune_allocator()
+
+
+def test_export_from_an_artifact_keeps_weights_and_metadata(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`cropweed export --artifact` writes the same model scripted with this code: same metadata
+    (plus a `reexported` note), same outputs on every backend; other options are refused with it."""
+    from cropweed_ros.cli import main
+    torch.manual_seed(3)
+    meta = ModelMetadata(network=CFG, input_width=64, input_height=48, ground_resolution_m=0.004,
+                         training={"steps": 7})
+    src = export_model(SequentialFCN(CFG), meta, tmp_path / "a.pt")
+    out = tmp_path / "b.pt"
+    assert main(["export", "--artifact", str(src), "--out", str(out)]) == 0
+    new = read_metadata(out)
+    assert new.training["steps"] == 7 and "a.pt" in new.training["reexported"]
+    assert dataclasses.replace(new, training=meta.training) == dataclasses.replace(read_metadata(src))
+    image = np.random.default_rng(0).integers(0, 255, (48, 64, 4), dtype=np.uint8)
+    for backend in ("script", "eager"):
+        a = ModelRunner.from_artifact(src, options=InferenceOptions(backend=backend))
+        b = ModelRunner.from_artifact(out, options=InferenceOptions(backend=backend))
+        np.testing.assert_allclose(b.step(image, []).probs, a.step(image, []).probs, atol=1e-5)
+    assert main(["export", "--artifact", str(src), "--out", str(out), "--width", "32"]) != 0
+    assert "--artifact" in capsys.readouterr().err
