@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -194,15 +195,22 @@ class Pipeline:
         sx, sy = cam.width / w, cam.height / h
         return [dataclasses.replace(d, u=(d.u + 0.5) * sx - 0.5, v=(d.v + 0.5) * sy - 0.5) for d in dets]
 
-    def process(self, frame: Frame, now: float | None = None) -> FrameResult:
-        """Run one frame; ``now`` (same clock as stamps) enables the latency check."""
+    def process(self, frame: Frame, now: float | None = None,
+                before_pose: Callable[[], None] | None = None) -> FrameResult:
+        """Run one frame; ``now`` (same clock as stamps) enables the latency check.
+
+        ``before_pose``: called once before the frame's pose is looked up in the odometry buffer (to
+        feed it the odometry received so far). A model that needs no pose to segment (every model
+        but the ``strip`` one, which takes the keyframe offsets) runs first, so odometry that
+        arrives while it runs still counts for this frame: the node then waits for the odometry
+        after the image stamp during the model's compute instead of before it."""
         try:
-            return self._process(frame, now)
+            return self._process(frame, now, before_pose)
         except CropweedError as err:
             self.counters.count_error(type(err).__name__)
             raise
 
-    def _process(self, frame: Frame, now: float | None) -> FrameResult:
+    def _process(self, frame: Frame, now: float | None, before_pose: Callable[[], None] | None) -> FrameResult:
         t0 = time.perf_counter()
         self._check(frame)
         assert self._input_size is not None
@@ -212,11 +220,26 @@ class Pipeline:
         if (w, h) != (cam.width, cam.height):
             image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
         past = self.history.past_codes()
-        pose = frame.pose if frame.pose is not None else self.odometry.at(frame.stamp)
+
+        def lookup() -> Pose2D | None:
+            if before_pose is not None:
+                before_pose()
+            return frame.pose if frame.pose is not None else self.odometry.at(frame.stamp)
+        pose = lookup() if self.runner.uses_offsets else None
         offsets = self.history.offsets(pose, cam, len(past)) if self.runner.uses_offsets else None
         t1 = time.perf_counter()
         step = self.runner.step(image, past, offsets)
         model_ms = (time.perf_counter() - t1) * 1e3
+        if not self.runner.uses_offsets:
+            resets = sum(self.counters.resets.values())
+            pose = lookup()
+            if sum(self.counters.resets.values()) != resets and past:
+                # the odometry that came in meanwhile reset the history (a jump, a gap): segment the
+                # frame again without it, as if that odometry had come before the model ran
+                past = self.history.past_codes()
+                t1 = time.perf_counter()
+                step = self.runner.step(image, past, None)
+                model_ms = (time.perf_counter() - t1) * 1e3
         keyframe = self.history.offer(pose, step.code, cam)
         labels = step.labels
         if labels.shape != (cam.height, cam.width):

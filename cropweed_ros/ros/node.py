@@ -271,11 +271,12 @@ class SegmenterNode(Node):
                 withhold_near_crop=p.withhold_near_crop, max_latency_s=p.max_latency)
 
     def _process(self, job: _Job) -> FrameResult:
-        self._feed_odometry(job.stamp)
         self._apply_pending_config()
         frame = job.frame.frame()
         now = None if self._lockstep else self.get_clock().now().nanoseconds * 1e-9
-        result = self.pipeline.process(frame, now)
+        # the odometry is fed (in lockstep: waited for) when the pipeline needs the pose, which for
+        # most models is after the model ran: the odometry after the stamp arrives meanwhile
+        result = self.pipeline.process(frame, now, before_pose=lambda: self._feed_odometry(job.stamp))
         self._publish(job, result)
         for w in result.warnings:
             kind = "no_pose" if w.startswith("no odometry") else "stale" if "old" in w else "pipeline"

@@ -182,3 +182,36 @@ def test_config_from_dict() -> None:
         from_dict(PipelineConfig, {"overlap_margin": 1.5})
     with pytest.raises(ConfigError, match="max_latency_s"):
         PipelineConfig(max_latency_s=float("nan"))
+
+
+def test_odometry_fed_while_the_model_runs(tiny_runner: ModelRunner) -> None:
+    """``before_pose`` is called once, after the model step (a conv3d model needs no pose): the
+    odometry it feeds gives this frame its pose. An odometry jump fed there resets the history and
+    the frame is segmented again without it, as if the jump had come first."""
+    pipe = Pipeline(tiny_runner, PipelineConfig(mount=MOUNT))
+    calls: list[int] = []
+    orig_step = tiny_runner.step
+
+    def feed(poses: list[Pose2D]) -> None:
+        calls.append(len(steps))
+        for p in poses:
+            pipe.add_odometry(p)
+    steps: list[int] = []
+
+    def counting_step(*args, **kwargs):  # type: ignore[no-untyped-def]
+        steps.append(len(args[1]))  # history length the model saw
+        return orig_step(*args, **kwargs)
+    tiny_runner.step = counting_step  # type: ignore[method-assign]
+    try:
+        res = pipe.process(make_frame(0, 0.25, None), before_pose=lambda: feed([_pose(i, 0.05) for i in range(5)]))
+        assert calls == [1] and res.pose is not None and res.pose.x == pytest.approx(0.125)
+        for k in range(1, 3):
+            pipe.process(make_frame(k, 0.25 + 0.1 * k, _pose(k, ALONG)))
+        assert len(pipe.history) >= 1
+        before = len(steps)
+        res = pipe.process(make_frame(5, 0.6, None), before_pose=lambda: feed([Pose2D(0.6, 10.0, 0.0, 0.0)]))
+        assert pipe.counters.resets.get("odom_jump") == 1
+        assert steps[before] >= 1 and steps[before + 1:] == [0]  # run again without the history
+        assert res.history_fill == 0
+    finally:
+        del tiny_runner.step
