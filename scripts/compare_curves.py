@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="plot to write (PNG); none without it")
     p.add_argument("--window", type=int, default=500, help="steps per window of the printed table (default 500)")
     p.add_argument("--title", default="validation avg F1 (object-wise)", help="plot title")
+    p.add_argument("--ref", action="append", default=[], metavar="F1:LABEL",
+                   help="a fixed model's validation avg F1 (0-1) on the same validation set, drawn as a "
+                        "horizontal line and printed (repeatable)")
     a = p.parse_args(argv)
     if a.window < 1:
         p.error("--window must be >= 1")
@@ -57,6 +60,13 @@ def main(argv: list[str] | None = None) -> int:
         if not curve:
             raise SystemExit(f"{path}: no validation rows")
         runs.append((label or Path(path).parent.name, curve))
+    refs = []
+    for spec in a.ref:
+        value, _, label = spec.partition(":")
+        try:
+            refs.append((label or "reference", float(value)))
+        except ValueError:
+            p.error(f"--ref wants F1:LABEL with F1 in 0-1, got {spec!r}")
     last = max(s for _, c in runs for s, _ in c)
     width = max(len(label) for label, _ in runs)
     heads = [f"{lo + 1}-{lo + a.window}" for lo in range(0, last, a.window)]
@@ -66,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         best = max(curve, key=lambda r: r[1])
         cells = "  ".join(f"{m * 100:9.1f}" if m is not None else f"{'-':>9}" for m in means)
         print(f"{label:<{width}}  {cells}  {best[1] * 100:.1f} ({best[0]})")
+    for label, value in refs:
+        print(f"{label}: {value * 100:.1f} (a fixed model, same validation set)")
     print("(mean validation avg F1 in % per window of steps; '-': the run had not got there)")
     if a.out:
         import matplotlib
@@ -74,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for label, curve in runs:
             ax.plot([s for s, _ in curve], [f * 100 for _, f in curve], marker=".", linewidth=1.2, label=label)
+        for i, (label, value) in enumerate(refs):
+            ax.axhline(value * 100, color="0.3", linestyle=("--", ":", "-.")[i % 3], linewidth=1.0,
+                       label=f"{label} ({value * 100:.1f})")
         ax.set_xlabel("training step")
         ax.set_ylabel("validation avg F1 [%]")
         ax.set_title(a.title)

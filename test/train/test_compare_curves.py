@@ -23,8 +23,10 @@ def test_window_means_table_and_plot(tmp_path: Path, capsys: pytest.CaptureFixtu
     a = _log(tmp_path / "a.csv", [(100, "0.2"), (200, "0.4"), (300, "0.6"), (400, "0.8")])
     b = _log(tmp_path / "b.csv", [(100, "0.5"), (200, ""), (300, "0.7")])  # a row without validation
     out = tmp_path / "c.png"
-    assert mod.main([f"{a}:first", f"{b}:second", "--window", "200", "--out", str(out)]) == 0
+    assert mod.main([f"{a}:first", f"{b}:second", "--window", "200", "--out", str(out),
+                     "--ref", "0.84:shipped"]) == 0
     text = capsys.readouterr().out
+    assert "shipped: 84.0 (a fixed model, same validation set)" in text
     first = next(line for line in text.splitlines() if line.startswith("first"))
     second = next(line for line in text.splitlines() if line.startswith("second"))
     assert first.split()[1:3] == ["30.0", "70.0"] and first.endswith("80.0 (400)")
