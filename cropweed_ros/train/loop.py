@@ -196,32 +196,24 @@ class PastNoGrad(nn.Module):
         return net.segment(net.encode(seq[:, -1]), past, past_offsets)
 
 
-class StripAux(nn.Module):
-    """Training forward of a ``strip`` model with ``strip_aux``: (logits, strip logits) from
-    :meth:`SequentialFCN.segment_with_strip` (``optim.strip_aux_weight``)."""
+class AuxForward(nn.Module):
+    """Training forward with an auxiliary head: (logits, auxiliary output) from
+    :meth:`SequentialFCN.segment_with_strip` (``head='strip'``: a ``strip`` model with
+    ``strip_aux``, ``optim.strip_aux_weight``) or :meth:`SequentialFCN.segment_with_lattice`
+    (``head='lattice'``: ``lattice_aux``, ``optim.lattice_aux_weight``)."""
 
-    def __init__(self, net: SequentialFCN) -> None:
+    def __init__(self, net: SequentialFCN, head: str) -> None:
         super().__init__()
+        if head not in ("strip", "lattice"):
+            raise ValueError(f"head must be 'strip' or 'lattice', got {head!r}")
         self.net = net
+        self.head = head
 
     def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         current, past = split_sequence(self.net.encode(seq.flatten(0, 1)), seq.shape[0], seq.shape[1])
-        return self.net.segment_with_strip(current, past, past_offsets)
-
-
-class LatticeAux(nn.Module):
-    """Training forward of a network with ``lattice_aux``: (logits, lattice map at code
-    resolution) from :meth:`SequentialFCN.segment_with_lattice` (``optim.lattice_aux_weight``)."""
-
-    def __init__(self, net: SequentialFCN) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-        current, past = split_sequence(self.net.encode(seq.flatten(0, 1)), seq.shape[0], seq.shape[1])
-        return self.net.segment_with_lattice(current, past, past_offsets)
+        run = self.net.segment_with_strip if self.head == "strip" else self.net.segment_with_lattice
+        return run(current, past, past_offsets)
 
 
 def lattice_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -299,7 +291,7 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     net = SequentialFCN(cfg.network).to(device)
     stream = TrainStream(cfg, info.rank, info.world_size)
     aux_w, lat_w = cfg.optim.strip_aux_weight, cfg.optim.lattice_aux_weight
-    wrapped = (StripAux(net) if aux_w > 0 else LatticeAux(net) if lat_w > 0
+    wrapped = (AuxForward(net, "strip") if aux_w > 0 else AuxForward(net, "lattice") if lat_w > 0
                else PastNoGrad(net) if cfg.past_frames == "no_grad" else net)
     model = distributed.wrap(wrapped, info)
     steps_per_epoch = stream.steps_per_epoch

@@ -189,7 +189,7 @@ def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_confi
     from cropweed_ros.model.inference import ModelRunner
     from cropweed_ros.model.network import SequentialFCN
     from cropweed_ros.train.config import AugmentConfig, OptimConfig
-    from cropweed_ros.train.loop import StripAux, strip_targets
+    from cropweed_ros.train.loop import AuxForward, strip_targets
     net_cfg = dataclasses.replace(tiny_config().network, seq_module="strip", seq_gap=1, strip_aux=True)
     aug = AugmentConfig(vflip=False)
     cfg = tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), epochs=1)
@@ -197,7 +197,7 @@ def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_confi
     net = SequentialFCN(net_cfg).eval()
     x = torch.rand(2, 5, 4, 48, 64) * 255
     offs = torch.tensor([[5.0, 3.9, 2.6, 1.2], [4.8, 3.6, 2.4, 1.2]])
-    logits, aux = StripAux(net)(x, offs)
+    logits, aux = AuxForward(net, "strip")(x, offs)
     torch.testing.assert_close(logits, net(x, offs))
     assert aux.shape == (2, 3, 12 + 4 * 13, 16)
     labels = torch.randint(0, 3, (2, 48, 64))
@@ -225,12 +225,12 @@ def test_lattice_auxiliary_loss_trains_and_exports(tiny_config: Callable[..., Tr
     from cropweed_ros.model.inference import ModelRunner
     from cropweed_ros.model.network import SequentialFCN
     from cropweed_ros.train.config import OptimConfig
-    from cropweed_ros.train.loop import LatticeAux, lattice_loss
+    from cropweed_ros.train.loop import AuxForward, lattice_loss
     net_cfg = dataclasses.replace(tiny_config().network, lattice_aux=True)
     torch.manual_seed(0)
     net = SequentialFCN(net_cfg).eval()
     x = torch.rand(2, 5, 4, 48, 64) * 255
-    logits, lat = LatticeAux(net)(x)
+    logits, lat = AuxForward(net, "lattice")(x)
     torch.testing.assert_close(logits, net(x))
     assert lat.shape == (2, 3, 12, 16)
     target = torch.zeros(2, 3, 48, 64)
