@@ -55,8 +55,8 @@ def dilated_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | Non
     Why: oneDNN runs dilated convs on AVX2 CPUs (no AVX-512) through a slow path. Measured on the
     2-core AMD EPYC development machine, one thread, the sequential module's 3D conv [5 x 7 x 7],
     dilation 2, 16 -> 16 channels at 5 x 24 x 32: 1.3-1.8 s per call for one sequence, against 6 ms
-    without dilation; the whole model (128x96, cached step) went from 1.9 s to 0.12 s and a training
-    step from 2.9 to 1.7 s. The sub-grid of residue (r, c) only ever meets itself under a dilated
+    without dilation; the whole model (128x96, cached step) took 1,087 ms, now 55 ms, and a training
+    step 1.29 s, now 0.92 s (``cropweed bench --paths --train-steps 4``, idle machine). The sub-grid of residue (r, c) only ever meets itself under a dilated
     kernel, and the zero padding of the dilated conv is the zero padding of the sub-grid conv, so the
     result is the same up to float rounding (test: max |diff| ~ 1e-5).
     """
@@ -98,8 +98,8 @@ class ConvLayer(nn.Module):
             padding = dilation * (kernel - 1) // 2
         self.conv = conv_t(cin, cout, kernel, stride=stride, padding=padding,
                            dilation=dilation, bias=cfg.layer_order == "paper")
-        # dilated 'same' convs run as dense convs on sub-grids (dilated_conv: the same numbers,
-        # 10-200x faster on AVX2 CPUs); the parameters stay those of the plain conv
+        # dilated 'same' convs run as dense convs on sub-grids (dilated_conv: the same numbers, the
+        # whole model 20x faster on an AVX2 CPU); the parameters stay those of the plain conv
         conv = self.conv
         d = int(conv.dilation[-1])
         same = all(int(p) == d * (int(k) - 1) // 2 for p, k in zip(conv.padding[-2:], conv.kernel_size[-2:], strict=True))
@@ -354,7 +354,7 @@ class SequentialFCN(nn.Module):
                         if self.strip and cfg.seq_lattice > 0 else None)
         # training-time head of the auxiliary strip loss (see segment_with_strip)
         self.strip_aux = nn.Conv2d(width, cfg.num_classes, 1) if self.strip and cfg.strip_aux else None
-        # training-time head of the auxiliary lattice loss (see segment_with_context)
+        # training-time head of the auxiliary lattice loss (see segment_with_lattice)
         self.lattice_head = nn.Conv2d(width, 3, 1) if cfg.sequential and cfg.lattice_aux else None
         self.context_decoder = Decoder(width, cfg, None)
         m = cfg.merge_filters

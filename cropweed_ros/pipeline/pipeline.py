@@ -219,13 +219,14 @@ class Pipeline:
         image = frame.image
         if (w, h) != (cam.width, cam.height):
             image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
-        past = self.history.past_codes()
 
         def lookup() -> Pose2D | None:
             if before_pose is not None:
                 before_pose()
             return frame.pose if frame.pose is not None else self.odometry.at(frame.stamp)
+        # a strip model needs the pose first (the offsets); the odometry fed may reset the history
         pose = lookup() if self.runner.uses_offsets else None
+        past = self.history.past_codes()
         offsets = self.history.offsets(pose, cam, len(past)) if self.runner.uses_offsets else None
         t1 = time.perf_counter()
         step = self.runner.step(image, past, offsets)
