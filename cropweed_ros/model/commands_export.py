@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .artifact import ModelMetadata, export_model
     from .network import SequentialFCN, count_parameters
-    if args.artifact:
+    if getattr(args, "artifact", None):  # callers may build the Namespace without it
         if args.checkpoint or args.network or args.baseline or args.width or args.height or args.mm_per_px:
             raise ConfigError("--artifact takes the network, size and metadata from the artifact; "
                               "give only --out with it")
