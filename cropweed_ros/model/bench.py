@@ -31,7 +31,7 @@ from ..errors import ConfigError
 from .commands_bench import add_arguments  # the options live there, torch-free
 from .fused import fuse_network
 from .inference import InferenceOptions, ModelRunner, configure_threads
-from .network import ConvLayer, NetworkConfig, SequentialFCN, count_parameters
+from .network import NetworkConfig, SequentialFCN, count_parameters, onednn_dilated_convs
 from .profile import count_macs, cpu_model, machine_peaks, roofline_counts
 
 __all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "PATHS", "TOLERANCE",
@@ -239,9 +239,7 @@ def compare_paths(model: Path, width: int, height: int, repeats: int, threads: i
             continue
         runner = ModelRunner.from_artifact(model, options=opts)
         if name in ONEDNN_DILATED:
-            for mod in runner.module.modules():
-                if isinstance(mod, ConvLayer):
-                    mod.dense_dilation = 1
+            onednn_dilated_convs(runner.module)
         codes: list[torch.Tensor] = []
         probs = []
         for im in images:

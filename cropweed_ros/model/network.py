@@ -39,7 +39,7 @@ from torch import nn
 from .netconfig import NetworkConfig
 from .preprocess import Preprocess
 
-__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "dilated_conv", "split_sequence", "strip_canvas"]
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "dilated_conv", "onednn_dilated_convs", "split_sequence", "strip_canvas"]
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -82,6 +82,18 @@ def dilated_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | Non
         o = y.shape[1]
         y = y.reshape(n, d, d, o, h, w).permute(0, 3, 4, 1, 5, 2).reshape(n, o, hp, wp)
     return y[..., :h_in, :w_in]
+
+
+def onednn_dilated_convs(module: nn.Module) -> int:
+    """Switch the :class:`ConvLayer` s inside ``module`` back to the plain dilated conv (oneDNN's
+    kernels) instead of :func:`dilated_conv`; returns how many were switched. For benchmarks that
+    measure what the rewrite saves; the numbers are the same either way."""
+    n = 0
+    for m in module.modules():
+        if isinstance(m, ConvLayer) and m.dense_dilation > 1:
+            m.dense_dilation = 1
+            n += 1
+    return n
 
 
 class ConvLayer(nn.Module):

@@ -232,9 +232,8 @@ class Pipeline:
         step = self.runner.step(image, past, offsets)
         model_ms = (time.perf_counter() - t1) * 1e3
         if not self.runner.uses_offsets:
-            resets = sum(self.counters.resets.values())
             pose = lookup()
-            if sum(self.counters.resets.values()) != resets and past:
+            if past and len(self.history) == 0:
                 # the odometry that came in meanwhile reset the history (a jump, a gap): segment the
                 # frame again without it, as if that odometry had come before the model ran
                 past = self.history.past_codes()

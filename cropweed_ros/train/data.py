@@ -456,15 +456,16 @@ class TrainStream:
         return max(1, self.sequences_per_epoch // (self.cfg.batch_size * self.world))
 
     def _sim_source(self, key: Sequence[int], lattice: bool = False) -> Iterator[SeqSample]:
+        """``lattice``: training samples carry the lattice maps when the loss uses them."""
         d, i = self.cfg.data, self.cfg.input
         return sim_sequences(d.mode, d.preset, i.width, i.height, self._vary, self.cfg.seq_len,
-                             d.sequences_per_field, key, lattice=lattice)
+                             d.sequences_per_field, key, lattice=lattice and self.cfg.optim.lattice_aux_weight > 0)
 
     def _pool_samples(self) -> list[SeqSample]:
         if self._pool is None:
             d = self.cfg.data
             n = max(1, (d.train_sequences or 1) // self.world)
-            src = self._sim_source((d.seed, self.rank, 0xF00D), self.cfg.optim.lattice_aux_weight > 0)
+            src = self._sim_source((d.seed, self.rank, 0xF00D), lattice=True)
             self._pool = [next(src) for _ in range(n)]
         return self._pool
 
@@ -497,7 +498,7 @@ class TrainStream:
                         yield load(it) if load is not None else it  # type: ignore[arg-type,misc]
             source = cycle()
         else:
-            source = self._sim_source((d.seed, self.rank, epoch), cfg.optim.lattice_aux_weight > 0)
+            source = self._sim_source((d.seed, self.rank, epoch), lattice=True)
 
         aux = cfg.optim.strip_aux_weight > 0
 

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from ..model.network import ConvLayer, NetworkConfig, SequentialFCN
+from ..model.network import NetworkConfig, SequentialFCN, onednn_dilated_convs
 from .loop import PastNoGrad
 
 __all__ = ["measure_train_step", "timed_steps", "VARIANTS"]
@@ -39,10 +39,7 @@ def measure_train_step(network: NetworkConfig, width: int, height: int, *, batch
     if network.sequential:
         models["no_grad"] = PastNoGrad(net)
     plain = SequentialFCN(network).train()
-    dilated = [m for m in plain.modules() if isinstance(m, ConvLayer) and m.dense_dilation > 1]
-    for m in dilated:
-        m.dense_dilation = 1
-    if dilated:
+    if onednn_dilated_convs(plain):
         plain.load_state_dict(net.state_dict())
         models["backprop_onednn_dilated"] = plain
     opts = {name: torch.optim.Adam((plain if name == "backprop_onednn_dilated" else net).parameters(), lr=1e-4)

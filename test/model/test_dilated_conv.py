@@ -5,7 +5,13 @@ import pytest
 import torch
 from torch import nn
 
-from cropweed_ros.model.network import ConvLayer, NetworkConfig, SequentialFCN, dilated_conv
+from cropweed_ros.model.network import (
+    ConvLayer,
+    NetworkConfig,
+    SequentialFCN,
+    dilated_conv,
+    onednn_dilated_convs,
+)
 
 
 @pytest.mark.parametrize("shape", [(2, 6, 5, 24, 32), (1, 6, 5, 25, 31), (3, 6, 24, 32), (1, 6, 23, 33)])
@@ -44,8 +50,7 @@ def test_sequential_module_uses_the_dense_form_and_keeps_its_output() -> None:
     with torch.no_grad():
         dense = net(x)
         scripted = torch.jit.script(net)(x)
-        for m in layers:
-            m.dense_dilation = 1
+        assert onednn_dilated_convs(net) == 2
         plain = net(x)
     torch.testing.assert_close(dense, plain, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(scripted, dense)
