@@ -7,7 +7,8 @@
 reads; ``--mm-per-px`` gives its scale when it has no calibration) or ``sim:NAME[:N[:SEED]]``: N
 sequences (default 20) of simulated drives with seed SEED (default 12345); NAME is a simulator
 preset (bonn2016, stuttgart, bonn2017: realistic images) or ``arrangement`` (binary blobs, the
-paper's Sec. IV-F, field layout drawn per drive). Inference is cached (each frame encoded once)
+paper's Sec. IV-F, field layout drawn per drive; ``arrangement-tight``: the crops' position noise
+at 2-2.6 % of the spacing instead of 10 %, see ``ARRANGEMENT_TEST_SETS``). Inference is cached (each frame encoded once)
 over sequences of non-overlapping keyframes (:func:`~cropweed_ros.data.sequences.build_sequences`);
 frames are resized to the model's ground resolution (INTER_AREA images, nearest labels).
 
@@ -108,8 +109,10 @@ def parse_data_spec(text: str, mm_per_px: float | None = None) -> DataSpec:
     if not 1 <= len(parts) <= 3 or not parts[0]:
         raise ConfigError(f"{text!r}: expected sim:NAME[:N[:SEED]]")
     name = parts[0]
-    if name != "arrangement" and name not in PRESETS:
-        raise ConfigError(f"{text!r}: unknown simulator data {name!r}; known: arrangement, {', '.join(sorted(PRESETS))}")
+    from ..train.data import ARRANGEMENT_TEST_SETS
+    if name not in ARRANGEMENT_TEST_SETS and name not in PRESETS:
+        raise ConfigError(f"{text!r}: unknown simulator data {name!r}; known: "
+                          f"{', '.join(sorted(ARRANGEMENT_TEST_SETS) + sorted(PRESETS))}")
     try:
         count = int(parts[1]) if len(parts) > 1 else DEFAULT_SIM_SEQUENCES
         seed = int(parts[2]) if len(parts) > 2 else DEFAULT_SIM_SEED
@@ -158,16 +161,17 @@ def _drives(spec: DataSpec, width: int, height: int, seq_len: int, channels: int
             ) -> Iterator[tuple[Any, int, bool]]:
     """(drive, max sequences to take from it, single images?) until the spec's sequences are covered."""
     from ..data.dataset import LabelledDataset
-    from ..train.data import ARRANGEMENT_VARIATION, dataset_drive, field_seed, sim_drive
+    from ..train.data import ARRANGEMENT_TEST_SETS, dataset_drive, field_seed, sim_drive
     if spec.kind == "dataset":
         res = None if spec.mm_per_px is None else spec.mm_per_px / 1000.0
         ds = LabelledDataset(spec.path, ground_resolution_m=res)
         ds.check_channels(channels)
         yield dataset_drive(ds), -1, ds.single_images
         return
-    mode = "arrangement" if spec.name == "arrangement" else "realistic"
-    preset = "bonn2016" if spec.name == "arrangement" else spec.name
-    vary = ARRANGEMENT_VARIATION if spec.name == "arrangement" else None
+    arrangement = spec.name in ARRANGEMENT_TEST_SETS
+    mode = "arrangement" if arrangement else "realistic"
+    preset = "bonn2016" if arrangement else spec.name
+    vary = ARRANGEMENT_TEST_SETS[spec.name] if arrangement else None
     left, k = spec.count, 0
     while left > 0:
         take = min(SEQUENCES_PER_DRIVE, left)

@@ -1,6 +1,6 @@
 """The ROS-free per-frame pipeline that the node and offline processing both run.
 
-    Frame -> resize to the model's ground resolution (INTER_AREA) -> encode once
+    Frame -> resize to the model's ground resolution (area, resize_area) -> encode once
       -> history buffer (S-1 keyframe codes) -> segment -> labels back at camera size (NEAREST)
       -> weed components -> odom frame -> tracker (stable ids) -> FrameResult
 
@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, InputError
+from ..model.preprocess import resize_area
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent
@@ -218,7 +219,7 @@ class Pipeline:
         w, h = self._input_size
         image = frame.image
         if (w, h) != (cam.width, cam.height):
-            image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+            image = resize_area(image, w, h)
 
         def lookup() -> Pose2D | None:
             if before_pose is not None:

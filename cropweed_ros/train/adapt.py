@@ -47,6 +47,7 @@ import numpy as np
 
 from ..errors import ConfigError, DatasetError
 from ..eval.weaktruth import WeakTruthConfig, _lateral, drive_rows, lattice_classes, plant_map
+from ..model.preprocess import resize_area
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]
@@ -153,7 +154,7 @@ def pseudo_label_drive(name: str, frames: Iterable[Frame], mount: CameraMount, s
             plants = [(float(x), float(y), float(a)) for x, y, a in zip(pm.x, pm.y, pm.area_m2, strict=True)]
             placed_pts.extend((x, y) for x, y, _ in plants)
             weights.extend(a for _, _, a in plants)
-        img = cv2.resize(f.image, (w, h), interpolation=cv2.INTER_AREA)
+        img = resize_area(f.image, w, h)
         comp_s = cv2.resize(pm.components.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
         soil_s = cv2.resize(pm.soil.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
         per_frame.append((img, comp_s.astype(np.int32), soil_s, plants))

@@ -50,7 +50,9 @@ class FieldVariation:
     for plants); 0 keeps the preset's look. Real textures (realistic mode, from the real BoniRob
     frames the package ships): ``real_soil`` is the probability that a field's soil is a mosaic of
     real soil (else procedural), ``real_plants`` the share of its plants, crops and weeds alike,
-    drawn as real plant cut-outs.
+    drawn as real plant cut-outs. ``position_noise``: the crops' Gaussian position noise as a
+    fraction of the intra-row distance (None keeps the preset's 0.10; drawn from its own random
+    stream, so the other draws of a field do not change with it).
     """
 
     row_spacing: Range | None = None
@@ -63,6 +65,7 @@ class FieldVariation:
     real_soil: float = 0.0
     real_plants: float = 0.0
     real_frames: tuple[int, ...] = ()   # source frames of the real textures (empty: all six)
+    position_noise: Range | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

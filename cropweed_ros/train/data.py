@@ -24,6 +24,7 @@ import torch
 from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
 from ..keyframes import Footprint, along_offsets
+from ..model.preprocess import resize_area
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
 
@@ -65,6 +66,16 @@ __all__ = [
 #: crop" is a one-frame rule that already beats the paper's baseline.
 ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
                                        weed_pressure=(0.0, 2.0), row_offset=(-0.30, 0.30))
+#: The simulated arrangement test sets (``sim:NAME:N:SEED``). The paper's crop position noise,
+#: "sigma^2 = 10 % of the intra-row distance", has no unit. ``arrangement`` reads it as sigma = 10 %
+#: of the spacing (2 cm at 20 cm): then even the true lattice cannot give the paper's Table VI (a
+#: crop recall of 95 % admits the 39 % of the intra-row weeds nearest the slots; docs/experiments.md,
+#: ``scripts/lattice_probe.py``). ``arrangement-tight`` reads it in millimetres, sigma^2 [mm^2] =
+#: 0.1 d [mm]: sigma = 3.9-5.0 mm, 2.0-2.6 % of d = 150-250 mm (drawn per field in that range).
+ARRANGEMENT_TEST_SETS: dict[str, FieldVariation] = {
+    "arrangement": ARRANGEMENT_VARIATION,
+    "arrangement-tight": dataclasses.replace(ARRANGEMENT_VARIATION, position_noise=(0.020, 0.026)),
+}
 #: Training fields of the generalisation experiment (realistic bonn2016 look, varied per field):
 #: layout as above (weed pressure 30-150 %), crop areas x 0.1-1.5 and weed areas x 0.3-2 of the
 #: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's; half
@@ -138,6 +149,9 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
             lo, hi = getattr(fld, area)
             scaled: dict[str, Any] = {area: (max(0.05, lo * k), max(0.06, hi * k))}
             fld = dataclasses.replace(fld, **scaled)
+    if vary.position_noise is not None:
+        lo, hi = vary.position_noise
+        fld = dataclasses.replace(fld, position_noise=float(np.random.default_rng([seed, 80]).uniform(lo, hi)))
     if fld.intra_row_band >= fld.row_spacing / 2:
         fld = dataclasses.replace(fld, intra_row_band=0.4 * fld.row_spacing)
     cfg = dataclasses.replace(cfg, field=fld)
@@ -285,10 +299,11 @@ def pose_offsets(history: Sequence[Pose2D | None], target: Pose2D | None, camera
 
 def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, height: int,
                  extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Resize to ``width`` x ``height``: INTER_AREA for the image, nearest for labels/flags."""
+    """Resize to ``width`` x ``height``: area averaging for the image
+    (:func:`~cropweed_ros.model.preprocess.resize_area`), nearest for labels/flags."""
     if image.shape[1] == width and image.shape[0] == height:
         return image, labels, extra
-    img = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+    img = resize_area(image, width, height)
     if img.ndim == 2:
         img = img[..., None]
     lab = None if labels is None else cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from cropweed_ros.model.preprocess import Preprocess
+from cropweed_ros.model.preprocess import Preprocess, resize_area
 
 
 def _reference(img: np.ndarray, clip: float = 3.0) -> np.ndarray:
@@ -53,3 +53,18 @@ def test_rejects_bad_parameters() -> None:
         Preprocess(4, size=4)
     with pytest.raises(ValueError, match="positive"):
         Preprocess(4, sigma=0.0)
+
+
+def test_resize_area_is_inter_area_up_to_the_window_edges() -> None:
+    rng = np.random.default_rng(3)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (966, 1296, 4), dtype=np.uint8), (7, 7), 2.0)
+    assert resize_area(img, 1296, 966) is img
+    ref = cv2.resize(img, (128, 96), interpolation=cv2.INTER_AREA)
+    out = resize_area(img, 128, 96)  # halved once (648x483), then area-resized
+    assert out.shape == ref.shape and out.dtype == np.uint8
+    diff = np.abs(out.astype(int) - ref.astype(int))
+    assert diff.max() <= 4 and diff.mean() < 0.5
+    # less than 4x left in an axis, or an odd side: plain INTER_AREA
+    for src, size in (((384, 512, 4), (256, 192)), ((483, 648, 4), (128, 96))):
+        im = img[:src[0], :src[1]].copy()
+        np.testing.assert_array_equal(resize_area(im, *size), cv2.resize(im, size, interpolation=cv2.INTER_AREA))

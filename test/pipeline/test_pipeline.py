@@ -2,7 +2,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 import pytest
 import torch
@@ -11,6 +10,7 @@ from pipeline_helpers import ALONG, CAMERA, MOUNT, make_frame
 from cropweed_ros.config import from_dict
 from cropweed_ros.errors import ConfigError, InputError
 from cropweed_ros.model.inference import ModelRunner, StepResult
+from cropweed_ros.model.preprocess import resize_area
 from cropweed_ros.pipeline.pipeline import Pipeline, PipelineConfig
 from cropweed_ros.types import CameraModel, CameraMount, ClassId, Pose2D
 
@@ -20,7 +20,7 @@ def _pose(i: int, step: float, t0: float = 0.0) -> Pose2D:
 
 
 def _small(img: np.ndarray) -> np.ndarray:
-    return cv2.resize(img, (64, 48), interpolation=cv2.INTER_AREA)
+    return resize_area(img, 64, 48)
 
 
 def test_end_to_end_mask_shape_and_determinism(tiny_runner: ModelRunner) -> None:

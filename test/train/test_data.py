@@ -99,6 +99,21 @@ def test_arrangement_layout_is_drawn_per_field() -> None:
     assert len(offsets) == 20 and min(offsets) < -0.1 and max(offsets) > 0.1
 
 
+
+def test_position_noise_is_drawn_per_field_without_moving_the_other_draws() -> None:
+    from cropweed_ros.eval.commands import parse_data_spec
+    from cropweed_ros.train.data import ARRANGEMENT_TEST_SETS, ARRANGEMENT_VARIATION
+    tight = ARRANGEMENT_TEST_SETS["arrangement-tight"]
+    for k in range(5):
+        a = sim_config_for("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, k)
+        b = sim_config_for("arrangement", "bonn2016", 64, 48, tight, k)
+        assert a.field.position_noise == 0.10 and 0.020 <= b.field.position_noise <= 0.026
+        # same field otherwise: the noise comes from its own random stream
+        assert dataclasses.replace(b.field, position_noise=0.10) == a.field
+    assert parse_data_spec("sim:arrangement-tight:7:3").name == "arrangement-tight"
+    with pytest.raises(ConfigError, match="data.vary.position_noise: expected min <= max"):
+        dataclasses.replace(ARRANGEMENT_VARIATION, position_noise=(0.05, 0.01))
+
 def test_generalisation_draws_sizes_and_look_per_field() -> None:
     from cropweed_ros.train.config import FieldVariation
     from cropweed_ros.train.data import GENERALISATION_VARIATION as V
