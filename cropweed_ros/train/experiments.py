@@ -2,7 +2,9 @@
 
 * ``arrangement`` (Sec. IV-F, Table VI): sequential model and baseline trained on binary blob
   sequences where only the crop/weed arrangement tells the classes apart, tested on unseen
-  arrangement sequences (with intra-row weed recall).
+  arrangement sequences (with intra-row weed recall). ``arrangement-tight``: the same on fields
+  whose crops sit closer to their slots (position noise 2-2.6 % of the spacing, not 10 %; see
+  :data:`~cropweed_ros.train.data.ARRANGEMENT_TEST_SETS`), trained and tested there.
 * ``generalisation`` (Sec. IV-C, Tables II, III; V for the held-out split): both trained on the
   simulated ``bonn2016`` preset, tested on held-out ``bonn2016`` fields, ``stuttgart`` and
   ``bonn2017``.
@@ -40,6 +42,7 @@ VARIANTS = ("sequential", "baseline")
 #: experiment -> test sets (evaluate's sim names)
 EXPERIMENTS: dict[str, tuple[str, ...]] = {
     "arrangement": ("arrangement",),
+    "arrangement-tight": ("arrangement-tight",),
     "generalisation": ("bonn2016", "stuttgart", "bonn2017"),
 }
 #: held-out evaluation seeds (training and validation seeds are derived differently)
@@ -68,8 +71,10 @@ PAPER: dict[str, dict[str, dict[str, float | None]]] = {
         "baseline": dict(avg_f1=96.5),
     },
 }
-_PAPER_SOURCE = {"arrangement": "paper Table VI (simulated)", "stuttgart": "paper Table II (real)",
-                 "bonn2017": "paper Table III (real)", "bonn2016": "paper Table V (real, avg F1 only)"}
+PAPER["arrangement-tight"] = PAPER["arrangement"]  # the same table: its noise has no unit
+_PAPER_SOURCE = {"arrangement": "paper Table VI (simulated)", "arrangement-tight": "paper Table VI (simulated)",
+                 "stuttgart": "paper Table II (real)", "bonn2017": "paper Table III (real)",
+                 "bonn2016": "paper Table V (real, avg F1 only)"}
 
 _TINY_NET = dict(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
 
@@ -83,15 +88,15 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
         raise ConfigError(f"unknown experiment {experiment!r}; known: {sorted(EXPERIMENTS)}")
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
-    from .data import ARRANGEMENT_VARIATION, GENERALISATION_VARIATION
+    from .data import ARRANGEMENT_TEST_SETS, GENERALISATION_VARIATION
     # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
     # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
     net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
                         dropout=0.0)
-    if experiment == "arrangement":
+    if experiment.startswith("arrangement"):
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
-                          sequences_per_epoch=200, vary=ARRANGEMENT_VARIATION, val_sequences=40)
+                          sequences_per_epoch=200, vary=ARRANGEMENT_TEST_SETS[experiment], val_sequences=40)
         # binary images: arrangement only; no vertical flip, the drive direction stays image-up
         augment = AugmentConfig(vflip=False, brightness=0.0, contrast=0.0)
     else:
@@ -129,7 +134,7 @@ _COLS = [("avg_f1", "avg. F1"), ("r_crop", "R crop"), ("r_weed", "R weed"), ("r_
 
 def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]]) -> str:
     """Markdown: per test set, this run's rows (SYNTHETIC) and the paper's rows."""
-    intra = experiment == "arrangement"
+    intra = experiment.startswith("arrangement")
     cols = [c for c in _COLS if intra or "intra" not in c[0]]
     head = "| Test data | Approach | Source | " + " | ".join(n + " [%]" for _, n in cols) + " |"
     sep = "|" + "---|" * (3 + len(cols))

@@ -48,3 +48,13 @@ def test_recipe_errors() -> None:
     with pytest.raises(ConfigError, match="unknown variant"):
         recipe("arrangement", "rf")
     assert not recipe("arrangement", "baseline").network.sequential
+
+
+def test_tight_arrangement_recipe_differs_only_in_the_position_noise() -> None:
+    a, t = recipe("arrangement", "sequential"), recipe("arrangement-tight", "sequential")
+    assert a.data.vary.position_noise is None and t.data.vary.position_noise == (0.020, 0.026)
+    assert a.network == t.network and a.optim == t.optim and a.input == t.input
+    fake = {"avg_f1": 0.5, "crop": {"recall": 0.4, "precision": None}, "weed": {"recall": 1.0, "precision": 0.9},
+            "intra_weed": {"recall": 0.3, "precision": 0.2}, "mean_iou": 0.3}
+    table = markdown_table("arrangement-tight", {"arrangement-tight": {"sequential": fake}})
+    assert "| arrangement-tight | sequential | SYNTHETIC (this run) |" in table and "84.2" in table
