@@ -74,7 +74,7 @@ from cropweed_ros.eval.commands import (
 from cropweed_ros.eval.metric import MetricResult, ObjectMetric, format_table
 from cropweed_ros.model.inference import ModelRunner, model_input_size
 from cropweed_ros.sim.simulator import Simulator, sim_info
-from cropweed_ros.train.data import drive_offsets, drive_sequences
+from cropweed_ros.train.data import ARRANGEMENT_TEST_SETS, drive_offsets, drive_sequences
 from cropweed_ros.types import ClassId, Frame
 
 CROP, WEED, SOIL = int(ClassId.CROP), int(ClassId.WEED), int(ClassId.SOIL)
@@ -206,7 +206,7 @@ def run_model(runner: ModelRunner, data: str, progress: bool, odometry: bool = T
     ``odometry``: a ``strip`` model is given where the past frames lie (False: its nominal spacing)."""
     use_offsets = odometry and runner.uses_offsets
     spec = parse_data_spec(data)
-    if spec.kind != "sim" or spec.name != "arrangement":
+    if spec.kind != "sim" or not spec.name.startswith("arrangement"):
         raise SystemExit(f"{data}: this diagnosis needs sim:arrangement:N:SEED data")
     meta = runner.meta
     length = max(_MIN_EVAL_LEN, runner.seq_len)  # the CLI's default --seq-len
@@ -502,6 +502,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default="models/cropweed_arrangement_seq.pt", help="model artifact (.pt)")
     p.add_argument("--sequences", type=int, default=2000, help="N of sim:arrangement:N:SEED (default 2000)")
     p.add_argument("--seed", type=int, default=777, help="SEED of sim:arrangement:N:SEED (default 777)")
+    p.add_argument("--test-set", default="arrangement", choices=sorted(ARRANGEMENT_TEST_SETS),
+                   help="NAME of sim:NAME:N:SEED (default arrangement; arrangement-tight: crop position "
+                        "noise 2-2.6 %% of the spacing instead of 10 %%)")
     p.add_argument("--fields-per-subset", type=int, default=20,
                    help="K: fields per subset for the spread of avg F1 (default 20 = 100 sequences)")
     p.add_argument("--out", default="runs/diag_arrangement", help="output folder (default runs/diag_arrangement)")
@@ -517,7 +520,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--sequences and --fields-per-subset must be >= 1")
     torch.set_num_threads(a.threads)
     cv2.setNumThreads(1)
-    data = f"sim:arrangement:{a.sequences}:{a.seed}"
+    data = f"sim:{a.test_set}:{a.sequences}:{a.seed}"
     t0 = time.perf_counter()
     runner = ModelRunner.from_artifact(a.model, "cpu")
     col = run_model(runner, data, progress=not a.no_progress, odometry=not a.nominal_offsets)
@@ -526,7 +529,7 @@ def main(argv: list[str] | None = None) -> int:
     k = a.fields_per_subset
     spread = subset_spread(col.field_counts, k)
     spread["sequences_per_subset"] = k * SEQUENCES_PER_DRIVE
-    first = f"sim:arrangement:{k * SEQUENCES_PER_DRIVE}:{a.seed}"
+    first = f"sim:{a.test_set}:{k * SEQUENCES_PER_DRIVE}:{a.seed}"
     breakdown = _breakdown(col.objects, variants)
     lattice = Lattice(col.objects, col.seqs).table(variants)
     runtime = time.perf_counter() - t0

@@ -131,6 +131,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         b = int(np.argmax(means))
         print(f"| {v} | " + " | ".join(cells) + f" | {means[b] * 100:.1f} ({grid[b]:+.2f}) |")
     print("cells: crop recall / intra-row weed recall, % (crop when the agreement > t)")
+    # the exact lattice in 1-D: crops N(0, sigma) about their slots, intra-row weeds uniform along
+    # the row; calling crop within +-w of a slot gives crop recall P(|N| < w), weed recall 1 - 2w/d
+    for sig in sorted({0.10, 0.05, 0.023} | ({a.position_noise} if a.position_noise else set())):
+        print(f"exact lattice, sigma = {sig:.3f} d: crop recall 95 % (w = 1.96 sigma) leaves intra-row weed "
+              f"recall {max(0.0, 1 - 3.92 * sig) * 100:.0f} %")
     return 0
 
 
