@@ -23,6 +23,7 @@ data:
     real_soil: 0.5
     real_plants: 0.3
     real_frames: []
+    position_noise: null
   path: null
   val_sequences: 40
   val_seed: 1000003
@@ -43,6 +44,12 @@ network:
   seq_filters: 16
   seq_kernels: [5, 7, 9]
   seq_dilations: [1, 2, 4]
+  seq_module: conv3d
+  seq_gap: 0
+  strip_aux: false
+  seq_lattice: 0
+  lattice_aux: false
+  seq_periods: [7.0, 19.0, 49]
   merge_filters: 12
   dropout: 0.0
   layer_order: paper
@@ -62,6 +69,9 @@ optim:
   milestones: []
   gamma: 0.1
   class_weights: [1.0, 10.0, 10.0]
+  intra_row_weight: 1.0
+  strip_aux_weight: 0.0
+  lattice_aux_weight: 0.0
   grad_clip: 5.0
 augment: {hflip: true, vflip: false, brightness: 15.0, contrast: 0.15}
 batch_size: 2

@@ -22,6 +22,12 @@ FILES = {
                           "# 512x384 at 1 mm/px with four. Row offset, spacings and weed pressure drawn per field.\n"),
     "train_arrangement_baseline": ("arrangement", "baseline",
                                    "# Paper Sec. IV-F / Table VI: the single-image baseline on the same data.\n"),
+    "train_arrangement_tight": ("arrangement-tight", "sequential",
+                                "# The arrangement recipe on the arrangement-tight fields: crops within sigma = 2-2.6 % of\n"
+                                "# the spacing of their slots (the paper's sigma^2 = 10 % of d read in mm; see\n"
+                                "# docs/experiments.md).\n"),
+    "train_arrangement_tight_baseline": ("arrangement-tight", "baseline",
+                                         "# The single-image baseline on the arrangement-tight fields.\n"),
     "train_bonn2016": ("generalisation", "sequential",
                        "# Paper Sec. IV-C: sequential FCN trained on the simulated bonn2016 preset "
                        "(tested on stuttgart, bonn2017).\n"),

@@ -117,6 +117,8 @@ def test_class_weights_and_dropout_defaults() -> None:
 @pytest.mark.parametrize("name, experiment, variant", [
     ("train_arrangement", "arrangement", "sequential"),
     ("train_arrangement_baseline", "arrangement", "baseline"),
+    ("train_arrangement_tight", "arrangement-tight", "sequential"),
+    ("train_arrangement_tight_baseline", "arrangement-tight", "baseline"),
     ("train_bonn2016", "generalisation", "sequential"),
     ("train_bonn2016_baseline", "generalisation", "baseline"),
 ])
