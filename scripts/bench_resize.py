@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cropweed_ros.model.preprocess import resize_area
+from cropweed_ros.imageops import resize_area
 
 
 def _ms(fn: Callable[[], object], repeats: int) -> float:

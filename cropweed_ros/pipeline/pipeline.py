@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, InputError
-from ..model.preprocess import resize_area
+from ..imageops import resize_area
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent

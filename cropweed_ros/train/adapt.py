@@ -47,7 +47,7 @@ import numpy as np
 
 from ..errors import ConfigError, DatasetError
 from ..eval.weaktruth import WeakTruthConfig, _lateral, drive_rows, lattice_classes, plant_map
-from ..model.preprocess import resize_area
+from ..imageops import resize_area
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]

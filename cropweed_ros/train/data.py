@@ -23,8 +23,8 @@ import torch
 
 from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
+from ..imageops import resize_area
 from ..keyframes import Footprint, along_offsets
-from ..model.preprocess import resize_area
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
 
@@ -300,7 +300,7 @@ def pose_offsets(history: Sequence[Pose2D | None], target: Pose2D | None, camera
 def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, height: int,
                  extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Resize to ``width`` x ``height``: area averaging for the image
-    (:func:`~cropweed_ros.model.preprocess.resize_area`), nearest for labels/flags."""
+    (:func:`~cropweed_ros.imageops.resize_area`), nearest for labels/flags."""
     if image.shape[1] == width and image.shape[0] == height:
         return image, labels, extra
     img = resize_area(image, width, height)

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from cropweed_ros.model.preprocess import Preprocess, resize_area
+from cropweed_ros.imageops import resize_area
+from cropweed_ros.model.preprocess import Preprocess
 
 
 def _reference(img: np.ndarray, clip: float = 3.0) -> np.ndarray:

@@ -9,8 +9,8 @@ from pipeline_helpers import ALONG, CAMERA, MOUNT, make_frame
 
 from cropweed_ros.config import from_dict
 from cropweed_ros.errors import ConfigError, InputError
+from cropweed_ros.imageops import resize_area
 from cropweed_ros.model.inference import ModelRunner, StepResult
-from cropweed_ros.model.preprocess import resize_area
 from cropweed_ros.pipeline.pipeline import Pipeline, PipelineConfig
 from cropweed_ros.types import CameraModel, CameraMount, ClassId, Pose2D
 
