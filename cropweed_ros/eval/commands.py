@@ -8,9 +8,10 @@ reads; ``--mm-per-px`` gives its scale when it has no calibration) or ``sim:NAME
 sequences (default 20) of simulated drives with seed SEED (default 12345); NAME is a simulator
 preset (bonn2016, stuttgart, bonn2017: realistic images) or ``arrangement`` (binary blobs, the
 paper's Sec. IV-F, field layout drawn per drive; ``arrangement-tight``: the crops' position noise
-at 2-2.6 % of the spacing instead of 10 %, see ``ARRANGEMENT_TEST_SETS``). Inference is cached (each frame encoded once)
-over sequences of non-overlapping keyframes (:func:`~cropweed_ros.data.sequences.build_sequences`);
-frames are resized to the model's ground resolution (INTER_AREA images, nearest labels).
+at 2-2.6 % of the spacing instead of 10 %, see ``ARRANGEMENT_TEST_SETS``). Inference is cached
+(each frame encoded once) over sequences of non-overlapping keyframes
+(:func:`~cropweed_ros.data.sequences.build_sequences`); frames are resized to the model's ground
+resolution (area-averaged images, :func:`~cropweed_ros.imageops.resize_area`; nearest labels).
 
 What is scored, never a silent subset. A dataset folder: every labelled keyframe. Those with fewer
 than ``seq_len - 1`` earlier keyframes are padded (their earliest history frame repeated, see
