@@ -11,26 +11,15 @@ BoniRob frames when ``--real DIR`` points at a BoniRob chunk at the camera's 129
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from cropweed_ros.imageops import resize_area
-
-
-def _ms(fn: Callable[[], object], repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+from cropweed_ros.model.bench import median_ms, parse_size
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -52,13 +41,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("|---|---|---|---|---|---|")
     for item in a.sizes.split(","):
         src, dst = item.split(":")
-        sw, sh = (int(v) for v in src.lower().split("x"))
-        dw, dh = (int(v) for v in dst.lower().split("x"))
+        (sw, sh), (dw, dh) = parse_size(src), parse_size(dst)
         imgs = [r for r in real if r.shape[:2] == (sh, sw)] or [
             cv2.GaussianBlur(rng.integers(0, 256, (sh, sw, 4), dtype=np.uint8), (7, 7), 2.0)]
         size = (dw, dh)
-        direct = _ms(lambda im=imgs[0], sz=size: cv2.resize(im, sz, interpolation=cv2.INTER_AREA), a.repeats)
-        ours = _ms(lambda im=imgs[0], sz=size: resize_area(im, *sz), a.repeats)
+        direct = median_ms(lambda im=imgs[0], sz=size: cv2.resize(im, sz, interpolation=cv2.INTER_AREA), a.repeats)
+        ours = median_ms(lambda im=imgs[0], sz=size: resize_area(im, *sz), a.repeats)
         diffs = [np.abs(resize_area(im, dw, dh).astype(int)
                         - cv2.resize(im, (dw, dh), interpolation=cv2.INTER_AREA).astype(int)) for im in imgs]
         kind = "real" if real and imgs[0] is real[0] else "random"

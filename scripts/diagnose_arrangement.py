@@ -206,7 +206,7 @@ def run_model(runner: ModelRunner, data: str, progress: bool, odometry: bool = T
     ``odometry``: a ``strip`` model is given where the past frames lie (False: its nominal spacing)."""
     use_offsets = odometry and runner.uses_offsets
     spec = parse_data_spec(data)
-    if spec.kind != "sim" or not spec.name.startswith("arrangement"):
+    if spec.kind != "sim" or spec.name not in ARRANGEMENT_TEST_SETS:
         raise SystemExit(f"{data}: this diagnosis needs sim:arrangement:N:SEED data")
     meta = runner.meta
     length = max(_MIN_EVAL_LEN, runner.seq_len)  # the CLI's default --seq-len

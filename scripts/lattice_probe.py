@@ -60,10 +60,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     from cropweed_ros.config import load_yaml
-    from cropweed_ros.keyframes import Footprint, along_offsets
     from cropweed_ros.sim.simulator import SIM_EXTRAS_KEY, Simulator
     from cropweed_ros.train.config import TrainConfig
-    from cropweed_ros.train.data import START_SPREAD_FRAMES, field_seed, sim_config_for
+    from cropweed_ros.train.data import START_SPREAD_FRAMES, field_seed, pose_offsets, sim_config_for
 
     cfg = load_yaml(TrainConfig, a.config)
     d, i = cfg.data, cfg.input
@@ -85,10 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         est = np.linspace(0.14, 0.26, 61) / m_per_px
         true_d = np.array([sim.config.field.intra_row_spacing / m_per_px])
 
-        fps = {kind: [Footprint.of(p, cam, mount) for p in poses] for kind, poses in
-               (("odo", [f.pose for f in frames]), ("true", [sim.true_pose(f.stamp) for f in frames]))}
-        odo = along_offsets(fps["odo"][-1], fps["odo"][:-1])
-        true = along_offsets(fps["true"][-1], fps["true"][:-1])
+        odo = pose_offsets([f.pose for f in frames[:-1]], frames[-1].pose, cam, mount)
+        true = pose_offsets([sim.true_pose(f.stamp) for f in frames[:-1]], sim.true_pose(frames[-1].stamp), cam, mount)
+        assert odo is not None and true is not None  # simulated frames always have a pose
         lab = frames[-1].labels
         assert lab is not None
         intra = getattr(frames[-1].extras.get(SIM_EXTRAS_KEY), "intra_row_mask", None)

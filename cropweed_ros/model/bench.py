@@ -34,8 +34,8 @@ from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters, onednn_dilated_convs
 from .profile import count_macs, cpu_model, machine_peaks, roofline_counts
 
-__all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "PATHS", "TOLERANCE",
-           "BF16_MAX_ABS_PROB"]
+__all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "median_ms", "parse_size", "PATHS",
+           "TOLERANCE", "BF16_MAX_ABS_PROB"]
 
 #: inference paths compared by ``--paths``: options and intra-op threads (None: ``--threads``).
 #: The first is the reference every ratio and distance is taken against.
@@ -58,7 +58,8 @@ TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
 BF16_MAX_ABS_PROB = 0.35
 
 
-def _parse_size(text: str) -> tuple[int, int]:
+def parse_size(text: str) -> tuple[int, int]:
+    """``"512x384"`` -> (512, 384)."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError as err:
@@ -66,7 +67,8 @@ def _parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _median_ms(fn: Callable[[], object], repeats: int) -> float:
+def median_ms(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time of ``fn`` over ``repeats`` calls after one warm-up call, in ms."""
     fn()  # warm-up
     times = []
     for _ in range(repeats):
@@ -94,8 +96,8 @@ def measure(net: SequentialFCN, width: int, height: int, repeats: int, path: str
     with torch.inference_mode():
         code = module.encode(frame)[-1]
         past = code.unsqueeze(1).expand(1, max(s - 1, 0), *code.shape[1:]).contiguous()
-        cached = _median_ms(lambda: module.segment(module.encode(frame), past), repeats)
-        naive = _median_ms(lambda: module(seq), max(1, repeats // 2)) if s > 1 else cached
+        cached = median_ms(lambda: module.segment(module.encode(frame), past), repeats)
+        naive = median_ms(lambda: module(seq), max(1, repeats // 2)) if s > 1 else cached
     macs = count_macs(net, width, height)
     return {"path": path, "size": f"{width}x{height}", "cached_ms": cached, "naive_ms": naive,
             "naive_over_cached": naive / cached, "gmac_cached": macs["cached"] / 1e9,
@@ -114,7 +116,7 @@ def _roofline(net: SequentialFCN, width: int, height: int, peaks: dict[str, floa
 
 def run(args: argparse.Namespace) -> int:
     threads = configure_threads(args.threads)
-    sizes = [_parse_size(t) for t in args.sizes.split(",") if t.strip()]
+    sizes = [parse_size(t) for t in args.sizes.split(",") if t.strip()]
     variants = [("sequential", NetworkConfig())]
     if args.baseline:
         variants.append(("baseline", NetworkConfig(sequential=False)))
@@ -129,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     train_steps = int(getattr(args, "train_steps", 0) or 0)
     meta = read_metadata(model) if train_steps > 0 else None
     if meta is not None:
-        tw, th = (_parse_size(args.train_size) if getattr(args, "train_size", None)
+        tw, th = (parse_size(args.train_size) if getattr(args, "train_size", None)
                   else (meta.input_width, meta.input_height))
     n_train = timed_steps(meta.network, train_steps, 2) if meta is not None else 0
     bar = tqdm(total=len(variants) * len(sizes) * 2 + n_train, unit="step", desc="bench",
@@ -248,7 +250,7 @@ def compare_paths(model: Path, width: int, height: int, repeats: int, threads: i
             probs.append(step.probs)
         torch.set_num_threads(n)
         try:
-            ms = _median_ms(functools.partial(runner.step, images[-1], codes), repeats)
+            ms = median_ms(functools.partial(runner.step, images[-1], codes), repeats)
         finally:
             torch.set_num_threads(threads)
         if not ref_probs:

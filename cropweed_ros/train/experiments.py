@@ -94,7 +94,7 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
     net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
                         dropout=0.0)
-    if experiment.startswith("arrangement"):
+    if experiment in ARRANGEMENT_TEST_SETS:
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
                           sequences_per_epoch=200, vary=ARRANGEMENT_TEST_SETS[experiment], val_sequences=40)
         # binary images: arrangement only; no vertical flip, the drive direction stays image-up
@@ -134,7 +134,8 @@ _COLS = [("avg_f1", "avg. F1"), ("r_crop", "R crop"), ("r_weed", "R weed"), ("r_
 
 def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]]) -> str:
     """Markdown: per test set, this run's rows (SYNTHETIC) and the paper's rows."""
-    intra = experiment.startswith("arrangement")
+    from .data import ARRANGEMENT_TEST_SETS
+    intra = all(t in ARRANGEMENT_TEST_SETS for t in EXPERIMENTS[experiment])
     cols = [c for c in _COLS if intra or "intra" not in c[0]]
     head = "| Test data | Approach | Source | " + " | ".join(n + " [%]" for _, n in cols) + " |"
     sep = "|" + "---|" * (3 + len(cols))
