@@ -61,6 +61,9 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
 
     The node's ``ready_message`` (if any) is logged here, once the executor holds the node, so a
     signal that follows the ``ready`` line always lands in the spin and stops the node cleanly.
+
+    This is an entry point's body and owns the process's SIGINT: the first one stops the node,
+    later ones (a second Ctrl-C, a supervisor that repeats the signal) are ignored while it stops.
     """
     try:
         from rclpy._rclpy_pybind11 import RCLError  # rcl's argument errors derive from it
@@ -79,6 +82,7 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
     parser.parse_args(rest[1:])  # --help exits here, before rclpy starts
     for note in notes:
         print(f"{name}: {note}", file=sys.stderr)
+    _interrupt_once()  # before rclpy.init: rclpy's own handler chains to this one
     try:
         rclpy.init(args=argv)
     except RCLError as err:
@@ -108,15 +112,15 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
         if rclpy.ok():
             raise
     finally:
-        _stop_quietly([_ignore_sigint, executor.shutdown, node.destroy_node, rclpy.try_shutdown])
+        _stop_quietly([executor.shutdown, node.destroy_node, rclpy.try_shutdown])
     return 0
 
 
 def _stop_quietly(steps: Sequence[Callable[[], object]]) -> None:
-    """Run the clean-up steps to the end although a second Ctrl-C (or a supervisor's repeated
-    SIGINT) comes while the node stops: it used to surface as a KeyboardInterrupt traceback from
-    the clean-up, exit status -2. A step that a signal interrupts is run again (each is safe to
-    repeat; the node's worker join is bounded); the first step ignores SIGINT from then on."""
+    """Run the clean-up steps to the end although a Ctrl-C comes while the node stops (the first
+    one, when the spin ended for another reason; later ones never raise, see _interrupt_once). A
+    step that a signal interrupts is run again (each is safe to repeat; the node's worker join is
+    bounded)."""
     for step in steps:
         while True:
             try:
@@ -126,11 +130,26 @@ def _stop_quietly(steps: Sequence[Callable[[], object]]) -> None:
                 continue
 
 
-def _ignore_sigint() -> None:
+def _interrupt_once() -> None:
+    """SIGINT raises KeyboardInterrupt once; later ones are ignored.
+
+    A second SIGINT used to arrive in the ``finally`` of the spin before the clean-up had ignored
+    SIGINT (Python runs the handler between any two bytecodes), and the node exited with -2 and a
+    traceback. Deciding in the handler itself leaves no such window.
+    """
     import signal
     import threading
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if threading.current_thread() is not threading.main_thread():
+        return
+    fired = False
+
+    def handler(signum: int, frame: object) -> None:
+        nonlocal fired
+        if not fired:
+            fired = True
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
 
 
 def _rcl_reason(err: Exception) -> str:

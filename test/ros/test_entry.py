@@ -1,4 +1,4 @@
-"""entry.resolve_params_files: relative params files found in the package share directories."""
+"""entry: relative params files found in the package share directories; SIGINT while stopping."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,3 +35,21 @@ def test_outside_ros_args_and_missing(tmp_path: Path) -> None:
         resolve_params_files(["segmenter", "--ros-args", "--params-file", "x.yaml"], cwd=tmp_path)
     with pytest.raises(ConfigError, match="needs a file"):
         resolve_params_files(["segmenter", "--ros-args", "--params-file"], cwd=tmp_path)
+
+
+def test_only_the_first_sigint_interrupts() -> None:
+    """A second SIGINT while the node stops is ignored wherever it lands (it used to come in the
+    spin's ``finally`` before the clean-up ignored SIGINT: exit -2 with a traceback)."""
+    import os
+    import signal
+
+    from cropweed_ros.ros.entry import _interrupt_once
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        _interrupt_once()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)  # os.kill runs the handler before it returns
+        for _ in range(3):  # later ones are swallowed by the handler itself
+            os.kill(os.getpid(), signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, before)
