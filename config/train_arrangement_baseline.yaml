@@ -24,6 +24,7 @@ data:
     real_plants: 0.0
     real_frames: []
     position_noise: null
+    same_sizes: 0.0
   path: null
   val_sequences: 40
   val_seed: 1000003

@@ -33,7 +33,7 @@ __all__ = [
 Range = tuple[float, float]
 
 
-_SCALARS = ("real_soil", "real_plants")
+_SCALARS = ("real_soil", "real_plants", "same_sizes")
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,9 @@ class FieldVariation:
     real soil (else procedural), ``real_plants`` the share of its plants, crops and weeds alike,
     drawn as real plant cut-outs. ``position_noise``: the crops' Gaussian position noise as a
     fraction of the intra-row distance (None keeps the preset's 0.10; drawn from its own random
-    stream, so the other draws of a field do not change with it).
+    stream, so the other draws of a field do not change with it). ``same_sizes``: the probability
+    that a field's weeds take its crops' area range, so that on such a field size says nothing and
+    only shape, colour and the arrangement tell crop from weed (own random stream too).
     """
 
     row_spacing: Range | None = None
@@ -66,6 +68,7 @@ class FieldVariation:
     real_plants: float = 0.0
     real_frames: tuple[int, ...] = ()   # source frames of the real textures (empty: all six)
     position_noise: Range | None = None
+    same_sizes: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -90,7 +93,7 @@ class FieldVariation:
 
     @property
     def empty(self) -> bool:
-        return self.appearance == 0.0 and self.real_soil == 0.0 and self.real_plants == 0.0 and all(
+        return self.appearance == 0.0 and all(getattr(self, n) == 0.0 for n in _SCALARS) and all(
             getattr(self, f.name) is None for f in dataclasses.fields(self)
             if f.name not in ("appearance", "real_frames") and f.name not in _SCALARS)
 

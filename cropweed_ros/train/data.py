@@ -149,6 +149,8 @@ def sim_config_for(mode: str, preset: str, width: int, height: int, vary: FieldV
             lo, hi = getattr(fld, area)
             scaled: dict[str, Any] = {area: (max(0.05, lo * k), max(0.06, hi * k))}
             fld = dataclasses.replace(fld, **scaled)
+    if vary.same_sizes > 0 and np.random.default_rng([seed, 81]).random() < vary.same_sizes:
+        fld = dataclasses.replace(fld, weed_area_cm2=fld.crop_area_cm2)
     if vary.position_noise is not None:
         lo, hi = vary.position_noise
         fld = dataclasses.replace(fld, position_noise=float(np.random.default_rng([seed, 80]).uniform(lo, hi)))

@@ -114,6 +114,25 @@ def test_position_noise_is_drawn_per_field_without_moving_the_other_draws() -> N
     with pytest.raises(ConfigError, match="data.vary.position_noise: expected min <= max"):
         dataclasses.replace(ARRANGEMENT_VARIATION, position_noise=(0.05, 0.01))
 
+
+def test_same_sizes_gives_weeds_the_crops_sizes_on_some_fields_only() -> None:
+    from cropweed_ros.train.data import GENERALISATION_VARIATION as V
+    mixed = dataclasses.replace(V, same_sizes=0.5)
+    same = 0
+    for k in range(20):
+        a = sim_config_for("realistic", "bonn2016", 64, 48, V, k)
+        b = sim_config_for("realistic", "bonn2016", 64, 48, mixed, k)
+        if b.field.weed_area_cm2 == b.field.crop_area_cm2 != a.field.weed_area_cm2:
+            same += 1
+        # everything else is the same field: the draw comes from its own random stream
+        assert dataclasses.replace(b.field, weed_area_cm2=a.field.weed_area_cm2) == a.field
+        assert b.render == a.render
+    assert 4 <= same <= 16
+    from cropweed_ros.train.config import FieldVariation
+    assert FieldVariation().empty and not FieldVariation(same_sizes=0.5).empty
+    with pytest.raises(ConfigError, match="data.vary.same_sizes"):
+        dataclasses.replace(V, same_sizes=1.5)
+
 def test_generalisation_draws_sizes_and_look_per_field() -> None:
     from cropweed_ros.train.config import FieldVariation
     from cropweed_ros.train.data import GENERALISATION_VARIATION as V
