@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""The pipeline's image resize (``resize_area``) against OpenCV's INTER_AREA, one thread.
+"""The pipeline's resizes against OpenCV's: ``resize_area`` (image down to the model) against
+INTER_AREA, and ``resize_nearest`` (the label mask back up to the camera) against INTER_NEAREST;
+one thread.
 
 A benchmark, not a test: prints the median time of each per frame size and their largest and mean
-difference (grey values). The frame is a smoothed random 4-channel image, or the six shipped real
+difference (grey values; the masks must be equal). The frame is a smoothed random 4-channel image, or the six shipped real
 BoniRob frames when ``--real DIR`` points at a BoniRob chunk at the camera's 1296x966.
 
     python scripts/bench_resize.py
@@ -18,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cropweed_ros.imageops import resize_area
+from cropweed_ros.imageops import resize_area, resize_nearest
 from cropweed_ros.model.bench import median_ms, parse_size
 
 
@@ -52,6 +54,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         kind = "real" if real and imgs[0] is real[0] else "random"
         print(f"| {src} ({kind}) -> {dst} | {direct:.2f} | {ours:.2f} | {direct / ours:.1f}x | "
               f"{max(int(d.max()) for d in diffs)} | {np.mean([d.mean() for d in diffs]):.2f} |")
+    print()
+    print("| model mask -> camera | INTER_NEAREST ms | resize_nearest ms | speed-up | equal |")
+    print("|---|---|---|---|---|")
+    for item in a.sizes.split(","):
+        big, small = (parse_size(s) for s in item.split(":"))
+        lab = rng.integers(0, 3, (small[1], small[0]), dtype=np.uint8)
+        direct = median_ms(lambda m=lab, sz=big: cv2.resize(m, sz, interpolation=cv2.INTER_NEAREST), a.repeats)
+        ours = median_ms(lambda m=lab, sz=big: resize_nearest(m, *sz), a.repeats)
+        same = np.array_equal(resize_nearest(lab, *big), cv2.resize(lab, big, interpolation=cv2.INTER_NEAREST))
+        print(f"| {small[0]}x{small[1]} -> {big[0]}x{big[1]} | {direct:.2f} | {ours:.2f} | {direct / ours:.1f}x | "
+              f"{'yes' if same else 'NO'} |")
     return 0
 
 

@@ -1,10 +1,13 @@
-"""Diagnose the arrangement sequential model on simulated drives (SYNTHETIC data, labels known).
+"""Diagnose a sequential model on simulated drives (SYNTHETIC data, labels known).
 
     python scripts/diagnose_arrangement.py [--model models/cropweed_arrangement_seq.pt]
         [--sequences 2000] [--seed 777] [--fields-per-subset 20] [--out runs/diag_arrangement]
         [--threads 1] [--check-cli] [--no-progress]
 
-Run from the repository root. The data is ``sim:arrangement:N:SEED`` (N = ``--sequences``),
+Run from the repository root. The data is ``sim:arrangement:N:SEED`` (N = ``--sequences``; or
+``--test-set NAME``: ``sim:NAME:N:SEED`` of another arrangement set or of a realistic preset,
+``bonn2016``, ``stuttgart``, ``bonn2017``, for the generalisation models; a preset's fields all
+share its row offset, so "another field's history" there still shows the row line),
 scored exactly as ``cropweed evaluate --model M --data sim:arrangement:N:SEED`` scores it: the
 same drives (one simulated field each, 5 sequences per field), the same keyframe sequences, the
 same resizing, frame cache and history, and the same object-wise metric. The first 100 sequences
@@ -73,11 +76,14 @@ from cropweed_ros.eval.commands import (
 )
 from cropweed_ros.eval.metric import MetricResult, ObjectMetric, format_table
 from cropweed_ros.model.inference import ModelRunner, model_input_size
+from cropweed_ros.sim.config import PRESETS
 from cropweed_ros.sim.simulator import Simulator, sim_info
 from cropweed_ros.train.data import ARRANGEMENT_TEST_SETS, drive_offsets, drive_sequences
 from cropweed_ros.types import ClassId, Frame
 
 CROP, WEED, SOIL = int(ClassId.CROP), int(ClassId.WEED), int(ClassId.SOIL)
+#: the test sets this diagnosis runs on: the arrangement sets and the realistic presets
+TEST_SETS = [*sorted(ARRANGEMENT_TEST_SETS), *sorted(PRESETS)]
 #: model variants: which past codes the target frame is segmented with
 VARIANTS = {"history": "true history", "no_history": "no history (start of drive)",
             "other_field": "another field's history"}
@@ -206,8 +212,8 @@ def run_model(runner: ModelRunner, data: str, progress: bool, odometry: bool = T
     ``odometry``: a ``strip`` model is given where the past frames lie (False: its nominal spacing)."""
     use_offsets = odometry and runner.uses_offsets
     spec = parse_data_spec(data)
-    if spec.kind != "sim" or spec.name not in ARRANGEMENT_TEST_SETS:
-        raise SystemExit(f"{data}: this diagnosis needs sim:arrangement:N:SEED data")
+    if spec.kind != "sim" or spec.name not in TEST_SETS:
+        raise SystemExit(f"{data}: this diagnosis needs sim:NAME:N:SEED data, NAME one of {', '.join(TEST_SETS)}")
     meta = runner.meta
     length = max(_MIN_EVAL_LEN, runner.seq_len)  # the CLI's default --seq-len
     metrics = {v: ObjectMetric() for v in VARIANTS}
@@ -502,9 +508,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default="models/cropweed_arrangement_seq.pt", help="model artifact (.pt)")
     p.add_argument("--sequences", type=int, default=2000, help="N of sim:arrangement:N:SEED (default 2000)")
     p.add_argument("--seed", type=int, default=777, help="SEED of sim:arrangement:N:SEED (default 777)")
-    p.add_argument("--test-set", default="arrangement", choices=sorted(ARRANGEMENT_TEST_SETS),
+    p.add_argument("--test-set", default="arrangement", choices=TEST_SETS,
                    help="NAME of sim:NAME:N:SEED (default arrangement; arrangement-tight: crop position "
-                        "noise 2-2.6 %% of the spacing instead of 10 %%)")
+                        "noise 2-2.6 %% of the spacing instead of 10 %%; a realistic preset for the "
+                        "generalisation models)")
     p.add_argument("--fields-per-subset", type=int, default=20,
                    help="K: fields per subset for the spread of avg F1 (default 20 = 100 sequences)")
     p.add_argument("--out", default="runs/diag_arrangement", help="output folder (default runs/diag_arrangement)")
@@ -586,8 +593,10 @@ def main(argv: list[str] | None = None) -> int:
                                "t_grid_sigma": T_GRID.tolist(), "fit_step_m": FIT_STEP},
            "cli_check": cli_check, "runtime_s": runtime, "torch_threads": a.threads}
     (out / "diagnosis.json").write_text(json.dumps(doc, indent=1) + "\n")
-    md = [f"# Arrangement model diagnosis: {data} (SYNTHETIC)", "",
-          "SYNTHETIC data: simulated arrangement drives (binary blobs), not real fields.", "",
+    what = ("simulated arrangement drives (binary blobs)" if a.test_set in ARRANGEMENT_TEST_SETS
+            else f"simulated drives of the realistic {a.test_set} preset")
+    md = [f"# Sequential model diagnosis: {data} (SYNTHETIC)", "",
+          f"SYNTHETIC data: {what}, not real fields.", "",
           f"Produced by `{command.strip()}` (code {doc['code']}); {timing}.", "", head + ".", "",
           "## 1-2. Object-wise metric, as `cropweed evaluate` (%)", "",
           "No history: the current frame's code stands in for every past code (start of a drive). "

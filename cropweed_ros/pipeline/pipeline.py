@@ -18,11 +18,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import cv2
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, InputError
-from ..imageops import resize_area
+from ..imageops import resize_area, resize_nearest
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent
@@ -244,7 +243,7 @@ class Pipeline:
         keyframe = self.history.offer(pose, step.code, cam)
         labels = step.labels
         if labels.shape != (cam.height, cam.width):
-            labels = cv2.resize(labels, (cam.width, cam.height), interpolation=cv2.INTER_NEAREST)
+            labels = resize_nearest(labels, cam.width, cam.height)
 
         warnings: list[str] = []
         targets: tuple[WeedTarget, ...] = ()

@@ -69,3 +69,20 @@ def test_resize_area_is_inter_area_up_to_the_window_edges() -> None:
     for src, size in (((384, 512, 4), (256, 192)), ((483, 648, 4), (128, 96))):
         im = img[:src[0], :src[1]].copy()
         np.testing.assert_array_equal(resize_area(im, *size), cv2.resize(im, size, interpolation=cv2.INTER_AREA))
+
+
+def test_resize_nearest_equals_opencv_nearest() -> None:
+    from cropweed_ros.imageops import resize_nearest
+    rng = np.random.default_rng(5)
+    lab = rng.integers(0, 3, (96, 128), dtype=np.uint8)
+    assert resize_nearest(lab, 128, 96) is lab
+    sizes = [(1296, 966), (512, 384), (1000, 750), (64, 48), (129, 97), (7, 5)]
+    sizes += [tuple(int(v) for v in rng.integers(1, 1500, 2)) for _ in range(40)]
+    for w, h in sizes:
+        ref = cv2.resize(lab, (w, h), interpolation=cv2.INTER_NEAREST)
+        out = resize_nearest(lab, w, h)
+        assert out.dtype == np.uint8
+        np.testing.assert_array_equal(out, ref, err_msg=f"{w}x{h}")
+    rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)  # channels ride along
+    np.testing.assert_array_equal(resize_nearest(rgb, 333, 250),
+                                  cv2.resize(rgb, (333, 250), interpolation=cv2.INTER_NEAREST))
