@@ -327,7 +327,7 @@ def load_train_config(path: str | Path) -> TrainConfig:
     return load_yaml(TrainConfig, path)
 
 
-def add_tuning_arguments(p: Any) -> None:
+def add_tuning_arguments(p: Any, init_from_help: str | None = None) -> None:
     """The options ``cropweed train`` and ``cropweed experiment`` share beyond epochs and device:
     ``--lr``, ``--past-frames``, ``--init-from`` (read back by :func:`cli_overrides`)."""
     p.add_argument("--lr", type=float, help="override the peak learning rate (optim.lr)")
@@ -335,8 +335,8 @@ def add_tuning_arguments(p: Any) -> None:
                    help="gradients through the earlier frames' encoder passes (backprop, the default) or not "
                         "(no_grad: cheaper steps)")
     p.add_argument("--init-from", metavar="WEIGHTS",
-                   help="start from these weights (a run's .ckpt or a model .pt of the same network); "
-                        "optimiser, schedule and best score start fresh (fine-tuning)")
+                   help=init_from_help or ("start from these weights (a run's .ckpt or a model .pt of the same "
+                                           "network); optimiser, schedule and best score start fresh (fine-tuning)"))
 
 
 def cli_overrides(args: Any) -> dict[str, object]:

@@ -160,10 +160,12 @@ def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]
 
 def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False, resume: bool = False,
                    overrides: dict[str, object] | None = None, sequences: int | None = None,
-                   log: Any = None, variants: tuple[str, ...] = VARIANTS) -> dict[str, Any]:
+                   log: Any = None, variants: tuple[str, ...] = VARIANTS,
+                   variant_overrides: dict[str, dict[str, object]] | None = None) -> dict[str, Any]:
     """Train the variants (default both), evaluate them on the experiment's test sets, write
     results.json/.md. Training one variant per process (``variants``) lets two run side by side;
-    a later run with ``resume`` over both finds them trained and only evaluates."""
+    a later run with ``resume`` over both finds them trained and only evaluates.
+    ``variant_overrides``: more overrides for one variant (e.g. its ``init_from``)."""
     from ..eval.commands import DataSpec, evaluate
     from ..model.inference import ModelRunner
     from .loop import train
@@ -179,8 +181,9 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
         raise ConfigError(f"unknown variant(s) {unknown}; known: {list(VARIANTS)}")
     for variant in variants:
         cfg = recipe(experiment, variant, quick)
-        if overrides:
-            cfg = config_with_overrides(cfg, overrides)
+        mine = {**(overrides or {}), **(variant_overrides or {}).get(variant, {})}
+        if mine:
+            cfg = config_with_overrides(cfg, mine)
         run_dir = out / variant
         say(f"[{experiment}] training {variant} -> {run_dir}")
         res = train(cfg, run_dir, resume=resume and (run_dir / "last.ckpt").is_file())
@@ -241,17 +244,42 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps-per-epoch", type=int, help="override the recipe's steps per epoch")
     p.add_argument("--sequences", type=int, help=f"test sequences per test set (default {EVAL_SEQUENCES})")
     p.add_argument("--device", help="training device (auto, cpu, cuda, cuda:N)")
-    add_tuning_arguments(p)
+    add_tuning_arguments(p, init_from_help=(
+        "start from these weights (a run's .ckpt or a model .pt of the same network), or per variant: "
+        "sequential=A.pt,baseline=B.pt; optimiser, schedule and best score start fresh (fine-tuning)"))
+    p.add_argument("--data-seed", type=int,
+                   help="override data.seed (which simulated fields train: a fine-tune on fresh fields)")
     p.add_argument("--variants", default=",".join(VARIANTS),
                    help="comma-separated variants to train and evaluate (default: %(default)s); "
                         "train one per process to use two cores, then rerun with --resume for the table")
 
 
+def split_init_from(value: str | None) -> tuple[str | None, dict[str, dict[str, object]]]:
+    """``--init-from``: one weights file for every variant, or ``variant=PATH`` pairs, comma
+    separated: (common path or None, {variant: {"init_from": PATH}})."""
+    if not value or "=" not in value:
+        return value, {}
+    per: dict[str, dict[str, object]] = {}
+    for item in value.split(","):
+        name, sep, path = item.partition("=")
+        name, path = name.strip(), path.strip()
+        if not sep or name not in VARIANTS or not path:
+            raise ConfigError(f"--init-from {value!r}: expected one PATH or VARIANT=PATH pairs, "
+                              f"VARIANT one of {list(VARIANTS)}")
+        per[name] = {"init_from": path}
+    return None, per
+
+
 def run(args: argparse.Namespace) -> int:
+    common, per_variant = split_init_from(getattr(args, "init_from", None))
+    args.init_from = common
     overrides = cli_overrides(args)
+    if args.data_seed is not None:
+        overrides["data.seed"] = args.data_seed
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
     summary = run_experiment(args.experiment, args.out, quick=args.quick, resume=args.resume,
-                             overrides=overrides, sequences=args.sequences, log=print, variants=variants)
+                             overrides=overrides, sequences=args.sequences, log=print, variants=variants,
+                             variant_overrides=per_variant)
     json_path, md_path = summary["files"]
     print()
     print(Path(md_path).read_text())

@@ -58,3 +58,23 @@ def test_tight_arrangement_recipe_differs_only_in_the_position_noise() -> None:
             "intra_weed": {"recall": 0.3, "precision": 0.2}, "mean_iou": 0.3}
     table = markdown_table("arrangement-tight", {"arrangement-tight": {"sequential": fake}})
     assert "| arrangement-tight | sequential | SYNTHETIC (this run) |" in table and "84.2" in table
+
+
+def test_fine_tune_each_variant_from_its_own_weights(tmp_path: Path) -> None:
+    from cropweed_ros.train.experiments import split_init_from
+    assert split_init_from(None) == (None, {})
+    assert split_init_from("a.pt") == ("a.pt", {})
+    assert split_init_from("sequential=a.pt, baseline=b.pt") == (
+        None, {"sequential": {"init_from": "a.pt"}, "baseline": {"init_from": "b.pt"}})
+    for bad in ("sequential=", "other=a.pt", "sequential=a.pt,b.pt"):
+        with pytest.raises(ConfigError, match="--init-from"):
+            split_init_from(bad)
+    first = tmp_path / "first"
+    assert main(["experiment", "arrangement", "--out", str(first), "--quick"]) == 0
+    again = tmp_path / "again"
+    assert main(["experiment", "arrangement", "--out", str(again), "--quick", "--data-seed", "5", "--init-from",
+                 f"sequential={first / 'sequential' / 'model.pt'},baseline={first / 'baseline' / 'model.pt'}"]) == 0
+    runs = json.loads((again / "results.json").read_text())["runs"]
+    for v in ("sequential", "baseline"):
+        assert runs[v]["config"]["init_from"] == str(first / v / "model.pt")
+        assert runs[v]["config"]["data"]["seed"] == 5
