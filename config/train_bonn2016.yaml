@@ -24,7 +24,7 @@ data:
     real_plants: 0.3
     real_frames: []
     position_noise: null
-    same_sizes: 0.0
+    same_sizes: 0.5
   path: null
   val_sequences: 40
   val_seed: 1000003

@@ -80,11 +80,14 @@ ARRANGEMENT_TEST_SETS: dict[str, FieldVariation] = {
 #: layout as above (weed pressure 30-150 %), crop areas x 0.1-1.5 and weed areas x 0.3-2 of the
 #: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's; half
 #: of the fields on real soil and 30 % of the plants (crops and weeds alike) real cut-outs, from the
-#: shipped BoniRob frames (:mod:`~cropweed_ros.sim.realtex`).
+#: shipped BoniRob frames (:mod:`~cropweed_ros.sim.realtex`); on half of the fields the weeds take
+#: the crops' sizes (``same_sizes``), so that size is no shortcut: without it the baseline learnt
+#: "large = weed" and called most of stuttgart's crops weed (avg F1 50.5; 77.3 after a 1,200-step
+#: fine-tune with it, docs/experiments.md).
 GENERALISATION_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
                                           weed_pressure=(0.3, 1.5), row_offset=(-0.30, 0.30),
                                           crop_size_scale=(0.1, 1.5), weed_size_scale=(0.3, 2.0),
-                                          appearance=0.6, real_soil=0.5, real_plants=0.3)
+                                          appearance=0.6, real_soil=0.5, real_plants=0.3, same_sizes=0.5)
 
 
 #: training sequences of a simulated field start at a random one of its first frames (2 fps: 40 s)

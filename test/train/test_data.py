@@ -116,8 +116,9 @@ def test_position_noise_is_drawn_per_field_without_moving_the_other_draws() -> N
 
 
 def test_same_sizes_gives_weeds_the_crops_sizes_on_some_fields_only() -> None:
-    from cropweed_ros.train.data import GENERALISATION_VARIATION as V
-    mixed = dataclasses.replace(V, same_sizes=0.5)
+    from cropweed_ros.train.data import GENERALISATION_VARIATION as mixed
+    assert mixed.same_sizes == 0.5
+    V = dataclasses.replace(mixed, same_sizes=0.0)
     same = 0
     for k in range(20):
         a = sim_config_for("realistic", "bonn2016", 64, 48, V, k)
