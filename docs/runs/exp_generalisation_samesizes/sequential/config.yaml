@@ -1,8 +1,4 @@
-# Fine-tune of models/cropweed_bonn2016_seq.pt (the generalisation sequential) for 1,200 steps on fresh fields (data seed 1)
-# where half of the fields give the weeds the crops' sizes (vary.same_sizes 0.5): size says
-# nothing there. Adam 3e-4, cosine. Both models get the same data and steps.
-# cropweed train --config docs/runs/exp_generalisation_samesizes/sequential.yaml --out runs/gen_samesizes_sequential
-name: generalisation_sequential_samesizes
+name: generalisation_sequential
 data:
   source: sim
   mode: realistic
@@ -119,4 +115,4 @@ checkpoint_every: 1
 export: best
 progress: true
 past_frames: backprop
-init_from: models/cropweed_bonn2016_seq.pt
+init_from: docs/runs/exp_generalisation/sequential/model.pt

@@ -1,8 +1,4 @@
-# Fine-tune of models/cropweed_bonn2016_baseline.pt (the generalisation baseline) for 1,200 steps on fresh fields (data seed 1)
-# where half of the fields give the weeds the crops' sizes (vary.same_sizes 0.5): size says
-# nothing there. Adam 3e-4, cosine. Both models get the same data and steps.
-# cropweed train --config docs/runs/exp_generalisation_samesizes/baseline.yaml --out runs/gen_samesizes_baseline
-name: generalisation_baseline_samesizes
+name: generalisation_baseline
 data:
   source: sim
   mode: realistic
@@ -119,4 +115,4 @@ checkpoint_every: 1
 export: best
 progress: true
 past_frames: backprop
-init_from: models/cropweed_bonn2016_baseline.pt
+init_from: docs/runs/exp_generalisation/baseline/model.pt
