@@ -81,9 +81,9 @@ ARRANGEMENT_TEST_SETS: dict[str, FieldVariation] = {
 #: preset's, and the look (soil/plant colour, NIR, texture, light) drawn around the preset's; half
 #: of the fields on real soil and 30 % of the plants (crops and weeds alike) real cut-outs, from the
 #: shipped BoniRob frames (:mod:`~cropweed_ros.sim.realtex`); on half of the fields the weeds take
-#: the crops' sizes (``same_sizes``), so that size is no shortcut: without it the baseline called
-#: most of stuttgart's crops weed (avg F1 50.5, crop recall 18.7 %; 77.3 / 70.6 % after a
-#: 1,200-step fine-tune with it, README "Generalisation").
+#: the crops' sizes (``same_sizes``), so that size is no shortcut. Measured in a 1,200-step
+#: baseline fine-tune against the same without it: stuttgart 77.3 vs 74.5, bonn2017 83.2 vs 81.8,
+#: bonn2016 81.5 vs 83.6 (README "Generalisation").
 GENERALISATION_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spacing=(0.15, 0.25),
                                           weed_pressure=(0.3, 1.5), row_offset=(-0.30, 0.30),
                                           crop_size_scale=(0.1, 1.5), weed_size_scale=(0.3, 2.0),
