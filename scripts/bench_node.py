@@ -39,7 +39,13 @@ from cropweed_ros.errors import CropweedError, ModelLoadError
 from cropweed_ros.model import default_model_path
 from cropweed_ros.model.artifact import ModelMetadata, export_model, read_metadata
 from cropweed_ros.model.bench import measure
-from cropweed_ros.model.inference import ModelRunner, configure_threads, model_input_size
+from cropweed_ros.model.inference import (
+    BACKENDS,
+    InferenceOptions,
+    ModelRunner,
+    configure_threads,
+    model_input_size,
+)
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.model.profile import cpu_model
 from cropweed_ros.ros.benchtools import (
@@ -74,6 +80,8 @@ def _args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=2024, help="simulator seed (default %(default)s)")
     p.add_argument("--preset", default="bonn2016", help="simulator preset (default %(default)s)")
     p.add_argument("--threads", type=int, default=1, help="torch threads, node and model-only (default 1)")
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
+                   help="inference path, node parameter and model alone alike (default %(default)s: the node's)")
     p.add_argument("--warmup", type=int, default=100,
                    help="frames before memory and latency statistics start (default %(default)s)")
     p.add_argument("--model-frames", type=int, default=200,
@@ -163,7 +171,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
     exe = resolve_executable("segmenter")
     print(f"starting the node: {exe.describe()}; DDS on loopback, domain {env['ROS_DOMAIN_ID']}")
     params = {"model_path": str(model.resolve()), "policy": "lockstep", "publish_overlay": False,
-              "threads": args.threads, "odom_wait": float(args.odom_wait)}
+              "threads": args.threads, "odom_wait": float(args.odom_wait), "backend": args.backend}
     proc = NodeProcess(exe, params, env, work / "segmenter.log")
     ctx = rclpy.context.Context()
     lock = threading.Lock()
@@ -267,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{drive['bag_mb']} MB written in {drive['write_s']} s")
 
         # the model alone, as the node runs it: default InferenceOptions, same threads, same resize
-        runner = ModelRunner.from_artifact(model, expect_channels=4)
+        runner = ModelRunner.from_artifact(model, expect_channels=4, options=InferenceOptions(backend=args.backend))
         w, h = model_input_size(camera, SegmenterParams().camera_height, meta)
         resized = [cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images]
         half = max(1, args.model_frames // 2)
@@ -356,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
             "diagnostics_periods": diag["periods"], "diagnostics_final": final,
             "node": {"executable": res["executable"], "exit_code": res["node_exit_code"],
                      "params": {"policy": "lockstep", "publish_overlay": False, "threads": args.threads,
-                                "odom_wait": args.odom_wait}},
+                                "odom_wait": args.odom_wait, "backend": args.backend}},
             "model": {"path": str(model), "kind": model_kind, "input": f"{w}x{h}",
                       "ground_resolution_m": meta.ground_resolution_m, "seq_len": runner.seq_len,
                       "options": runner.options.name},
