@@ -29,13 +29,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from cropweed_ros.bags.rosbag_io import write_bag
 from cropweed_ros.errors import CropweedError, ModelLoadError
+from cropweed_ros.imageops import resize_area
 from cropweed_ros.model import default_model_path
 from cropweed_ros.model.artifact import ModelMetadata, export_model, read_metadata
 from cropweed_ros.model.bench import measure
@@ -274,10 +274,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"      {drive['distinct_frames']} distinct frames rendered in {drive['render_s']} s, bag "
               f"{drive['bag_mb']} MB written in {drive['write_s']} s")
 
-        # the model alone, as the node runs it: default InferenceOptions, same threads, same resize
+        # the model alone, as the node runs it: the same backend, threads and resize
         runner = ModelRunner.from_artifact(model, expect_channels=4, options=InferenceOptions(backend=args.backend))
         w, h = model_input_size(camera, SegmenterParams().camera_height, meta)
-        resized = [cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images]
+        resized = [resize_area(im, w, h) for im in images]
         half = max(1, args.model_frames // 2)
         print(f"[2/4] model alone before the replay: {half} steps at {w}x{h}")
         model_before = _model_only(runner, resized, half)

@@ -41,9 +41,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"one OpenCV thread, median of {a.repeats}; differences in grey values")
     print("| source -> model input | INTER_AREA ms | resize_area ms | speed-up | max diff | mean diff |")
     print("|---|---|---|---|---|---|")
-    for item in a.sizes.split(","):
-        src, dst = item.split(":")
-        (sw, sh), (dw, dh) = parse_size(src), parse_size(dst)
+    pairs = [tuple(parse_size(s) for s in item.split(":")) for item in a.sizes.split(",")]
+    for (sw, sh), (dw, dh) in pairs:
+        src, dst = f"{sw}x{sh}", f"{dw}x{dh}"
         imgs = [r for r in real if r.shape[:2] == (sh, sw)] or [
             cv2.GaussianBlur(rng.integers(0, 256, (sh, sw, 4), dtype=np.uint8), (7, 7), 2.0)]
         size = (dw, dh)
@@ -57,8 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print("| model mask -> camera | INTER_NEAREST ms | resize_nearest ms | speed-up | equal |")
     print("|---|---|---|---|---|")
-    for item in a.sizes.split(","):
-        big, small = (parse_size(s) for s in item.split(":"))
+    for big, small in pairs:
         lab = rng.integers(0, 3, (small[1], small[0]), dtype=np.uint8)
         direct = median_ms(lambda m=lab, sz=big: cv2.resize(m, sz, interpolation=cv2.INTER_NEAREST), a.repeats)
         ours = median_ms(lambda m=lab, sz=big: resize_nearest(m, *sz), a.repeats)
