@@ -55,7 +55,9 @@ from cropweed_ros.ros.benchtools import (
     looped_frames,
     memory_trend,
     read_rss_mb,
+    read_thread_cpu_s,
     summarise,
+    thread_cpu_delta,
 )
 from cropweed_ros.ros.params import SegmenterParams
 from cropweed_ros.sim.config import preset
@@ -181,6 +183,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
     sampler: RssSampler | None = None
     samples: list[RssSample] = []
     own_rss: list[float] = []
+    thread_cpu: dict[str, float] = {}
     try:
         proc.wait_ready(args.timeout)
         rss_ready = read_rss_mb(proc.proc.pid)
@@ -211,7 +214,9 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
         sampler = RssSampler(proc.proc.pid, progress, 0.5).start()
         replayer = BagReplayer(node, bag, lockstep=True, keep_masks=False, timeout=args.timeout)
         own_rss.append(read_rss_mb(os.getpid()))
+        cpu_before = read_thread_cpu_s(proc.proc.pid)
         stats = replayer.run()
+        thread_cpu = thread_cpu_delta(cpu_before, read_thread_cpu_s(proc.proc.pid))
         own_rss.append(read_rss_mb(os.getpid()))
         spin_for(node, ctx, 1.5)  # the last /diagnostics period, for the totals
         samples = sampler.stop()
@@ -223,7 +228,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
         rclpy.try_shutdown(context=ctx)
         rc = proc.stop()
     return {"executable": exe.describe(), "stats": stats, "diags": diags, "arrivals": arrivals,
-            "samples": samples, "node_exit_code": rc, "rss_ready_mb": rss_ready, "bench_rss_mb": own_rss}
+            "samples": samples, "node_exit_code": rc, "thread_cpu_s": thread_cpu, "rss_ready_mb": rss_ready, "bench_rss_mb": own_rss}
 
 
 def _diag_figures(diags: list[tuple[float, dict[str, str]]], warmup: int) -> dict[str, Any]:
@@ -332,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     print("  overhead breakdown (ms of the means): model slower in the node "
           f"{breakdown['model_slowdown_in_node']:+.1f}, resize + upscale + targets "
           f"{breakdown['resize_targets']:+.1f}, queue + odometry wait + publish {breakdown['node_plumbing']:+.1f}")
+    per_frame = {k: v * 1e3 / max(stats.masks, 1) for k, v in res["thread_cpu_s"].items()}
+    print("  node CPU per frame over the replay, by thread (ms): " + ", ".join(
+        f"{k} {v:.1f}" for k, v in list(per_frame.items())[:6]))
     m = mem.as_dict()
     print(f"  node RSS: ready {res['rss_ready_mb']:.1f} MB, after {args.warmup} frames {m['rss_warm_mb']} MB, "
           f"end {m['rss_end_mb']} MB, max {m['rss_max_mb']} MB, slope {m['slope_mb_per_1000_frames']} MB/1000 "
@@ -358,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
             "overhead_met": bool(overhead <= TARGET_OVERHEAD),
             "node_model_over_model_alone": round(node_model.mean / model_alone.mean, 4),
             "overhead_breakdown_ms": {k: round(v, 2) for k, v in breakdown.items()},
+            "node_cpu_ms_per_frame_by_thread": {k: round(v, 2) for k, v in per_frame.items()},
             "memory": {**m, "rss_ready_mb": round(res["rss_ready_mb"], 1),
                        "series": [[round(s.seconds, 2), s.frames, round(s.rss_mb, 1)] for s in res["samples"]]},
             "bench_process_rss_mb": [round(v, 1) for v in res["bench_rss_mb"]],

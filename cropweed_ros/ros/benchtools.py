@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..types import CameraModel, Frame
 
-__all__ = ["read_rss_mb", "RssSample", "RssSampler", "LatencySummary", "summarise", "MemoryTrend",
+__all__ = ["read_rss_mb", "read_thread_cpu_s", "thread_cpu_delta", "RssSample", "RssSampler", "LatencySummary", "summarise", "MemoryTrend",
            "memory_trend", "looped_frames"]
 
 
@@ -36,6 +36,33 @@ def read_rss_mb(pid: int, proc: Path = Path("/proc")) -> float:
                 return int(parts[1]) / 1024.0  # kB -> MiB
             break
     raise InputError(f"{path}: no VmRSS line (a zombie or kernel thread?)")
+
+
+def read_thread_cpu_s(pid: int, proc: Path = Path("/proc")) -> dict[str, float]:
+    """CPU seconds (user + system) per thread of process ``pid``, summed by thread name
+    (``/proc/<pid>/task/*/stat``; names such as ``python``/``segmenter`` for the main thread)."""
+    import os
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    try:
+        tasks = list((proc / str(pid) / "task").iterdir())
+    except OSError as err:
+        raise InputError(f"{proc / str(pid)}: cannot list the threads ({err})") from err
+    for task in tasks:
+        try:
+            text = (task / "stat").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        name = text[text.index("(") + 1:text.rindex(")")]
+        fields = text[text.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+    return out
+
+
+def thread_cpu_delta(before: dict[str, float], after: dict[str, float]) -> dict[str, float]:
+    """CPU seconds each thread name used between two :func:`read_thread_cpu_s` readings, largest first."""
+    delta = {k: after[k] - before.get(k, 0.0) for k in after}
+    return dict(sorted(((k, v) for k, v in delta.items() if v > 0), key=lambda kv: -kv[1]))
 
 
 @dataclass(frozen=True)

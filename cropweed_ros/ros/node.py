@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,14 +28,15 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-from .. import codec
-from ..codec import InputIssue
+from .. import cdr, codec
+from ..codec import CodecError, InputIssue
 from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
 from ..model.inference import InferenceOptions, ModelRunner, configure_threads
@@ -78,6 +79,17 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
     return ModelRunner.from_artifact(path, params.device, expect_channels=4, options=options)
 
 
+def _name_os_thread(name: str) -> None:
+    """Give the calling thread an OS-level name (Linux prctl PR_SET_NAME; a no-op elsewhere):
+    Python 3.11's thread names stay inside Python."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        libc.prctl(15, name.encode()[:15], 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 class SegmenterNode(Node):
     """Crop/weed segmentation of a 4-channel camera stream; see docs/node.md for the interface."""
 
@@ -103,22 +115,28 @@ class SegmenterNode(Node):
         self._pipe_counters: dict[str, Any] = {}
 
         in_qos, out_qos = self._qos()
-        self.pub_mask = self.create_publisher(Image, "~/label_mask", out_qos)
-        self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos)
-        self.pub_targets = self.create_publisher(PoseArray, "~/weed_targets", out_qos)
-        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos)
-        self.pub_target_data = self.create_publisher(PointCloud2, "~/targets", out_qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        # two-argument callbacks: rclpy then passes the message info (DDS sequence numbers: lost frames)
+        # no QoS event handlers on the outputs: rclpy's default pair per publisher (incompatible QoS,
+        # incompatible type) made every executor wake-up ~180 us dearer (12 more waitables); a
+        # subscriber with an incompatible QoS still reports it on its side, and the inputs keep theirs
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self.pub_mask = self.create_publisher(Image, "~/label_mask", out_qos, event_callbacks=quiet)
+        self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos, event_callbacks=quiet)
+        self.pub_targets = self.create_publisher(PoseArray, "~/weed_targets", out_qos, event_callbacks=quiet)
+        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos, event_callbacks=quiet)
+        self.pub_target_data = self.create_publisher(PointCloud2, "~/targets", out_qos, event_callbacks=quiet)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=quiet)
+        # inputs arrive as CDR bytes (raw=True) read by cdr: no rclpy message objects, pixels not
+        # copied. Two-argument callbacks: rclpy then passes the message info (DDS sequence numbers:
+        # lost frames)
         if p.input_mode == "rgbn":
-            self.create_subscription(Image, p.image_topic, lambda m, i: self._on_rgbn(m, i), in_qos)
-            self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos)
+            self.create_subscription(Image, p.image_topic, lambda m, i: self._on_rgbn(m, i), in_qos, raw=True)
+            self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos, raw=True)
         else:
-            self.create_subscription(Image, p.rgb_topic, lambda m, i: self._on_rgb(m, i), in_qos)
-            self.create_subscription(Image, p.nir_topic, lambda m, i: self._on_nir(m, i), in_qos)
-            self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos)
+            self.create_subscription(Image, p.rgb_topic, lambda m, i: self._on_rgb(m, i), in_qos, raw=True)
+            self.create_subscription(Image, p.nir_topic, lambda m, i: self._on_nir(m, i), in_qos, raw=True)
+            self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos, raw=True)
         odom_qos = in_qos if self._lockstep else QoSProfile(depth=100, reliability=in_qos.reliability)
-        self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos)
+        self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos, raw=True)
         # on the steady clock: with use_sim_time the ROS clock stops when a replay pauses or ends,
         # and /diagnostics must go on reporting (the frames still being processed, a stalled input)
         self.create_timer(p.diagnostics_period, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -172,10 +190,24 @@ class SegmenterNode(Node):
             logger = self._loggers[kind] = self.get_logger().get_child(kind)
         logger.warning(message, throttle_duration_sec=LOG_THROTTLE_S)
 
-    def _on_camera_info(self, msg: CameraInfo) -> None:
-        self._take(self.feeder.on_camera_info(msg))  # the first frame may have waited for it
+    def _read(self, reader: Callable[[bytes, str], Any], raw: bytes, topic: str) -> Any:
+        """The message read from its CDR bytes, or None (counted and logged) when they do not decode."""
+        try:
+            return reader(raw, topic)
+        except CodecError as err:
+            self._fail(err.issue.value, str(err))
+            return None
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_camera_info(self, raw: bytes) -> None:
+        topic = self.params.camera_info_topic if self.params.input_mode == "rgbn" else self.params.rgb_camera_info_topic
+        msg = self._read(cdr.read_camera_info, raw, topic)
+        if msg is not None:
+            self._take(self.feeder.on_camera_info(msg))  # the first frame may have waited for it
+
+    def _on_odom(self, raw: bytes) -> None:
+        msg = self._read(cdr.read_odometry, raw, self.params.odom_topic)
+        if msg is None:
+            return
         got = self.feeder.on_odometry(msg)
         if isinstance(got, Rejected):
             self._fail(got.issue.value, got.message)
@@ -185,17 +217,23 @@ class SegmenterNode(Node):
             self._odom_latest = max(self._odom_latest, got.stamp)
             self._odom_cond.notify_all()
 
-    def _on_rgbn(self, msg: Image, info: Any = None) -> None:
+    def _on_rgbn(self, raw: bytes, info: Any = None) -> None:
         self._count_lost(self.params.image_topic, info)
-        self._take(self.feeder.on_image(msg))
+        msg = self._read(cdr.read_image, raw, self.params.image_topic)
+        if msg is not None:
+            self._take(self.feeder.on_image(msg))
 
-    def _on_rgb(self, msg: Image, info: Any = None) -> None:
+    def _on_rgb(self, raw: bytes, info: Any = None) -> None:
         self._count_lost(self.params.rgb_topic, info)
-        self._take(self.feeder.on_rgb(msg))
+        msg = self._read(cdr.read_image, raw, self.params.rgb_topic)
+        if msg is not None:
+            self._take(self.feeder.on_rgb(msg))
 
-    def _on_nir(self, msg: Image, info: Any = None) -> None:
+    def _on_nir(self, raw: bytes, info: Any = None) -> None:
         self._count_lost(self.params.nir_topic, info)
-        self._take(self.feeder.on_nir(msg))
+        msg = self._read(cdr.read_image, raw, self.params.nir_topic)
+        if msg is not None:
+            self._take(self.feeder.on_nir(msg))
 
     def _count_lost(self, topic: str, info: Any) -> None:
         """Frames the middleware dropped before the callback (a full subscription queue at a fast
@@ -233,6 +271,7 @@ class SegmenterNode(Node):
     # --- worker -------------------------------------------------------------------------------------
 
     def _work(self) -> None:
+        _name_os_thread("cw_worker")  # so that top -H, py-spy and bench_node tell it from the executor
         while not self._mailbox.closed:
             job = self._mailbox.get(timeout=0.2)
             if job is None:

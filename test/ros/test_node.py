@@ -15,6 +15,7 @@ pytest.importorskip("sensor_msgs")
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import serialize_message as raw  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
 from cropweed_ros.model.inference import ModelRunner  # noqa: E402
@@ -58,15 +59,15 @@ class Harness:
         wait_for(lambda: self.node.pub_mask.get_subscription_count() > 0, what="probe subscription")
 
     def camera_info(self) -> None:
-        self.node._on_camera_info(convert.camera_info_from_model(CAMERA, convert.make_header(0.0, "cam")))
+        self.node._on_camera_info(raw(convert.camera_info_from_model(CAMERA, convert.make_header(0.0, "cam"))))
 
     def image(self, img: np.ndarray, t: float, encoding: str = "rgba8") -> Image:
         msg = convert.image_from_rgbn(img, convert.make_header(t, "cam"), encoding)
-        self.node._on_rgbn(msg)
+        self.node._on_rgbn(raw(msg))
         return msg
 
     def odom(self, t: float) -> None:
-        self.node._on_odom(convert.odometry_from_pose(pose(t)))
+        self.node._on_odom(raw(convert.odometry_from_pose(pose(t))))
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -178,11 +179,11 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         h.camera_info()
     if kind in ("encoding", "step", "size", "empty"):
         msg = convert.image_from_rgbn(img, convert.make_header(1.0, "cam"))
-        h.node._on_rgbn(_bad_image(kind, msg))
+        h.node._on_rgbn(raw(_bad_image(kind, msg)))
     elif kind == "odometry":
         bad = convert.odometry_from_pose(pose(1.0))
         bad.pose.pose.position.y = math.inf
-        h.node._on_odom(bad)
+        h.node._on_odom(raw(bad))
     elif kind == "no_camera_info":
         h.image(img, 0.5)  # before any CameraInfo: skipped once the next one comes
         h.image(img, 1.0)  # kept until the CameraInfo comes
@@ -216,6 +217,17 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
     assert int(values["frames processed"]) == n + 1
 
 
+def test_bytes_that_do_not_decode_are_counted_and_next_frame_served(harness_factory, runner) -> None:
+    h = harness_factory(runner)
+    h.camera_info()
+    h.node._on_rgbn(b"\x00\x01\x00\x00\x05")  # a truncated CDR message
+    h.node._on_odom(b"not cdr")
+    h.node._on_camera_info(b"")
+    h.image(frames(1)[0], 2.0)
+    wait_for(lambda: len(h.masks) == 1 and h.node.stats.processed == 1, what="the good frame's mask")
+    assert h.node.stats.snapshot().errors == {"deserialise": 3}
+
+
 def test_latest_policy_drops_older_pending_frame(harness_factory, tiny_model) -> None:
     gated = GatedRunner.from_artifact(tiny_model, expect_channels=4)
     gated.gate = threading.Event()
@@ -239,8 +251,8 @@ def test_separate_mode_pairs_by_stamp(harness_factory, runner) -> None:
     img = frames(1)[0]
 
     def pair(t_rgb: float, t_nir: float) -> None:
-        h.node._on_rgb(convert.image_from_array(img[:, :, 2::-1], "bgr8", convert.make_header(t_rgb, "cam")))
-        h.node._on_nir(convert.image_from_array(img[:, :, 3], "mono8", convert.make_header(t_nir, "cam")))
+        h.node._on_rgb(raw(convert.image_from_array(img[:, :, 2::-1], "bgr8", convert.make_header(t_rgb, "cam"))))
+        h.node._on_nir(raw(convert.image_from_array(img[:, :, 3], "mono8", convert.make_header(t_nir, "cam"))))
 
     pair(1.0, 1.004)
     wait_for(lambda: len(h.masks) == 1, what="paired mask")
@@ -336,6 +348,7 @@ from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.ros import convert
 from cropweed_ros.ros.node import SegmenterNode
 from cropweed_ros.types import CameraModel
+from rclpy.serialization import serialize_message as raw
 
 def rss():
     for line in Path("/proc/self/status").read_text().splitlines():
@@ -349,11 +362,11 @@ model = export_model(SequentialFCN(cfg), ModelMetadata(network=cfg, input_width=
 rclpy.init()
 node = SegmenterNode(ModelRunner.from_artifact(model, expect_channels=4))
 cam = CameraModel(128, 96, 212.5, 212.5, 63.5, 47.5)
-node._on_camera_info(convert.camera_info_from_model(cam, convert.make_header(0.0, "cam")))
+node._on_camera_info(raw(convert.camera_info_from_model(cam, convert.make_header(0.0, "cam"))))
 img = np.random.default_rng(0).integers(0, 256, (96, 128, 4), dtype=np.uint8)
 
 def good(t, n):
-    node._on_rgbn(convert.image_from_rgbn(img, convert.make_header(t, "cam")))
+    node._on_rgbn(raw(convert.image_from_rgbn(img, convert.make_header(t, "cam"))))
     end = time.monotonic() + 30
     while node.stats.processed < n and time.monotonic() < end:
         time.sleep(0.01)
@@ -364,9 +377,12 @@ gc.collect()
 base = rss()
 msg = Image(header=convert.make_header(10.0, "cam"), height=4000, width=6000, encoding="rgba8", step=24000)
 msg.data = bytes(6000 * 4000 * 4)
-peak = rss()
-node._on_rgbn(msg)
+data = raw(msg)  # what a raw subscription hands the callback
 del msg
+gc.collect()
+peak = rss()
+node._on_rgbn(data)
+del data
 gc.collect()
 good(11.0, 6)
 after = rss()
