@@ -66,7 +66,7 @@ from cropweed_ros.types import CameraModel
 
 TARGET_OVERHEAD = 1.10  # end-to-end latency <= 110 % of the model's own latency
 DIAG_KEYS = {"model": "model latency (ms)", "pipeline": "pipeline latency (ms)",
-             "e2e": "end-to-end latency (ms)", "rate": "rate (Hz)"}
+             "e2e": "end-to-end latency (ms)", "queue": "queue wait (ms)", "rate": "rate (Hz)"}
 
 
 def _args(argv: list[str] | None) -> argparse.Namespace:
@@ -325,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'pipeline in the node (diagnostics windows)':<42} {_fmt(pipe)}")
     print(f"  {'end-to-end in the node (diagnostics windows)':<42} {_fmt(e2e)}")
     print(f"  {'lockstep cycle (mask to mask, per frame)':<42} {_fmt(cycle)}")
+    if diag["queue"].n:
+        print(f"  {'arrival to processing (queue wait, node)':<42} {_fmt(diag['queue'])}")
     print(f"  node rate (diagnostics): mean {diag['rate'].mean:.2f} Hz; run means since start: model "
           f"{final.get('pipeline.mean_model_ms', 'n/a')} ms, pipeline {final.get('pipeline.mean_total_ms', 'n/a')} ms")
     print(f"  `cropweed bench` cached at {w}x{h} ({bench['path']} path, random weights, no softmax): "
@@ -358,6 +360,7 @@ def main(argv: list[str] | None = None) -> int:
                            "model_alone_after": summarise(model_after).as_dict(),
                            "node_model": node_model.as_dict(), "node_pipeline": pipe.as_dict(),
                            "node_end_to_end": e2e.as_dict(), "lockstep_cycle": cycle.as_dict(),
+                           "node_queue_wait": diag["queue"].as_dict(),
                            "cropweed_bench_cached": round(bench["cached_ms"], 3),
                            "node_run_mean_model": final.get("pipeline.mean_model_ms"),
                            "node_run_mean_pipeline": final.get("pipeline.mean_total_ms"),

@@ -265,6 +265,10 @@ class SegmenterNode(Node):
                 self._fail("time_backwards", f"{ev.topic}: time went back to {ev.stamp:.6f} s (bag loop?); "
                                              "history reset", error=False)
             dropped = self._mailbox.put(_Job(ev, time.monotonic()))
+            # hand the GIL over now: otherwise the executor's next callbacks (the odometry and
+            # CameraInfo that come with the image) keep it and the woken worker waits for the 5 ms
+            # switch interval: 3.8 ms from arrival to processing without this, 0.2-0.5 ms with it
+            time.sleep(0)
             if dropped is not None:
                 self.stats.on_dropped("busy")
 
@@ -310,6 +314,7 @@ class SegmenterNode(Node):
                 withhold_near_crop=p.withhold_near_crop, max_latency_s=p.max_latency)
 
     def _process(self, job: _Job) -> FrameResult:
+        started = time.monotonic()
         self._apply_pending_config()
         frame = job.frame.frame()
         now = None if self._lockstep else self.get_clock().now().nanoseconds * 1e-9
@@ -324,7 +329,7 @@ class SegmenterNode(Node):
         stamp_latency = self.get_clock().now().nanoseconds * 1e-9 - job.stamp
         need = max(self.runner.seq_len - 1, 1)
         self.stats.on_processed(result.model_ms, result.total_ms, done_wall - job.received, stamp_latency,
-                                result.history_fill / need)
+                                result.history_fill / need, started - job.received)
         self._pipe_counters = self.pipeline.counters.as_dict()
         return result
 
@@ -355,6 +360,7 @@ class SegmenterNode(Node):
             ("model latency (ms)", f"{snap.model_ms:.1f}"),
             ("pipeline latency (ms)", f"{snap.total_ms:.1f}"),
             ("end-to-end latency (ms)", f"{snap.latency_ms:.1f}"),
+            ("queue wait (ms)", f"{snap.queue_ms:.1f}"),
             ("stamp-to-publish latency (ms)", f"{snap.stamp_latency_ms:.1f}" if abs(snap.stamp_latency_ms) < 3.6e6
              else "n/a: stamps are not on the node's clock (a replay? use_sim_time:=true with /clock)"),
             ("history fill", f"{snap.history_fill:.2f}"),

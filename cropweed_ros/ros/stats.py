@@ -38,6 +38,7 @@ class StatsSnapshot:
     errors_in_window: int = 0
     dropped_in_window: int = 0
     stale_in_window: int = 0
+    queue_ms: float = 0.0  # receive -> the worker starts on the frame
 
     @property
     def dropped_total(self) -> int:
@@ -64,6 +65,7 @@ class NodeStats:
         self._total: deque[float] = deque(maxlen=window)
         self._latency: deque[float] = deque(maxlen=window)
         self._stamp_latency: deque[float] = deque(maxlen=window)
+        self._queue: deque[float] = deque(maxlen=window)
         self.history_fill = 0.0
         self._last_report = (0, 0)
         self.window_s = 10.0
@@ -95,8 +97,9 @@ class NodeStats:
             self.warnings[kind] += 1
 
     def on_processed(self, model_ms: float, total_ms: float, latency_s: float, stamp_latency_s: float,
-                     history_fill: float) -> None:
+                     history_fill: float, queue_s: float = 0.0) -> None:
         with self._lock:
+            self._queue.append(queue_s * 1e3)
             self.processed += 1
             self._done.append(self.now())
             self._model.append(model_ms)
@@ -135,7 +138,8 @@ class NodeStats:
             return StatsSnapshot(self.received, self.processed, dict(self.dropped), dict(self.errors),
                                  dict(self.warnings), rate, mean(self._model), mean(self._total),
                                  mean(self._latency), mean(self._stamp_latency), self.history_fill,
-                                 errs - last_errs, drops - last_drops, now - base[0], *win)
+                                 errs - last_errs, drops - last_drops, now - base[0], *win,
+                                 queue_ms=mean(self._queue))
 
 
 @dataclass(frozen=True)

@@ -292,7 +292,7 @@ def test_diagnostics_published(harness_factory, runner) -> None:
     wait_for(lambda: any(dict(convert.reports_from_diagnostic_array(m)[0].values)["frames processed"] == "1"
                          for m in got), what="diagnostics with one processed frame")
     values = dict(convert.reports_from_diagnostic_array(got[-1])[0].values)
-    for key in ("rate (Hz)", "model latency (ms)", "end-to-end latency (ms)", "frames received",
+    for key in ("rate (Hz)", "model latency (ms)", "end-to-end latency (ms)", "queue wait (ms)", "frames received",
                 "frames dropped", "history fill"):
         assert key in values
 

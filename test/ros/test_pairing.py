@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import threading
 
+import pytest
+
 from cropweed_ros.ros.pairing import LatestMailbox, QueueMailbox, StampPairer
 from cropweed_ros.ros.stats import NodeStats
 
@@ -54,10 +56,11 @@ def test_stats_counts_and_rate() -> None:
     s.on_error("encoding")
     s.on_dropped("busy")
     for _ in range(3):
-        s.on_processed(5.0, 7.0, 0.01, 0.02, 0.5)
+        s.on_processed(5.0, 7.0, 0.01, 0.02, 0.5, queue_s=0.003)
     snap = s.snapshot(new_period=True)
     assert (snap.received, snap.processed, snap.errors, snap.dropped_total) == (1, 3, {"encoding": 1}, 1)
     assert snap.model_ms == 5.0 and snap.latency_ms == 10.0 and snap.history_fill == 0.5
+    assert snap.queue_ms == pytest.approx(3.0)
     assert 0 < snap.rate_hz <= 1.0
     assert snap.errors_in_period == 1
     assert s.snapshot().errors_in_period == 0
