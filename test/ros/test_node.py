@@ -228,6 +228,13 @@ def test_bytes_that_do_not_decode_are_counted_and_next_frame_served(harness_fact
     assert h.node.stats.snapshot().errors == {"deserialise": 3}
 
 
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="Linux /proc only")
+def test_worker_thread_is_named_for_top_and_profilers(harness_factory, runner) -> None:
+    harness_factory(runner)
+    wait_for(lambda: "cw_worker" in {p.read_text().strip() for p in Path("/proc/self/task").glob("*/comm")},
+             what="a thread named cw_worker")
+
+
 def test_latest_policy_drops_older_pending_frame(harness_factory, tiny_model) -> None:
     gated = GatedRunner.from_artifact(tiny_model, expect_channels=4)
     gated.gate = threading.Event()
