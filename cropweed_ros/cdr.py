@@ -1,8 +1,8 @@
 """Fast readers for the three input messages as CDR bytes: Image, CameraInfo, Odometry.
 
 The node subscribes with ``raw=True`` and reads the bytes here instead of letting rclpy build the
-message objects: an Odometry takes ~70 us to become nested Python objects and the whole callback
-~660 us of executor time, ~400 us raw (measured on the development CPU; docs/bench_node.md).
+message objects (nested Python objects; ``python scripts/bench_executor.py`` puts an odometry
+callback in a node like the segmenter at 345-374 us of executor CPU typed, 286-310 us raw).
 The image's pixels stay a read-only view of the received bytes (no copy). What the readers return
 has the standard field names, so :mod:`cropweed_ros.codec` parses it by its usual duck-typed
 rules, with the same checks and errors as an rclpy or rosbags message.

@@ -116,8 +116,9 @@ class SegmenterNode(Node):
 
         in_qos, out_qos = self._qos()
         # no QoS event handlers on the outputs: rclpy's default pair per publisher (incompatible QoS,
-        # incompatible type) made every executor wake-up ~180 us dearer (12 more waitables); a
-        # subscriber with an incompatible QoS still reports it on its side, and the inputs keep theirs
+        # incompatible type) puts 12 more waitables into every executor wake-up (40-120 us of CPU per
+        # callback, scripts/bench_executor.py); a subscriber with an incompatible QoS still reports
+        # it on its side, and the inputs keep theirs
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self.pub_mask = self.create_publisher(Image, "~/label_mask", out_qos, event_callbacks=quiet)
         self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos, event_callbacks=quiet)
