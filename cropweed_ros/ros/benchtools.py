@@ -7,6 +7,7 @@ warm-up frames.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -18,8 +19,8 @@ import numpy as np
 from ..errors import InputError
 from ..types import CameraModel, Frame
 
-__all__ = ["read_rss_mb", "read_thread_cpu_s", "thread_cpu_delta", "RssSample", "RssSampler", "LatencySummary", "summarise", "MemoryTrend",
-           "memory_trend", "looped_frames"]
+__all__ = ["read_rss_mb", "read_thread_cpu_s", "thread_cpu_delta", "RssSample", "RssSampler", "LatencySummary",
+           "summarise", "MemoryTrend", "memory_trend", "looped_frames"]
 
 
 def read_rss_mb(pid: int, proc: Path = Path("/proc")) -> float:
@@ -40,8 +41,7 @@ def read_rss_mb(pid: int, proc: Path = Path("/proc")) -> float:
 
 def read_thread_cpu_s(pid: int, proc: Path = Path("/proc")) -> dict[str, float]:
     """CPU seconds (user + system) per thread of process ``pid``, summed by thread name
-    (``/proc/<pid>/task/*/stat``; names such as ``python``/``segmenter`` for the main thread)."""
-    import os
+    (``/proc/<pid>/task/*/stat``; the main thread carries the process's name)."""
     tick = os.sysconf("SC_CLK_TCK")
     out: dict[str, float] = {}
     try:

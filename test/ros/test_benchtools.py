@@ -9,7 +9,15 @@ import numpy as np
 import pytest
 
 from cropweed_ros.errors import InputError
-from cropweed_ros.ros.benchtools import RssSample, looped_frames, memory_trend, read_rss_mb, summarise
+from cropweed_ros.ros.benchtools import (
+    RssSample,
+    looped_frames,
+    memory_trend,
+    read_rss_mb,
+    read_thread_cpu_s,
+    summarise,
+    thread_cpu_delta,
+)
 from cropweed_ros.types import CameraModel
 
 
@@ -24,6 +32,22 @@ def test_read_rss_errors(tmp_path: Path) -> None:
     (tmp_path / "7" / "status").write_text("Name: zombie\n")
     with pytest.raises(InputError, match="no VmRSS"):
         read_rss_mb(7, proc=tmp_path)
+
+
+def test_thread_cpu_by_name(tmp_path: Path) -> None:
+    task = tmp_path / "9" / "task"
+    tick = os.sysconf("SC_CLK_TCK")
+    for tid, name, ut, st in [(9, "segmenter", 3 * tick, tick), (10, "cw_worker", 8 * tick, 0), (11, "dds (x) rx", tick, 0)]:
+        (task / str(tid)).mkdir(parents=True)
+        rest = " ".join(["S"] + ["0"] * 10 + [str(ut), str(st)] + ["0"] * 5)
+        (task / str(tid) / "stat").write_text(f"{tid} ({name}) {rest}\n")
+    before = read_thread_cpu_s(9, proc=tmp_path)
+    assert before == {"segmenter": 4.0, "cw_worker": 8.0, "dds (x) rx": 1.0}  # a name with ") " in it too
+    after = {**before, "cw_worker": 10.5, "new": 0.5}
+    assert list(thread_cpu_delta(before, after).items()) == [("cw_worker", 2.5), ("new", 0.5)]
+    assert read_thread_cpu_s(os.getpid())  # this process: at least its main thread
+    with pytest.raises(InputError, match="cannot list the threads"):
+        read_thread_cpu_s(123, proc=tmp_path)
 
 
 def test_summarise() -> None:
