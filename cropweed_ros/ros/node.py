@@ -268,7 +268,7 @@ class SegmenterNode(Node):
             dropped = self._mailbox.put(_Job(ev, time.monotonic()))
             # hand the GIL over now: otherwise the executor's next callbacks (the odometry and
             # CameraInfo that come with the image) keep it and the woken worker waits for the 5 ms
-            # switch interval: 3.8 ms from arrival to processing without this, 0.2-0.5 ms with it
+            # switch interval: 3.8 ms from arrival to processing without this, 0.1-0.5 ms with it
             time.sleep(0)
             if dropped is not None:
                 self.stats.on_dropped("busy")
