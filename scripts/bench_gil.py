@@ -19,22 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from cropweed_ros.model import default_model_path
+from cropweed_ros.model.bench import runner_step_ms
 from cropweed_ros.model.inference import BACKENDS, InferenceOptions, ModelRunner, configure_threads
 
 
 def _steps(runner: ModelRunner, image: np.ndarray, n: int) -> float:
     """Median latency (ms) of ``n`` cached steps with a full history."""
-    need = max(runner.seq_len - 1, 0)
-    codes: list = []
-    times: list[float] = []
-    for i in range(n + need + 1):
-        t0 = time.perf_counter()
-        step = runner.step(image, codes)
-        ms = (time.perf_counter() - t0) * 1e3
-        if i > need:
-            times.append(ms)
-        codes = (codes + [step.code])[-need:] if need else []
-    return statistics.median(times)
+    return statistics.median(runner_step_ms(runner, [image], n))
 
 
 def _hold_gil(stop: threading.Event, chunk_ms: float, idle_ms: float) -> None:

@@ -38,7 +38,7 @@ from cropweed_ros.errors import CropweedError, ModelLoadError
 from cropweed_ros.imageops import resize_area
 from cropweed_ros.model import default_model_path
 from cropweed_ros.model.artifact import ModelMetadata, export_model, read_metadata
-from cropweed_ros.model.bench import measure
+from cropweed_ros.model.bench import measure, runner_step_ms
 from cropweed_ros.model.inference import (
     BACKENDS,
     InferenceOptions,
@@ -144,18 +144,7 @@ def _write_drive(args: argparse.Namespace, bag: Path) -> tuple[list[np.ndarray],
 
 def _model_only(runner: ModelRunner, images: list[np.ndarray], steps: int) -> list[float]:
     """Per-step latency (ms) of the cached path with a full history, after one warm-up step."""
-    codes: list[torch.Tensor] = []
-    need = max(runner.seq_len - 1, 0)
-    times: list[float] = []
-    for i in range(steps + need + 1):
-        image = images[i % len(images)]
-        t0 = time.perf_counter()
-        step = runner.step(image, codes)
-        ms = (time.perf_counter() - t0) * 1e3
-        if i > need:
-            times.append(ms)
-        codes = (codes + [step.code])[-need:] if need else []
-    return times
+    return runner_step_ms(runner, images, steps)
 
 
 def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env: dict[str, str]

@@ -20,7 +20,7 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,8 @@ from .inference import InferenceOptions, ModelRunner, configure_threads
 from .network import NetworkConfig, SequentialFCN, count_parameters, onednn_dilated_convs
 from .profile import count_macs, cpu_model, machine_peaks, roofline_counts
 
-__all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "median_ms", "parse_size", "PATHS",
+__all__ = ["add_arguments", "run", "measure", "compare_paths", "default_path", "median_ms", "runner_step_ms",
+           "parse_size", "PATHS",
            "TOLERANCE", "BF16_MAX_ABS_PROB"]
 
 #: inference paths compared by ``--paths``: options and intra-op threads (None: ``--threads``).
@@ -76,6 +77,23 @@ def median_ms(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append((time.perf_counter() - t0) * 1000.0)
     return statistics.median(times)
+
+
+def runner_step_ms(runner: ModelRunner, images: Sequence[Any], steps: int) -> list[float]:
+    """Latency (ms) of ``steps`` cached ``ModelRunner.step`` calls with a full history, cycling
+    ``images``; the steps that fill the history first (and one more, a warm-up) are not timed."""
+    need = max(runner.seq_len - 1, 0)
+    codes: list[Any] = []
+    times: list[float] = []
+    for i in range(steps + need + 1):
+        image = images[i % len(images)]
+        t0 = time.perf_counter()
+        step = runner.step(image, codes)
+        ms = (time.perf_counter() - t0) * 1e3
+        if i > need:
+            times.append(ms)
+        codes = (codes + [step.code])[-need:] if need else []
+    return times
 
 
 def default_path(device: str = "cpu") -> str:

@@ -5,11 +5,13 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from cropweed_ros.cli import main
 from cropweed_ros.model.artifact import ModelMetadata, export_model
-from cropweed_ros.model.bench import PATHS, TOLERANCE, default_path
+from cropweed_ros.model.bench import PATHS, TOLERANCE, default_path, runner_step_ms
+from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
 from cropweed_ros.model.profile import count_macs, roofline_counts
 
@@ -54,3 +56,22 @@ def test_roofline_counts_agree_with_macs() -> None:
     assert counts["macs"] == count_macs(net, 64, 48)["cached"]
     # every conv reads and writes at least its output once: bytes grow with the image
     assert roofline_counts(net, 128, 96)["bytes_min"] > 3.9 * counts["bytes_min"]
+
+
+def test_runner_step_ms_times_only_full_history_steps(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    torch.manual_seed(0)
+    meta = ModelMetadata(network=CFG, input_width=64, input_height=48, ground_resolution_m=0.004)
+    runner = ModelRunner.from_artifact(export_model(SequentialFCN(CFG), meta, tmp_path / "m.pt"), expect_channels=4)
+    seen: list[int] = []
+    real = runner.step
+
+    def step(image, codes, offsets=None):  # type: ignore[no-untyped-def]
+        seen.append(len(codes))
+        return real(image, codes, offsets)
+
+    monkeypatch.setattr(runner, "step", step)
+    images = [np.full((48, 64, 4), v, np.uint8) for v in (0, 128)]
+    times = runner_step_ms(runner, images, 3)
+    need = runner.seq_len - 1
+    assert len(times) == 3 and all(t > 0 for t in times)
+    assert seen == list(range(need)) + [need] * (3 + 1)  # history filled, one warm-up, 3 timed
