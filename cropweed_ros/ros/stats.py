@@ -134,12 +134,14 @@ class NodeStats:
             if new_period:
                 self._last_report = (errs, drops)
                 self._marks.append(mark)
-            win = [a - b for a, b in zip(mark[1:], base[1:], strict=True)]
+            win = dict(zip(("received_in_window", "processed_in_window", "errors_in_window",
+                            "dropped_in_window", "stale_in_window"),
+                           (a - b for a, b in zip(mark[1:], base[1:], strict=True)), strict=True))
             return StatsSnapshot(self.received, self.processed, dict(self.dropped), dict(self.errors),
                                  dict(self.warnings), rate, mean(self._model), mean(self._total),
                                  mean(self._latency), mean(self._stamp_latency), self.history_fill,
-                                 errs - last_errs, drops - last_drops, now - base[0], *win,
-                                 queue_ms=mean(self._queue))
+                                 errs - last_errs, drops - last_drops, now - base[0],
+                                 queue_ms=mean(self._queue), **win)
 
 
 @dataclass(frozen=True)
