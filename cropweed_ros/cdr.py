@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class _Reader:
         self.end_char = "<" if raw[1] == 1 else ">"
         self.pos = 4
 
-    def fail(self, why: str) -> None:
+    def fail(self, why: str) -> NoReturn:
         raise CodecError(InputIssue.DESERIALISE, f"{self.topic or self.what}: cannot read the {self.what} "
                                                  f"message: {why}", self.topic)
 
@@ -144,7 +144,6 @@ class _Reader:
             return s.decode()
         except UnicodeDecodeError as err:
             self.fail(f"string is not UTF-8 ({err})")
-            raise  # unreachable: fail raises
 
     def header(self) -> Header:
         sec, nsec = self._take("iI", 8, 4)

@@ -142,11 +142,6 @@ def _write_drive(args: argparse.Namespace, bag: Path) -> tuple[list[np.ndarray],
     return images, sim.camera, info
 
 
-def _model_only(runner: ModelRunner, images: list[np.ndarray], steps: int) -> list[float]:
-    """Per-step latency (ms) of the cached path with a full history, after one warm-up step."""
-    return runner_step_ms(runner, images, steps)
-
-
 def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env: dict[str, str]
               ) -> dict[str, Any]:
     """Start the node, replay ``bag`` in lockstep, sample its memory, collect diagnostics."""
@@ -274,13 +269,13 @@ def main(argv: list[str] | None = None) -> int:
         resized = [resize_area(im, w, h) for im in images]
         half = max(1, args.model_frames // 2)
         print(f"[2/4] model alone before the replay: {half} steps at {w}x{h}")
-        model_before = _model_only(runner, resized, half)
+        model_before = runner_step_ms(runner, resized, half)
 
         print(f"[3/4] node over DDS, lockstep, {args.frames} frames")
         res = _via_node(args, bag, model, work, env)
 
         print(f"[4/4] model alone after the replay: {half} steps, and `cropweed bench` at {w}x{h}")
-        model_after = _model_only(runner, resized, half)
+        model_after = runner_step_ms(runner, resized, half)
         bench = measure(SequentialFCN(meta.network), w, h, 20)
     except (CropweedError, AssertionError) as err:
         print(f"bench_node: {err}", file=sys.stderr)

@@ -200,13 +200,12 @@ class SegmenterNode(Node):
             return None
 
     def _on_camera_info(self, raw: bytes) -> None:
-        topic = self.params.camera_info_topic if self.params.input_mode == "rgbn" else self.params.rgb_camera_info_topic
-        msg = self._read(cdr.read_camera_info, raw, topic)
+        msg = self._read(cdr.read_camera_info, raw, self.feeder.cfg.info_topic)
         if msg is not None:
             self._take(self.feeder.on_camera_info(msg))  # the first frame may have waited for it
 
     def _on_odom(self, raw: bytes) -> None:
-        msg = self._read(cdr.read_odometry, raw, self.params.odom_topic)
+        msg = self._read(cdr.read_odometry, raw, self.feeder.cfg.odom_topic)
         if msg is None:
             return
         got = self.feeder.on_odometry(msg)
@@ -219,22 +218,19 @@ class SegmenterNode(Node):
             self._odom_cond.notify_all()
 
     def _on_rgbn(self, raw: bytes, info: Any = None) -> None:
-        self._count_lost(self.params.image_topic, info)
-        msg = self._read(cdr.read_image, raw, self.params.image_topic)
-        if msg is not None:
-            self._take(self.feeder.on_image(msg))
+        self._on_image(raw, info, self.params.image_topic, self.feeder.on_image)
 
     def _on_rgb(self, raw: bytes, info: Any = None) -> None:
-        self._count_lost(self.params.rgb_topic, info)
-        msg = self._read(cdr.read_image, raw, self.params.rgb_topic)
-        if msg is not None:
-            self._take(self.feeder.on_rgb(msg))
+        self._on_image(raw, info, self.params.rgb_topic, self.feeder.on_rgb)
 
     def _on_nir(self, raw: bytes, info: Any = None) -> None:
-        self._count_lost(self.params.nir_topic, info)
-        msg = self._read(cdr.read_image, raw, self.params.nir_topic)
+        self._on_image(raw, info, self.params.nir_topic, self.feeder.on_nir)
+
+    def _on_image(self, raw: bytes, info: Any, topic: str, feed: Callable[[Any], Sequence[Event]]) -> None:
+        self._count_lost(topic, info)
+        msg = self._read(cdr.read_image, raw, topic)
         if msg is not None:
-            self._take(self.feeder.on_nir(msg))
+            self._take(feed(msg))
 
     def _count_lost(self, topic: str, info: Any) -> None:
         """Frames the middleware dropped before the callback (a full subscription queue at a fast
