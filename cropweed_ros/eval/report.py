@@ -40,22 +40,31 @@ def plot_learning_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: 
     """Validation avg F1 of one or more runs against optimiser steps and against wall time.
 
     ``runs`` maps a run name to its history rows (``step``, ``wall_s``, ``val.avg_f1``), as the
-    training loop keeps them in its checkpoint.
+    training loop keeps them in its checkpoint. Where the validation set holds intra-row weeds
+    (``val.intra_weed.recall``), their recall is drawn too, dashed in the run's colour.
     """
     fig = _figure(figsize=(10, 3.8))
     ax_step, ax_wall = fig.subplots(1, 2)
+    any_intra = False
     for name, rows in runs.items():
-        pts = [(r["step"], r.get("wall_s", float("nan")), (r.get("val") or {}).get("avg_f1"))
-               for r in rows]
+        pts = [(r["step"], r.get("wall_s", float("nan")), (r.get("val") or {}).get("avg_f1"),
+                ((r.get("val") or {}).get("intra_weed") or {}).get("recall")) for r in rows]
         pts = [p for p in pts if p[2] is not None]
         if not pts:
             continue
-        steps, walls, f1 = zip(*pts, strict=True)
-        ax_step.plot(steps, f1, marker=".", label=name)
-        ax_wall.plot(np.asarray(walls) / 60.0, f1, marker=".", label=name)
+        steps, walls, f1, intra = zip(*pts, strict=True)
+        minutes = np.asarray(walls, dtype=np.float64) / 60.0
+        (line,) = ax_step.plot(steps, f1, marker=".", label=f"{name}: avg F1")
+        ax_wall.plot(minutes, f1, marker=".", color=line.get_color(), label=f"{name}: avg F1")
+        ir = np.asarray([np.nan if v is None else v for v in intra], dtype=np.float64)
+        if np.isfinite(ir).any():
+            any_intra = True
+            for ax, x in ((ax_step, steps), (ax_wall, minutes)):
+                ax.plot(x, ir, linestyle="--", marker="x", markersize=3, color=line.get_color(),
+                        label=f"{name}: intra-row weed recall")
     for ax, xlabel in ((ax_step, "optimiser step"), (ax_wall, "wall time [min]")):
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("val avg F1")
+        ax.set_ylabel("val avg F1 / intra-row weed recall" if any_intra else "val avg F1")
         ax.set_ylim(0.0, 1.0)
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)

@@ -265,6 +265,12 @@ class TrainConfig:
     device: str = "auto"                 # auto | cpu | cuda | cuda:N
     checkpoint_every: int = 1            # epochs
     export: Literal["best", "last"] = "best"
+    #: what "best" means for best.ckpt and ``export: best``: "avg_f1", the validation avg. F1
+    #: (object-wise, crop and weed alike); "avg_f1_intra", the mean of avg. F1 and intra-row weed
+    #: recall, for runs that must find the weeds inside the crop row (the arrangement experiments:
+    #: avg. F1 alone hardly moves when intra-row weeds are traded for crops); it falls back to avg.
+    #: F1 when the validation set has no intra-row weeds
+    select: Literal["avg_f1", "avg_f1_intra"] = "avg_f1"
     progress: bool = True
     #: "backprop": gradients flow through the encoder for every frame of a sequence (the paper);
     #: "no_grad": the S-1 earlier frames are encoded without gradients (only the current frame
@@ -287,6 +293,8 @@ class TrainConfig:
             raise ConfigError("batch_size, epochs and checkpoint_every must be >= 1, threads >= 0")
         if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
             raise ConfigError(f"steps_per_epoch must be >= 1 or null, got {self.steps_per_epoch}")
+        if self.select not in ("avg_f1", "avg_f1_intra"):
+            raise ConfigError(f"select must be avg_f1 or avg_f1_intra, got {self.select!r}")
         if self.past_frames not in ("backprop", "no_grad"):
             raise ConfigError(f"past_frames must be backprop or no_grad, got {self.past_frames!r}")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):

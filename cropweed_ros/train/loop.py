@@ -17,7 +17,7 @@ import json
 import math
 import subprocess
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +41,8 @@ from .data import SeqSample, TrainStream, batch_offsets, field_seed, to_batch
 __all__ = ["TrainResult", "train", "make_optimizer", "make_loss", "evaluate_samples", "git_commit",
            "load_checkpoint", "CSV_FIELDS"]
 
-CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds", "wall_s", "steps_per_s")
+CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds", "wall_s", "steps_per_s",
+              "val_intra_recall")
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,22 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 
 def _score(v: float | None) -> float:
     return -math.inf if v is None or math.isnan(v) else v
+
+
+def intra_recall(val: Mapping[str, Any]) -> float:
+    """Intra-row weed recall of a validation result dict (NaN when it holds no intra-row weeds)."""
+    r = (val.get("intra_weed") or {}).get("recall")
+    return math.nan if r is None else float(r)
+
+
+def selection_score(val: Mapping[str, Any], select: str) -> float:
+    """The figure best.ckpt is chosen by (``TrainConfig.select``); -inf without a validation score."""
+    f1 = _score(val.get("avg_f1"))
+    if select == "avg_f1_intra":
+        r = intra_recall(val)
+        if math.isfinite(f1) and not math.isnan(r):
+            return 0.5 * (f1 + r)
+    return f1
 
 
 def _save(obj: dict[str, Any], path: Path) -> None:
@@ -326,6 +343,8 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     if main and (not resume or not csv_path.is_file()):
         with csv_path.open("w", newline="") as fh:
             csv.writer(fh).writerow(CSV_FIELDS)
+    elif main:
+        _upgrade_csv(csv_path)
     final_val: dict[str, Any] = history[-1]["val"] if history else {}
     # one bar over the whole run: tqdm shows steps/s and the ETA; one line per epoch is printed too
     bar = tqdm(total=total_steps, initial=step, desc=cfg.name, unit="step", dynamic_ncols=True,
@@ -380,6 +399,7 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         res = evaluate_samples(net, val, stream.m_per_px, device) if val else None
         val_dict = res.to_dict() if res is not None else {}
         f1 = res.avg_f1 if res is not None else math.nan
+        intra = intra_recall(val_dict)
         iou = res.mean_iou if res is not None else math.nan
         seconds = time.perf_counter() - t0
         wall = prior_s + time.perf_counter() - t_start
@@ -391,10 +411,12 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         final_val = val_dict
         with csv_path.open("a", newline="") as fh:
             csv.writer(fh).writerow([epoch + 1, step, f"{mean_loss:.6f}", f"{lr:.3g}", _fmt(f1), _fmt(iou),
-                                     f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}"])
+                                     f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}",
+                                     _fmt(intra)])
         if cfg.progress:
+            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {intra:.4f}"
             bar.write(f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
-                      f"{_fmt(f1) or 'n/a'}, {rate:.2f} steps/s, ETA {_duration(eta)} "
+                      f"{_fmt(f1) or 'n/a'}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} "
                       f"(wall {_duration(wall)})")
         if tb is not None:
             tb.add_scalar("train/epoch_loss", mean_loss, step)
@@ -402,10 +424,13 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
             if res is not None:
                 tb.add_scalar("val/avg_f1", f1, step)
                 tb.add_scalar("val/pixel_iou", iou, step)
+                if not math.isnan(intra):
+                    tb.add_scalar("val/intra_recall", intra, step)
         wall = prior_s + time.perf_counter() - t_start
-        improved = _score(f1) > best or (not val and epoch == cfg.epochs - 1)
+        score = selection_score(val_dict, cfg.select)
+        improved = score > best or (not val and epoch == cfg.epochs - 1)
         if improved:
-            best = max(best, _score(f1))
+            best = max(best, score)
         ckpt = _checkpoint(cfg, net, opt, sched, epoch + 1, step, best, history, stream, wall, info)
         if improved:
             _save(ckpt, best_path)
@@ -424,9 +449,13 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     src = load_checkpoint(best_path) if weights == "best" else _checkpoint(
         cfg, net, opt, sched, cfg.epochs, step, best, history, stream, wall, info)
     prov = dict(src["provenance"])
+    best_val = _best_val(history, cfg.select)
     prov.update({"weights": weights, "weights_epoch": int(src["epoch"]), "total_steps": step,
                  "total_epochs": cfg.epochs, "wall_time_s": round(wall, 2), "final_val": final_val,
-                 "best_val_avg_f1": None if math.isinf(best) else best})
+                 "select": cfg.select,
+                 "best_val_avg_f1": None if best_val is None else best_val.get("avg_f1"),
+                 "best_val_intra_recall": None if best_val is None else _json_nan(intra_recall(best_val)),
+                 "best_val_score": None if math.isinf(best) else best})
     export_net = SequentialFCN(from_dict(NetworkConfig, src["network"]))
     export_net.load_state_dict(src["model"], strict=True)
     meta = ModelMetadata(network=export_net.cfg, input_width=cfg.input.width, input_height=cfg.input.height,
@@ -438,6 +467,35 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
                "parameters": count_parameters(net), "world_size": info.world_size, "device": info.device}
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
+
+
+def _upgrade_csv(path: Path) -> None:
+    """A log.csv written before a column was added gets the current header (old rows padded empty)."""
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or tuple(rows[0]) == CSV_FIELDS or not set(rows[0]) <= set(CSV_FIELDS):
+        return
+    old = rows[0]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_FIELDS)
+        for r in rows[1:]:
+            d = dict(zip(old, r, strict=False))
+            w.writerow([d.get(k, "") for k in CSV_FIELDS])
+
+
+def _best_val(history: list[dict[str, Any]], select: str) -> dict[str, Any] | None:
+    """The validation dict of the best epoch under ``select`` (the first of equals, as best.ckpt)."""
+    best, out = -math.inf, None
+    for row in history:
+        score = selection_score(row.get("val") or {}, select)
+        if score > best:
+            best, out = score, row.get("val") or {}
+    return out
+
+
+def _json_nan(v: float) -> float | None:
+    return None if math.isnan(v) else v
 
 
 def _checkpoint(cfg: TrainConfig, net: SequentialFCN, opt: torch.optim.Optimizer, sched: Any, epoch: int,

@@ -12,7 +12,7 @@ pytest.importorskip("matplotlib")
 
 from cropweed_ros.errors import InputError  # noqa: E402
 from cropweed_ros.eval.metric import ObjectMetric  # noqa: E402
-from cropweed_ros.eval.report import plot_confusion_matrix, save_montage, write_report  # noqa: E402
+from cropweed_ros.eval.report import plot_confusion_matrix, plot_learning_curves, save_montage, write_report  # noqa: E402
 
 
 def _sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -52,3 +52,25 @@ def test_plot_errors(tmp_path: Path) -> None:
         save_montage([(image, pred[:10], gt)], tmp_path / "m.png")
     with pytest.raises(InputError, match="no results"):
         write_report(tmp_path / "r", {})
+
+
+def test_learning_curves_draw_intra_row_recall_where_validation_has_it(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+    seen: list[list[str]] = []
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig: plt.Figure, *args: object, **kwargs: object) -> None:
+        seen.append([t.get_text() for ax in fig.axes for t in ax.get_legend().get_texts()])
+        real_savefig(fig, *args, **kwargs)
+
+    rows_a = [{"step": s, "wall_s": 10.0 * s, "val": {"avg_f1": 0.5, "intra_weed": {"recall": r}}}
+              for s, r in ((100, 0.3), (200, None))]
+    rows_b = [{"step": 100, "wall_s": 5.0, "val": {"avg_f1": 0.6, "intra_weed": None}}]
+    mp = pytest.MonkeyPatch()
+    mp.setattr(plt.Figure, "savefig", spy)
+    try:
+        out = plot_learning_curves({"seq": rows_a, "base": rows_b}, tmp_path / "c.png")
+    finally:
+        mp.undo()
+    assert out.is_file() and out.stat().st_size > 0
+    assert seen[0][:3] == ["seq: avg F1", "seq: intra-row weed recall", "base: avg F1"]

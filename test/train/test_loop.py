@@ -249,3 +249,56 @@ def test_lattice_auxiliary_loss_trains_and_exports(tiny_config: Callable[..., Tr
         tiny_config(network=net_cfg, optim=OptimConfig(lattice_aux_weight=1.0), past_frames="no_grad")
     with pytest.raises(ValueError, match="lattice_aux"):
         dataclasses.replace(net_cfg, sequential=False)
+
+
+def _val(f1: float | None, intra: float | None) -> dict[str, object]:
+    return {"avg_f1": f1, "intra_weed": None if intra is None else {"recall": intra}}
+
+
+def test_selection_score_weighs_intra_row_recall_when_asked() -> None:
+    from cropweed_ros.train.loop import selection_score
+    assert selection_score(_val(0.9, 0.6), "avg_f1") == pytest.approx(0.9)
+    assert selection_score(_val(0.9, 0.6), "avg_f1_intra") == pytest.approx(0.75)
+    # no intra-row weeds in the validation set: avg F1 alone; no score at all: -inf
+    assert selection_score(_val(0.9, None), "avg_f1_intra") == pytest.approx(0.9)
+    assert selection_score(_val(None, 0.5), "avg_f1_intra") == float("-inf")
+    assert selection_score({}, "avg_f1") == float("-inf")
+
+
+def test_best_epoch_follows_the_selection_criterion() -> None:
+    from cropweed_ros.train.loop import _best_val
+    history = [{"val": _val(0.92, 0.60)}, {"val": _val(0.90, 0.80)}, {"val": _val(0.91, 0.70)}]
+    assert _best_val(history, "avg_f1") == _val(0.92, 0.60)
+    assert _best_val(history, "avg_f1_intra") == _val(0.90, 0.80)
+    assert _best_val([{"val": {}}], "avg_f1") is None
+
+
+def test_select_is_validated_and_recorded(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="select must be"):
+        tiny_config(select="loss")
+    from cropweed_ros.train.config import DataConfig
+    cfg = tiny_config(epochs=1, select="avg_f1_intra",
+                      data=DataConfig(mode="arrangement", sequences_per_field=1, val_sequences=2, prefetch=0))
+    train(cfg, tmp_path)
+    t = read_metadata(tmp_path / "model.pt").training
+    assert t["select"] == "avg_f1_intra" and t["best_val_avg_f1"] == t["final_val"]["avg_f1"]
+    assert "best_val_intra_recall" in t and t["best_val_score"] is not None
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    assert tuple(rows[0]) == CSV_FIELDS and "val_intra_recall" in CSV_FIELDS
+
+
+def test_resume_upgrades_a_log_written_before_the_intra_row_column(tiny_config: Callable[..., TrainConfig],
+                                                                  tmp_path: Path) -> None:
+    train(tiny_config(epochs=1, steps_per_epoch=1), tmp_path)
+    log = tmp_path / "log.csv"
+    old_fields = [f for f in CSV_FIELDS if f != "val_intra_recall"]
+    rows = list(csv.DictReader(log.open()))
+    with log.open("w", newline="") as fh:  # the file as the previous version wrote it
+        w = csv.writer(fh)
+        w.writerow(old_fields)
+        w.writerows([[r[f] for f in old_fields] for r in rows])
+    train(tiny_config(epochs=2, steps_per_epoch=1), tmp_path, resume=True)
+    lines = log.read_text().splitlines()
+    assert lines[0].split(",") == list(CSV_FIELDS)
+    assert all(len(line.split(",")) == len(CSV_FIELDS) for line in lines)
+    assert [r["epoch"] for r in csv.DictReader(log.open())] == ["1", "2"]
