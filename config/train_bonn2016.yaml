@@ -83,6 +83,7 @@ threads: 1
 device: auto
 checkpoint_every: 1
 export: best
+select: avg_f1          # or avg_f1_intra: best.ckpt by the mean of avg F1 and intra-row weed recall
 progress: true
 past_frames: backprop
 init_from: null
