@@ -538,7 +538,7 @@ def _learning_curve(history: list[dict[str, Any]], path: Path, name: str) -> Non
     """Validation avg F1 against steps and against wall time (PNG); skipped without matplotlib."""
     from ..eval.report import plot_learning_curves
     try:
-        plot_learning_curves({name: history}, path, f"{name}: validation avg F1 (object-wise)")
+        plot_learning_curves({name: history}, path, f"{name}: validation (object-wise)")
     except InputError:  # matplotlib not installed: the CSV and checkpoint still hold the curve
         return
 
