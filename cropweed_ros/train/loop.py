@@ -333,6 +333,10 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch, step = int(ckpt["epoch"]), int(ckpt["step"])
         best, history = float(ckpt.get("best_val_f1", -math.inf)), list(ckpt.get("history", []))
+        if (ckpt.get("config") or {}).get("select", "avg_f1") != cfg.select and history:
+            # resumed under another criterion: the best so far by the new one (best.ckpt on disk
+            # stays the old choice until an epoch beats this)
+            best = max(selection_score(h.get("val") or {}, cfg.select) for h in history)
         prior_s = float(ckpt.get("wall_s", 0.0))
         if "rng" in ckpt:
             torch.set_rng_state(ckpt["rng"]["torch"])

@@ -302,3 +302,13 @@ def test_resume_upgrades_a_log_written_before_the_intra_row_column(tiny_config: 
     assert lines[0].split(",") == list(CSV_FIELDS)
     assert all(len(line.split(",")) == len(CSV_FIELDS) for line in lines)
     assert [r["epoch"] for r in csv.DictReader(log.open())] == ["1", "2"]
+
+
+def test_resume_under_another_select_rescores_the_history(tiny_config: Callable[..., TrainConfig],
+                                                          tmp_path: Path) -> None:
+    from cropweed_ros.train.loop import selection_score
+    train(tiny_config(epochs=1, steps_per_epoch=1), tmp_path)
+    train(tiny_config(epochs=2, steps_per_epoch=1, select="avg_f1_intra"), tmp_path, resume=True)
+    ckpt = load_checkpoint(tmp_path / "last.ckpt")
+    scores = [selection_score(h["val"], "avg_f1_intra") for h in ckpt["history"]]
+    assert ckpt["best_val_f1"] == pytest.approx(max(scores))
