@@ -433,7 +433,10 @@ class FusedFCN(nn.Module):
             w, bias, a1 = _layer_parts(l1)
             fw, fbias = _fold_input(w, bias, fb.out_aff)
             # channels-last for the 5x5 stride-2 conv: about 2x faster there (measured; not for
-            # the dense blocks' 3x3 convs, whose NCHW buffer writes would then be strided)
+            # the dense blocks' 3x3 convs, whose NCHW buffer writes would then be strided. Tried
+            # again on an AVX2 EPYC: a lone 8->4 3x3 conv at 512x384 takes 6 ms NHWC against 19 ms
+            # NCHW, but the whole step with channels-last dense layers took 647-687 ms against
+            # 399-542 ms at 512x384, and 58-75 against 42-44 ms at 128x96)
             self.down1.append(_Conv1x1(fw, fbias, [fb.out_piece], relu=True, nhwc=True))
             conv = _ConvKxK(l5, a1, nhwc=True)
             self.down5.append(conv)
