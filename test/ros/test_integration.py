@@ -174,7 +174,7 @@ def test_replay_clock_and_use_sim_time(sim_bag, tiny_model: Path, ros_env, tmp_p
     frame of a 2016 bag is "stale" against the 2026 wall clock (the control)."""
     bag, _ = sim_bag
     # max_latency well above what a busy machine adds: at rate 5 the default 0.5 s of bag time is
-    # 0.1 s of wall time, and one frame queued that long behind the one before it made the
+    # 0.1 s of wall time, and one frame that reached the worker that late made the
     # sim-time case flaky (CI, once). The control is ten years old either way.
     params = {"model_path": tiny_model, "policy": "latest", "diagnostics_period": 0.2,
               "use_sim_time": sim_time, "max_latency": 5.0}
