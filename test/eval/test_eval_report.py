@@ -54,7 +54,8 @@ def test_plot_errors(tmp_path: Path) -> None:
         write_report(tmp_path / "r", {})
 
 
-def test_learning_curves_draw_intra_row_recall_where_validation_has_it(tmp_path: Path) -> None:
+def test_learning_curves_draw_intra_row_recall_where_validation_has_it(tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     import matplotlib.pyplot as plt
     seen: list[list[str]] = []
     real_savefig = plt.Figure.savefig
@@ -66,11 +67,7 @@ def test_learning_curves_draw_intra_row_recall_where_validation_has_it(tmp_path:
     rows_a = [{"step": s, "wall_s": 10.0 * s, "val": {"avg_f1": 0.5, "intra_weed": {"recall": r}}}
               for s, r in ((100, 0.3), (200, None))]
     rows_b = [{"step": 100, "wall_s": 5.0, "val": {"avg_f1": 0.6, "intra_weed": None}}]
-    mp = pytest.MonkeyPatch()
-    mp.setattr(plt.Figure, "savefig", spy)
-    try:
-        out = plot_learning_curves({"seq": rows_a, "base": rows_b}, tmp_path / "c.png")
-    finally:
-        mp.undo()
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    out = plot_learning_curves({"seq": rows_a, "base": rows_b}, tmp_path / "c.png")
     assert out.is_file() and out.stat().st_size > 0
     assert seen[0][:3] == ["seq: avg F1", "seq: intra-row weed recall", "base: avg F1"]
