@@ -332,11 +332,11 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch, step = int(ckpt["epoch"]), int(ckpt["step"])
-        best, history = float(ckpt.get("best_val_f1", -math.inf)), list(ckpt.get("history", []))
-        if (ckpt.get("config") or {}).get("select", "avg_f1") != cfg.select and history:
-            # resumed under another criterion: the best so far by the new one (best.ckpt on disk
-            # stays the old choice until an epoch beats this)
-            best = max(selection_score(h.get("val") or {}, cfg.select) for h in history)
+        history = list(ckpt.get("history", []))
+        # the best so far, scored by this run's criterion (it may differ from the one the run
+        # started with; best.ckpt on disk stays the old choice until an epoch beats this)
+        best = max((selection_score(h.get("val") or {}, cfg.select) for h in history),
+                   default=float(ckpt.get("best_val_f1", -math.inf)))
         prior_s = float(ckpt.get("wall_s", 0.0))
         if "rng" in ckpt:
             torch.set_rng_state(ckpt["rng"]["torch"])
@@ -458,7 +458,7 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
                  "total_epochs": cfg.epochs, "wall_time_s": round(wall, 2), "final_val": final_val,
                  "select": cfg.select,
                  "best_val_avg_f1": None if best_val is None else best_val.get("avg_f1"),
-                 "best_val_intra_recall": None if best_val is None else _json_nan(intra_recall(best_val)),
+                 "best_val_intra_recall": None if best_val is None else (best_val.get("intra_weed") or {}).get("recall"),
                  "best_val_score": None if math.isinf(best) else best})
     export_net = SequentialFCN(from_dict(NetworkConfig, src["network"]))
     export_net.load_state_dict(src["model"], strict=True)
@@ -496,10 +496,6 @@ def _best_val(history: list[dict[str, Any]], select: str) -> dict[str, Any] | No
         if score > best:
             best, out = score, row.get("val") or {}
     return out
-
-
-def _json_nan(v: float) -> float | None:
-    return None if math.isnan(v) else v
 
 
 def _checkpoint(cfg: TrainConfig, net: SequentialFCN, opt: torch.optim.Optimizer, sched: Any, epoch: int,
