@@ -53,6 +53,7 @@ network:
   seq_lattice: 0
   lattice_aux: false
   seq_periods: [7.0, 19.0, 49]
+  baseline_context: module   # the baseline's convs in the module's place: module (its kernels, 2D) | pointwise (1x1, the paper's)
   merge_filters: 12
   dropout: 0.0
   layer_order: paper

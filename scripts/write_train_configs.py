@@ -28,20 +28,35 @@ FILES = {
                                 "# docs/experiments.md).\n"),
     "train_arrangement_tight_baseline": ("arrangement-tight", "baseline",
                                          "# The single-image baseline on the arrangement-tight fields.\n"),
+    "train_arrangement_paper_baseline": ("arrangement", "paper-baseline",
+                                         "# Paper Sec. IV-F / Table VI: the paper's baseline (the encoder-decoder without the\n"
+                                         "# sequential module; 1x1 convs in its place, parameters matched) on the same data.\n"),
+    "train_arrangement_tight_paper_baseline": ("arrangement-tight", "paper-baseline",
+                                               "# The paper's baseline (no sequential module) on the arrangement-tight fields.\n"),
     "train_bonn2016": ("generalisation", "sequential",
                        "# Paper Sec. IV-C: sequential FCN trained on the simulated bonn2016 preset "
                        "(tested on stuttgart, bonn2017).\n"),
     "train_bonn2016_baseline": ("generalisation", "baseline",
                                 "# Paper Sec. IV-C: the single-image baseline trained on the simulated "
                                 "bonn2016 preset.\n"),
+    "train_bonn2016_paper_baseline": ("generalisation", "paper-baseline",
+                                      "# Paper Sec. IV-C: the paper's baseline (the encoder-decoder without the sequential\n"
+                                      "# module; 1x1 convs in its place, parameters matched) trained on the bonn2016 preset.\n"),
+}
+#: comments kept on a key's line
+KEY_COMMENTS = {
+    "select: avg_f1": "          # or avg_f1_intra: best.ckpt by the mean of avg F1 and intra-row weed recall",
+    "  baseline_context: module": "   # the baseline's convs in the module's place: module (its kernels, 2D) | pointwise (1x1, the paper's)",
+    "  baseline_context: pointwise": "   # the paper's baseline: 1x1 convs in the module's place, no spatial reach of their own",
 }
 
 
 def main() -> None:
     for name, (experiment, variant, head) in FILES.items():
         cfg = recipe(experiment, variant)
-        text = (head + COMMON + f"# cropweed train --config config/{name}.yaml --out runs/{name}\n"
-                + yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=None, width=100))
+        body = yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=None, width=100)
+        body = "\n".join(line + KEY_COMMENTS.get(line, "") for line in body.split("\n"))
+        text = head + COMMON + f"# cropweed train --config config/{name}.yaml --out runs/{name}\n" + body
         (ROOT / "config" / f"{name}.yaml").write_text(text)
         print(f"wrote config/{name}.yaml")
 

@@ -36,6 +36,12 @@ def run(args: argparse.Namespace) -> int:
                f"codes laid out along the drive by odometry (nominal gap {net.seq_gap} cells), 2D convs")
         print(f"sequential:   {net.seq_module}: {how}; {net.seq_filters} kernels, k {list(net.seq_kernels)}, "
               f"dilation {list(net.seq_dilations)}")
+    elif net.baseline_context == "pointwise":
+        print("context:      1x1 convs in the sequential module's place (the paper's baseline: no spatial "
+              "reach beyond the encoder-decoder)")
+    else:
+        print(f"context:      the sequential module's convs in 2D on the current code, k {list(net.seq_kernels)}, "
+              f"dilation {list(net.seq_dilations)} (its spatial reach, no time)")
     print(f"preprocess:   {meta.preprocessing}")
     print(f"package:      cropweed_ros {meta.package_version}, created {meta.created}")
     for line in training_summary(meta.training):

@@ -54,6 +54,13 @@ class NetworkConfig:
     lattice_aux: bool = False
     #: candidate spacings of the lattice layer, in code cells (min, max, count)
     seq_periods: tuple[float, float, int] = (7.0, 19.0, 49)
+    #: the baseline's (``sequential=False``) stand-in for the sequential module, parameters matched
+    #: to it either way. ``module``: the module's kernels and dilations as 2D convs on the current
+    #: code, so the baseline gets the module's spatial reach (at 128x96 a 9x9 dilation-4 kernel
+    #: spans the whole frame) without the time axis. ``pointwise``: 1x1 convs, no spatial reach
+    #: beyond the encoder-decoder's: the paper's baseline, "the encoder-decoder FCN ... without
+    #: the sequential module", with "a comparable number of parameters" (Sec. IV)
+    baseline_context: Literal["module", "pointwise"] = "module"
     merge_filters: int = 12
     #: the paper puts dropout 1/3 after every conv; here that kept a model that fits one sequence
     #: (1.00 in eval mode) at 0.20 in train mode, and no run with it learned: off by default
@@ -87,6 +94,10 @@ class NetworkConfig:
             raise ValueError(f"seq_gap must be >= 0, got {self.seq_gap}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if self.baseline_context not in ("module", "pointwise"):
+            raise ValueError(f"baseline_context must be 'module' or 'pointwise', got {self.baseline_context!r}")
+        if self.baseline_context == "pointwise" and self.sequential:
+            raise ValueError("baseline_context 'pointwise' is for the baseline (sequential: false)")
         if self.layer_order not in ("paper", "conv_bn_relu"):
             raise ValueError(f"layer_order must be 'paper' or 'conv_bn_relu', got {self.layer_order!r}")
 

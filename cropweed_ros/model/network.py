@@ -21,9 +21,11 @@ Shape of the network (``NetworkConfig`` sets every number):
   against the paper's module in docs/experiments.md (not better on the arrangement data).
 * **Merge**: concatenation, 1x1 conv to 12, two 3x3 conv layers, 1x1 conv to 3 class logits
   (softmax is applied by the caller / the exported artifact).
-* **Baseline** (``sequential=False``): identical, but the 3D module is replaced by 2D convs with
-  the same kernels and dilations on the current code only, their width chosen so that both
-  models have a comparable number of parameters (the paper's fair comparison).
+* **Baseline** (``sequential=False``): identical, but the 3D module is replaced by convs on the
+  current code only, their width chosen so that both models have a comparable number of
+  parameters (the paper's fair comparison): 2D convs with the module's kernels and dilations
+  (``baseline_context='module'``: the module's spatial reach without time), or 1x1 convs
+  (``'pointwise'``: no reach beyond the encoder-decoder's, the paper's baseline).
 
 Layers are conv-ReLU-BN-dropout as in the paper (``layer_order='paper'``) or conv-BN-ReLU-dropout
 (``'conv_bn_relu'``), where BatchNorm can be folded into the conv for deployment.
@@ -221,8 +223,16 @@ class Decoder(nn.Module):
         return x
 
 
+def baseline_kernels(cfg: NetworkConfig) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Kernel sizes and dilations of the baseline's context convs (see ``baseline_context``)."""
+    if cfg.baseline_context == "pointwise":
+        return (1,) * len(cfg.seq_kernels), (1,) * len(cfg.seq_kernels)
+    return tuple(cfg.seq_kernels), tuple(cfg.seq_dilations)
+
+
 def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
     """Width of the 2D context convs so the baseline's parameters match the 3D module's."""
+    kernels_2d = baseline_kernels(cfg)[0]
     def params_3d() -> int:
         c, total = cin, 0
         for k in cfg.seq_kernels:
@@ -232,13 +242,13 @@ def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
 
     def params_2d(w: int) -> int:
         c, total = cin, 0
-        for k in cfg.seq_kernels:
+        for k in kernels_2d:
             total += c * w * k * k + 3 * w
             c = w
         return total
 
     target = params_3d()
-    return min(range(1, 16 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
+    return min(range(1, 64 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
 
 
 class LatticeLayer(nn.Module):
@@ -346,11 +356,13 @@ class SequentialFCN(nn.Module):
         c = cc
         width = cfg.seq_filters if cfg.sequential else _baseline_width(cfg, cc)
         n = len(cfg.seq_kernels)
+        kernels, dilations = ((cfg.seq_kernels, cfg.seq_dilations) if cfg.sequential
+                              else baseline_kernels(cfg))
         self.strip = cfg.sequential and cfg.seq_module == "strip"
         self.seq_gap = cfg.seq_gap
         if self.strip:
             c += 1  # the validity channel
-        for i, (k, d) in enumerate(zip(cfg.seq_kernels, cfg.seq_dilations, strict=False)):
+        for i, (k, d) in enumerate(zip(kernels, dilations, strict=False)):
             sp = d * (k - 1) // 2
             if self.strip:
                 ctx.append(ConvLayer(c, width, k, cfg, dilation=d))

@@ -1,11 +1,14 @@
 """``cropweed experiment``: the paper's experiments on simulated data, one command each.
 
-* ``arrangement`` (Sec. IV-F, Table VI): sequential model and baseline trained on binary blob
+Each trains three models (:data:`VARIANTS`): the sequential FCN, the single-image baseline with the
+module's convs in 2D, and the paper's baseline (no sequential module).
+
+* ``arrangement`` (Sec. IV-F, Table VI): sequential model and baselines trained on binary blob
   sequences where only the crop/weed arrangement tells the classes apart, tested on unseen
   arrangement sequences (with intra-row weed recall). ``arrangement-tight``: the same on fields
   whose crops sit closer to their slots (position noise 2-2.6 % of the spacing, not 10 %; see
   :data:`~cropweed_ros.train.data.ARRANGEMENT_TEST_SETS`), trained and tested there.
-* ``generalisation`` (Sec. IV-C, Tables II, III; V for the held-out split): both trained on the
+* ``generalisation`` (Sec. IV-C, Tables II, III; V for the held-out split): all trained on the
   simulated ``bonn2016`` preset, tested on held-out ``bonn2016`` fields, ``stuttgart`` and
   ``bonn2017``.
 
@@ -38,7 +41,13 @@ from .config import (
 
 __all__ = ["EXPERIMENTS", "PAPER", "recipe", "run_experiment", "markdown_table", "add_arguments", "run"]
 
-VARIANTS = ("sequential", "baseline")
+#: ``sequential``: the paper's model. ``baseline``: single image, the sequential module's convs in
+#: 2D on the current code (the module's spatial reach, no time axis). ``paper-baseline``: single
+#: image, the encoder-decoder FCN without the sequential module (1x1 convs in its place, parameters
+#: matched): the paper's baseline (Sec. IV), whose rows the tables print beside it.
+VARIANTS = ("sequential", "baseline", "paper-baseline")
+#: which of the paper's rows stands beside a variant (the paper has two models)
+_PAPER_ROW = {"sequential": "sequential", "paper-baseline": "baseline"}
 #: experiment -> test sets (evaluate's sim names)
 EXPERIMENTS: dict[str, tuple[str, ...]] = {
     "arrangement": ("arrangement",),
@@ -80,7 +89,7 @@ _TINY_NET = dict(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
 
 
 def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
-    """The training config of ``variant`` (sequential | baseline) in ``experiment``.
+    """The training config of ``variant`` (sequential | baseline | paper-baseline) in ``experiment``.
 
     The full recipes equal the shipped ``config/train_arrangement*.yaml`` / ``train_bonn2016*.yaml``.
     """
@@ -92,8 +101,9 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
     # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
     # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
+    context = "pointwise" if variant == "paper-baseline" else "module"
     net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
-                        dropout=0.0)
+                        dropout=0.0, baseline_context=context)
     if experiment in ARRANGEMENT_TEST_SETS:
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
                           sequences_per_epoch=200, vary=ARRANGEMENT_TEST_SETS[experiment], val_sequences=40)
@@ -113,7 +123,8 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
     if quick:
         cfg = dataclasses.replace(
             cfg, input=InputConfig(64, 48), epochs=1, steps_per_epoch=2, progress=False,
-            network=from_dict(NetworkConfig, {**_TINY_NET, "sequential": variant == "sequential"}),
+            network=from_dict(NetworkConfig, {**_TINY_NET, "sequential": variant == "sequential",
+                                              "baseline_context": context}),
             data=dataclasses.replace(cfg.data, val_sequences=2, prefetch=0, sequences_per_field=1))
     return cfg
 
@@ -151,8 +162,8 @@ def markdown_table(experiment: str, results: dict[str, dict[str, dict[str, Any]]
             row = _row(results[test][variant])
             lines.append(f"| {test} | {variant} | SYNTHETIC (this run) | "
                          + " | ".join(cell(row[k]) for k, _ in cols) + " |")
-        for variant in VARIANTS:
-            paper = PAPER.get(test, {}).get(variant, {})
+        for variant, paper_row in _PAPER_ROW.items():
+            paper = PAPER.get(test, {}).get(paper_row, {})
             lines.append(f"| {test} | {variant} | {_PAPER_SOURCE.get(test, 'paper')} | "
                          + " | ".join(cell(paper.get(k)) for k, _ in cols) + " |")
     return "\n".join(lines)
@@ -162,9 +173,9 @@ def run_experiment(experiment: str, out_dir: str | Path, *, quick: bool = False,
                    overrides: dict[str, object] | None = None, sequences: int | None = None,
                    log: Any = None, variants: tuple[str, ...] = VARIANTS,
                    variant_overrides: dict[str, dict[str, object]] | None = None) -> dict[str, Any]:
-    """Train the variants (default both), evaluate them on the experiment's test sets, write
+    """Train the variants (default all three), evaluate them on the experiment's test sets, write
     results.json/.md. Training one variant per process (``variants``) lets two run side by side;
-    a later run with ``resume`` over both finds them trained and only evaluates.
+    a later run with ``resume`` over all of them finds them trained and only evaluates.
     ``variant_overrides``: more overrides for one variant (e.g. its ``init_from``)."""
     from ..eval.commands import DataSpec, evaluate
     from ..model.inference import ModelRunner

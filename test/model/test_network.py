@@ -203,6 +203,40 @@ def test_startup_policy_pads_with_oldest_code() -> None:
                                torch.from_numpy(runner.full([a, a, a, a, b])), atol=1e-5, rtol=1e-4)
 
 
+@pytest.mark.parametrize("context", ["module", "pointwise"])
+def test_baseline_context_parameters_match_the_sequential_module(context: str) -> None:
+    seq = count_parameters(SequentialFCN(NetworkConfig(encoder_layers=(4, 4), decoder_layers=(4, 4))))
+    base = count_parameters(SequentialFCN(NetworkConfig(encoder_layers=(4, 4), decoder_layers=(4, 4),
+                                                        sequential=False, baseline_context=context)))
+    print(f"parameters: sequential {seq:,}, baseline ({context}) {base:,}")
+    assert abs(seq - base) / seq < 0.1
+
+
+def test_pointwise_baseline_context_has_no_spatial_reach() -> None:
+    """The 'pointwise' baseline's context convs see one code cell; the 'module' ones reach 10 cells."""
+    torch.manual_seed(0)
+    reach = {}
+    for context in ("module", "pointwise"):
+        net = SequentialFCN(dataclasses.replace(SMALL, sequential=False, baseline_context=context)).eval()
+        code = torch.rand(1, net.code_channels, 24, 32)
+        moved = code.clone()
+        moved[0, :, 0, 0] += 5.0
+        with torch.no_grad():
+            diff = (net.context_of(moved, code[:, None, :, :, :][:, :0], None)
+                    - net.context_of(code, code[:, None, :, :, :][:, :0], None)).abs().amax(1)[0]
+        reach[context] = diff
+    assert reach["pointwise"][0, 0] > 0
+    assert float(reach["pointwise"].flatten()[1:].abs().max()) == 0.0
+    assert float(reach["module"][10, 10]) > 0
+
+
+def test_baseline_context_is_checked() -> None:
+    with pytest.raises(ValueError, match="baseline_context"):
+        NetworkConfig(baseline_context="wide")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="for the baseline"):
+        NetworkConfig(sequential=True, baseline_context="pointwise")
+
+
 def test_baseline_ignores_history() -> None:
     cfg = dataclasses.replace(SMALL, sequential=False)
     runner = ModelRunner(DeployModule(SequentialFCN(cfg)),

@@ -121,6 +121,9 @@ def test_class_weights_and_dropout_defaults() -> None:
     ("train_arrangement_tight_baseline", "arrangement-tight", "baseline"),
     ("train_bonn2016", "generalisation", "sequential"),
     ("train_bonn2016_baseline", "generalisation", "baseline"),
+    ("train_arrangement_paper_baseline", "arrangement", "paper-baseline"),
+    ("train_arrangement_tight_paper_baseline", "arrangement-tight", "paper-baseline"),
+    ("train_bonn2016_paper_baseline", "generalisation", "paper-baseline"),
 ])
 def test_shipped_configs_equal_the_experiment_recipes(name: str, experiment: str, variant: str) -> None:
     assert load_train_config(CONFIG_DIR / f"{name}.yaml") == recipe(experiment, variant)

@@ -1,4 +1,4 @@
-"""``cropweed experiment --quick``: both models trained, evaluated, tabulated beside the paper."""
+"""``cropweed experiment --quick``: the three models trained, evaluated, tabulated beside the paper."""
 from __future__ import annotations
 
 import json
@@ -15,12 +15,15 @@ def test_quick_arrangement_experiment(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["experiment", "arrangement", "--out", str(tmp_path), "--quick"]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["synthetic"] and res["quick"]
-    assert set(res["results"]["arrangement"]) == {"sequential", "baseline"}
+    assert set(res["results"]["arrangement"]) == {"sequential", "baseline", "paper-baseline"}
     assert res["results"]["arrangement"]["sequential"]["intra_weed"] is not None
-    for v in ("sequential", "baseline"):
+    for v in ("sequential", "baseline", "paper-baseline"):
         assert (tmp_path / v / "model.pt").is_file()
+    assert res["runs"]["paper-baseline"]["config"]["network"]["baseline_context"] == "pointwise"
     md = (tmp_path / "results.md").read_text()
     assert "SYNTHETIC" in md and "93.6" in md and "47.3" in md and "84.2" in md
+    # the paper's baseline row stands beside the variant that is the paper's baseline
+    assert "| arrangement | paper-baseline | paper Table VI (simulated) | 47.3 |" in md
     assert "R intra-weed" in capsys.readouterr().out
 
 
@@ -48,6 +51,10 @@ def test_recipe_errors() -> None:
     with pytest.raises(ConfigError, match="unknown variant"):
         recipe("arrangement", "rf")
     assert not recipe("arrangement", "baseline").network.sequential
+    assert recipe("arrangement", "baseline").network.baseline_context == "module"
+    paper = recipe("arrangement", "paper-baseline")
+    assert not paper.network.sequential and paper.network.baseline_context == "pointwise"
+    assert paper.data == recipe("arrangement", "baseline").data and paper.optim == recipe("arrangement", "baseline").optim
 
 
 def test_tight_arrangement_recipe_differs_only_in_the_position_noise() -> None:
