@@ -55,3 +55,11 @@ def test_info_prints_a_short_human_summary_and_json_on_request(capsys: pytest.Ca
     assert "training:" in text and "--json" in text and len(text.splitlines()) < 20
     assert main(["info", "--json", str(MODELS[0])]) == 0
     assert json.loads(capsys.readouterr().out)["format"]
+
+
+def test_info_says_what_a_baseline_has_in_the_modules_place(capsys: pytest.CaptureFixture[str]) -> None:
+    from cropweed_ros.cli import main
+    base = [m for m in MODELS if m.name.endswith("_baseline.pt")]
+    assert base
+    assert main(["info", str(base[0])]) == 0
+    assert "context:      the sequential module's convs in 2D" in capsys.readouterr().out
