@@ -16,8 +16,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
 from .config import add_tuning_arguments, cli_overrides, config_with_overrides, load_train_config
+
+if TYPE_CHECKING:
+    from .loop import TrainResult
 
 __all__ = ["add_arguments", "data_overrides", "run", "main"]
 
@@ -54,6 +58,16 @@ def data_overrides(args: argparse.Namespace) -> dict[str, object]:
     return overrides
 
 
+def best_summary(res: TrainResult) -> str:
+    """'best val avg F1 X %', or under ``select: avg_f1_intra`` the score with its two parts."""
+    def pct(v: float | None) -> str:
+        return "n/a" if v is None or math.isinf(v) or math.isnan(v) else f"{100 * v:.1f} %"
+    if res.select == "avg_f1_intra":
+        return (f"best val score {pct(res.best_val_f1)} (mean of avg F1 {pct(res.best_val_avg_f1)} and "
+                f"intra-row weed recall {pct(res.best_val_intra_recall)})")
+    return f"best val avg F1 {pct(res.best_val_f1)}"
+
+
 def run(args: argparse.Namespace) -> int:
     from .loop import train
     cfg = load_train_config(args.config)
@@ -64,10 +78,8 @@ def run(args: argparse.Namespace) -> int:
     if res.world_size > 1:
         print(f"rank {res.rank}/{res.world_size}: {res.steps} steps done", file=sys.stderr)
     if res.model_path is not None:
-        f1 = res.best_val_f1
-        shown = "n/a" if math.isinf(f1) or math.isnan(f1) else f"{100 * f1:.1f} %"
         print(f"trained {res.epochs} epochs / {res.steps} steps in {res.wall_s:.0f} s "
-              f"(world size {res.world_size}); best val avg F1 {shown}; wrote {res.model_path}")
+              f"(world size {res.world_size}); {best_summary(res)}; wrote {res.model_path}")
     return 0
 
 

@@ -24,7 +24,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from ..config import from_dict
 from ..errors import ConfigError
@@ -101,7 +101,7 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
     # 128x96 at 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, the paper's code
     # grid and ground cell (512x384 at 1 mm/px, four levels). Four levels here gave an 8x6 code
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
-    context = "pointwise" if variant == "paper-baseline" else "module"
+    context: Literal["module", "pointwise"] = "pointwise" if variant == "paper-baseline" else "module"
     net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
                         dropout=0.0, baseline_context=context)
     if experiment in ARRANGEMENT_TEST_SETS:

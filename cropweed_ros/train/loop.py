@@ -58,6 +58,11 @@ class TrainResult:
     wall_s: float
     rank: int = 0
     world_size: int = 1
+    #: how ``best_val_f1`` was scored (``avg_f1``, or ``avg_f1_intra``: the mean of avg F1 and
+    #: intra-row weed recall), and the selected epoch's two figures
+    select: str = "avg_f1"
+    best_val_avg_f1: float | None = None
+    best_val_intra_recall: float | None = None
 
 
 def make_optimizer(cfg: TrainConfig, params: Any, total_steps: int | None = None
@@ -465,7 +470,8 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
     meta = ModelMetadata(network=export_net.cfg, input_width=cfg.input.width, input_height=cfg.input.height,
                          ground_resolution_m=float(stream.m_per_px), training=prov)
     model_path = export_model(export_net, meta, out / "model.pt")
-    result = TrainResult(out, model_path, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size)
+    result = TrainResult(out, model_path, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size,
+                         cfg.select, prov["best_val_avg_f1"], prov["best_val_intra_recall"])
     summary = {"model": str(model_path), "epochs": cfg.epochs, "steps": step, "wall_s": round(wall, 2),
                "best_val_avg_f1": prov["best_val_avg_f1"], "final_val": final_val,
                "parameters": count_parameters(net), "world_size": info.world_size, "device": info.device}

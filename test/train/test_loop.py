@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -184,7 +185,6 @@ def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_confi
                                                                        tmp_path: Path) -> None:
     """A strip model trains with odometry offsets and the auxiliary strip loss; its logits equal the
     plain forward's, and the exported model loads; the configs that cannot work are refused."""
-    import dataclasses
 
     from cropweed_ros.model.inference import ModelRunner
     from cropweed_ros.model.network import SequentialFCN
@@ -220,7 +220,6 @@ def test_lattice_auxiliary_loss_trains_and_exports(tiny_config: Callable[..., Tr
     """A sequential model with the lattice head trains against the simulator's crop lattice; its
     logits equal the plain forward's, the exported model loads and segments, and the configs that
     cannot work are refused."""
-    import dataclasses
 
     from cropweed_ros.model.inference import ModelRunner
     from cropweed_ros.model.network import SequentialFCN
@@ -279,9 +278,15 @@ def test_select_is_validated_and_recorded(tiny_config: Callable[..., TrainConfig
     from cropweed_ros.train.config import DataConfig
     cfg = tiny_config(epochs=1, select="avg_f1_intra",
                       data=DataConfig(mode="arrangement", sequences_per_field=1, val_sequences=2, prefetch=0))
-    train(cfg, tmp_path)
+    res = train(cfg, tmp_path)
     t = read_metadata(tmp_path / "model.pt").training
     assert t["select"] == "avg_f1_intra" and t["best_val_avg_f1"] == t["final_val"]["avg_f1"]
+    # the command's closing line names the score it printed, with both parts
+    from cropweed_ros.train.commands import best_summary
+    assert res.select == "avg_f1_intra" and res.best_val_avg_f1 == t["best_val_avg_f1"]
+    line = best_summary(res)
+    assert line.startswith("best val score ") and "mean of avg F1" in line and "intra-row weed recall" in line
+    assert best_summary(dataclasses.replace(res, select="avg_f1")).startswith("best val avg F1 ")
     assert "best_val_intra_recall" in t and t["best_val_score"] is not None
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
     assert tuple(rows[0]) == CSV_FIELDS and "val_intra_recall" in CSV_FIELDS
