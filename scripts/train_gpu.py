@@ -11,6 +11,7 @@ result.json) and ``OUT/summary.json``.
 
     python scripts/train_gpu.py --out $OUT/gpu --minutes 8            # on the GPU machine
     python scripts/train_gpu.py --out /tmp/gpu_smoke --smoke          # CPU smoke test (~1 min)
+    python scripts/train_gpu.py --out $OUT/gpu --minutes 8 --paper-baseline   # + the paper's baseline
 
 Score the results afterwards with ``cropweed evaluate --model OUT/<job>/model.pt --data sim:...``.
 """
@@ -34,6 +35,8 @@ from cropweed_ros.train.experiments import recipe
 
 JOBS = [("arrangement", "sequential"), ("arrangement", "baseline"),
         ("generalisation", "sequential"), ("generalisation", "baseline")]
+#: with --paper-baseline: the paper's baseline (no sequential module) of both experiments as well
+PAPER_JOBS = [("arrangement", "paper-baseline"), ("generalisation", "paper-baseline")]
 
 
 def job_config(experiment: str, variant: str, *, smoke: bool, device: str, steps: int, val: int) -> TrainConfig:
@@ -48,10 +51,11 @@ def job_config(experiment: str, variant: str, *, smoke: bool, device: str, steps
         data=dataclasses.replace(cfg.data, val_sequences=val, prefetch=4))
 
 
-def run_jobs(out: Path, steps: dict[str, int], *, smoke: bool, device: str, val: int) -> dict[str, float]:
+def run_jobs(out: Path, steps: dict[str, int], *, smoke: bool, device: str, val: int,
+             jobs: list[tuple[str, str]]) -> dict[str, float]:
     """Train every job in its own process (concurrently); returns wall seconds per job."""
     procs, t0 = {}, time.perf_counter()
-    for experiment, variant in JOBS:
+    for experiment, variant in jobs:
         name = f"{experiment}_{variant}"
         cfg = job_config(experiment, variant, smoke=smoke, device=device, steps=steps[name], val=val)
         (out / name).mkdir(parents=True, exist_ok=True)
@@ -84,7 +88,11 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=8.0, help="wall-clock budget for all jobs (default %(default)s)")
     ap.add_argument("--probe-steps", type=int, default=20, help="steps of the timing probe (default %(default)s)")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU run of the same code path")
+    ap.add_argument("--paper-baseline", action="store_true",
+                    help="also train the paper's baseline (no sequential module) of both experiments: six jobs "
+                         "share the GPU and the budget instead of four")
     args = ap.parse_args()
+    jobs = JOBS + (PAPER_JOBS if args.paper_baseline else [])
     import torch
     device = "cpu" if args.smoke else "cuda"
     if not args.smoke and not torch.cuda.is_available():
@@ -93,15 +101,15 @@ def main() -> int:
     t_start = time.perf_counter()
     probe = args.out / "probe"
     probe_steps = 4 if args.smoke else args.probe_steps
-    run_jobs(probe, {f"{e}_{v}": probe_steps for e, v in JOBS}, smoke=args.smoke, device=device, val=2)
+    run_jobs(probe, {f"{e}_{v}": probe_steps for e, v in jobs}, smoke=args.smoke, device=device, val=2, jobs=jobs)
     spent = time.perf_counter() - t_start
-    rates = {f"{e}_{v}": seconds_per_step(probe / f"{e}_{v}") for e, v in JOBS}
+    rates = {f"{e}_{v}": seconds_per_step(probe / f"{e}_{v}") for e, v in jobs}
     # concurrent jobs: each gets the time left, less start-up, validation and export (~15 %)
     left = max(30.0, args.minutes * 60.0 - spent) * 0.85
     steps = {k: 8 if args.smoke else max(100, int(left / s)) for k, s in rates.items()}
     print(f"probe {spent:.0f} s; s/step {json.dumps({k: round(v, 3) for k, v in rates.items()})}; "
           f"steps {json.dumps(steps)}", flush=True)
-    walls = run_jobs(args.out, steps, smoke=args.smoke, device=device, val=4 if args.smoke else 16)
+    walls = run_jobs(args.out, steps, smoke=args.smoke, device=device, val=4 if args.smoke else 16, jobs=jobs)
     summary = {"device": torch.cuda.get_device_name(0) if device == "cuda" else "cpu", "minutes": args.minutes,
                "probe_s": round(spent, 1), "seconds_per_step": rates, "steps": steps,
                "wall_s": {k: round(v, 1) for k, v in walls.items()},
