@@ -221,10 +221,10 @@ def test_pointwise_baseline_context_has_no_spatial_reach() -> None:
         code = torch.rand(1, net.code_channels, 24, 32)
         moved = code.clone()
         moved[0, :, 0, 0] += 5.0
+        no_past = code.unsqueeze(1)[:, :0]  # (1, 0, C, h, w): the baseline reads no history
         with torch.no_grad():
-            diff = (net.context_of(moved, code[:, None, :, :, :][:, :0], None)
-                    - net.context_of(code, code[:, None, :, :, :][:, :0], None)).abs().amax(1)[0]
-        reach[context] = diff
+            reach[context] = (net.context_of(moved, no_past, None)
+                              - net.context_of(code, no_past, None)).abs().amax(1)[0]
     assert reach["pointwise"][0, 0] > 0
     assert float(reach["pointwise"].flatten()[1:].abs().max()) == 0.0
     assert float(reach["module"][10, 10]) > 0
