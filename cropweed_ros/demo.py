@@ -81,10 +81,11 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
 
     from . import codec
     from .ros import convert
-    from .ros.launcher import NodeProcess, loopback_env, resolve_executable
+    from .ros.launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
     from .ros.replay import BagReplayer, spin_for
 
     env = loopback_env()
+    use_shipped_dds_profile()  # this process replays the camera images
     exe = resolve_executable("segmenter")
     print(f"  starting the node: {exe.describe()}")
     print(f"  DDS on loopback, domain {env['ROS_DOMAIN_ID']}")

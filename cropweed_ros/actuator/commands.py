@@ -13,13 +13,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from ..errors import ConfigError, ModelLoadError
+from ..errors import ConfigError, CropweedError, ModelLoadError
 from ..sim.config import PRESETS, preset
 from .fieldscore import (
     DriveData,
@@ -83,8 +84,10 @@ def _model_path(args: argparse.Namespace) -> Path:
 
 def field_test(name: str, sim: Any, n_frames: int, cfg: SchedulerConfig, *, model: Path | None,
                latency: float = 0.1, via_node: bool = False, workdir: Path | None = None,
-               progress: bool = False) -> tuple[FieldScore, list[Stamp], DriveData]:
-    """One scored drive of ``sim``: oracle targets when ``model`` is None, else the model's."""
+               progress: bool = False, logs: Path | None = None) -> tuple[FieldScore, list[Stamp], DriveData]:
+    """One scored drive of ``sim``: oracle targets when ``model`` is None, else the model's.
+
+    ``logs``: with ``via_node``, where the two nodes' logs are kept (the bag's folder is removed)."""
     drive = drive_for(sim, n_frames, cfg)
     bar = tqdm(total=n_frames, unit="frame", desc=name, disable=not progress)
 
@@ -104,7 +107,18 @@ def field_test(name: str, sim: Any, n_frames: int, cfg: SchedulerConfig, *, mode
             with tempfile.TemporaryDirectory(prefix="cropweed_fieldtest_", dir=workdir) as tmp:
                 bag = Path(tmp) / "drive"
                 write_bag(bag, frames(), drive.odometry)
-                triggers, counters = run_nodes_on_bag(bag, model, cfg, Path(tmp), mount=sim.mount)
+                try:
+                    triggers, counters = run_nodes_on_bag(bag, model, cfg, Path(tmp), mount=sim.mount)
+                except CropweedError as err:
+                    if logs is None:
+                        raise
+                    raise type(err)(str(err).replace(str(tmp), str(logs))) from err
+                finally:  # the node logs outlive the temporary folder (the error message points to them)
+                    if logs is not None:
+                        logs.mkdir(parents=True, exist_ok=True)
+                        for log in ("segmenter.log", "stamper.log"):
+                            if (Path(tmp) / log).is_file():
+                                shutil.copyfile(Path(tmp) / log, logs / log)
         else:
             scheduler = Scheduler(cfg)
             if model is None:
@@ -147,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
         sim = Simulator(preset(name, args.mode).with_overrides(**overrides), args.seed)
         cfg = scheduler_config_from_args(args, sim.mount.x, sim.mount.y)
         score, stamps, drive = field_test(name, sim, args.frames, cfg, model=model, latency=args.latency,
-                                          via_node=args.via_node, progress=not args.no_progress)
+                                          via_node=args.via_node, progress=not args.no_progress,
+                                          logs=out / f"logs_{name}" if args.via_node else None)
         picture = plot_drive(score, stamps, drive, cfg, out / f"fieldtest_{name}.png")
         print(f"{name}: picture {picture}")
         scores.append(score)

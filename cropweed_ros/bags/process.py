@@ -119,7 +119,7 @@ class BagReport:
         return (f"{self.bag.name}: {self.frames} frames ({self.keyframes} keyframes) in {self.seconds:.1f} s "
                 f"({self.fps:.1f} frames/s, model {self.mean_model_ms:.1f} ms, pipeline "
                 f"{self.mean_total_ms:.1f} ms per frame); {self.weeds_tracked} weeds tracked, "
-                f"{self.targets_published} target messages, {self.withheld} withheld near crops -> {self.out}"
+                f"{self.targets_published} targets published, {self.withheld} withheld near crops -> {self.out}"
                 + (f"\n  skipped {self.n_skipped} bad input message(s): "
                    + ", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items()))
                    + "".join(f"\n    {line}" for line in self.issues)
@@ -377,18 +377,24 @@ def _worker(job: tuple[Path, Path, ProcessOptions]) -> BagReport:
     return process_bag(*job)
 
 
-def _run_jobs(jobs: list[tuple[Path, Path, ProcessOptions]], n_jobs: int) -> list[BagReport]:
+def _run_jobs(jobs: list[tuple[Path, Path, ProcessOptions]], n_jobs: int,
+              final: Path | None = None) -> list[BagReport]:
+    """Process the jobs; each bag's summary line names where its output will be (``final / name``
+    when the jobs write into a staging folder that becomes ``final``)."""
+    def shown(rep: BagReport) -> str:
+        return (rep if final is None else dataclasses.replace(rep, out=final / rep.out.name)).summary()
+
     reports: list[BagReport] = []
     if n_jobs == 1 or len(jobs) <= 1:
         for job in jobs:
             reports.append(_worker(job))
-            tqdm.write(reports[-1].summary())
+            tqdm.write(shown(reports[-1]))
         return reports
     pool = ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs)))
     try:
         for rep in pool.map(_worker, jobs):
             reports.append(rep)
-            tqdm.write(rep.summary())
+            tqdm.write(shown(rep))
     finally:  # on a failure, bags not started yet are dropped instead of processed for nothing
         pool.shutdown(wait=True, cancel_futures=True)
     return reports
@@ -421,7 +427,7 @@ def run(args: argparse.Namespace) -> int:
     jobs = [(b, target if single else target / b.name, dataclasses.replace(base, position=i % args.jobs))
             for i, b in enumerate(mine)]
     try:
-        reports = _run_jobs(jobs, args.jobs)
+        reports = _run_jobs(jobs, args.jobs, out if staged else None)
         if staged:
             target.rename(out)
             reports = [dataclasses.replace(r, out=out / r.out.name) for r in reports]

@@ -14,6 +14,7 @@ its training size, with gradients through every frame and with the past frames u
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -135,17 +136,19 @@ def _roofline(net: SequentialFCN, width: int, height: int, peaks: dict[str, floa
 def run(args: argparse.Namespace) -> int:
     threads = configure_threads(args.threads)
     sizes = [parse_size(t) for t in args.sizes.split(",") if t.strip()]
-    variants = [("sequential", NetworkConfig())]
+    from . import default_model_path
+    from .artifact import read_metadata
+    model = Path(args.model) if args.model else default_model_path()
+    arch = getattr(args, "arch", "reference")
+    arch_cfg = read_metadata(model).network if arch == "model" else NetworkConfig()
+    variants = [("sequential", arch_cfg)]
     if args.baseline:
-        variants.append(("baseline", NetworkConfig(sequential=False)))
+        variants.append(("baseline", dataclasses.replace(arch_cfg, sequential=False)))
     rows = []
     roof = []
     from tqdm import tqdm
 
     from ..train.stepbench import measure_train_step, timed_steps
-    from . import default_model_path
-    from .artifact import read_metadata
-    model = Path(args.model) if args.model else default_model_path()
     train_steps = int(getattr(args, "train_steps", 0) or 0)
     meta = read_metadata(model) if train_steps > 0 else None
     if meta is not None:
@@ -176,6 +179,9 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     print(f"cropweed bench: torch {torch.__version__}, {threads} thread(s), fp32, "
           f"{os.cpu_count()} CPU(s), {cpu_model()}")
+    net_text = (f"the network of {model.name}" if arch == "model"
+                else f"the reference network (NetworkConfig() defaults; --arch model for {model.name}'s)")
+    print(f"naive vs cached, random weights of {net_text}:")
     print(f"{'model':<11} {'path':<6} {'size':>8} {'params':>8} {'GMAC c/n':>11} {'cached ms':>10} {'naive ms':>9} "
           f"{'naive/cached':>12} {'MAC bound':>9}")
     for r in rows:
@@ -228,7 +234,8 @@ def run(args: argparse.Namespace) -> int:
                   + ("" if best["default"] else f" (the default is {default_path()})"))
     if args.json:
         out = {"package_version": __version__, "torch": torch.__version__, "threads": threads,
-               "cpu_count": os.cpu_count(), "machine": platform.machine(), "cpu": cpu_model(), "results": rows,
+               "cpu_count": os.cpu_count(), "machine": platform.machine(), "cpu": cpu_model(),
+               "results_network": str(model) if arch == "model" else "NetworkConfig()", "results": rows,
                "roofline": roof, "paths": paths, "tolerance": TOLERANCE,
                "training_step": train}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -21,6 +21,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--train-size",
                    help="WxH of the training step (default: the model's input size, as it was trained)")
     p.add_argument("--train-batch", type=int, default=2, help="sequences per training batch")
+    p.add_argument("--arch", choices=("reference", "model"), default="reference",
+                   help="network of the naive/cached and roofline tables (random weights): reference = the "
+                        "default NetworkConfig(), the paper-size network of docs/performance.md; model = the "
+                        "--model artifact's network")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

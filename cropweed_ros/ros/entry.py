@@ -13,6 +13,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..errors import ConfigError, CropweedError
 from ..resources import share_dirs
+from .launcher import use_shipped_dds_profile
 
 __all__ = ["run_node", "resolve_params_files"]
 
@@ -83,6 +84,7 @@ def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentPa
     for note in notes:
         print(f"{name}: {note}", file=sys.stderr)
     _interrupt_once()  # before rclpy.init: rclpy's own handler chains to this one
+    use_shipped_dds_profile()  # unless one is set: the larger SHM segment for image-sized messages
     try:
         rclpy.init(args=argv)
     except RCLError as err:

@@ -13,13 +13,14 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..resources import find_resource
 
-__all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "AMENT", "PATH", "MODULE"]
+__all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "use_shipped_dds_profile", "PROFILE_VARS",
+           "AMENT", "PATH", "MODULE"]
 
 PACKAGE = "cropweed_ros"
 AMENT, PATH, MODULE = "ament index", "console script on PATH", "python -m"
@@ -68,16 +69,38 @@ def resolve_executable(executable: str = "segmenter", package: str = PACKAGE) ->
     return Executable((sys.executable, "-m", module), MODULE)
 
 
+#: the environment variables Fast DDS reads its XML profiles from (the older name first)
+PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def use_shipped_dds_profile(env: MutableMapping[str, str] | None = None) -> str | None:
+    """Point Fast DDS at the shipped profile (``config/fastdds_shm.xml``: a 64 MiB shared-memory
+    segment) in ``env`` (default: this process's environment, before ``rclpy.init``) unless a profile
+    is set already; returns the profile in effect.
+
+    Needed by every process that publishes camera-sized messages: with the default 512 KiB segment
+    a 512x384 RGB+NIR image does not fit, and the participant's other writers stall behind it. In a
+    lockstep replay without it, the odometry after an image reached the segmenter 0.75 s and more
+    late, and frames lost their pose (``cropweed fieldtest --via-node``: 3 of 5 runs).
+    """
+    env = os.environ if env is None else env
+    for var in PROFILE_VARS:
+        if env.get(var):
+            return env[var]
+    try:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(find_resource("config", "fastdds_shm.xml"))
+    except Exception:  # not installed with its config: Fast DDS's defaults
+        return None
+    return env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+
+
 def loopback_env(base: Mapping[str, str] | None = None, domain_id: int | None = None) -> dict[str, str]:
     """Environment for a process that starts rclpy: DDS on loopback in a domain of its own, and
     the shipped Fast DDS profile (larger shared-memory segment for big images)."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else 1 + os.getpid() % 100)
-    try:
-        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(find_resource("config", "fastdds_shm.xml")))
-    except Exception:  # the profile only speeds up large images
-        pass
+    use_shipped_dds_profile(env)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 

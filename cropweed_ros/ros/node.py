@@ -111,6 +111,7 @@ class SegmenterNode(Node):
         self._odom_pending: deque[Pose2D] = deque(maxlen=4096)
         self._odom_latest = -math.inf
         self._odom_absent = False  # lockstep: waited once and no odometry came
+        self._odom_received = 0  # odometry messages that reached the callback (diagnostics)
         self._pending_cfg: SegmenterParams | None = None
         self._pipe_counters: dict[str, Any] = {}
 
@@ -205,6 +206,7 @@ class SegmenterNode(Node):
             self._take(self.feeder.on_camera_info(msg))  # the first frame may have waited for it
 
     def _on_odom(self, raw: bytes) -> None:
+        self._odom_received += 1
         msg = self._read(cdr.read_odometry, raw, self.feeder.cfg.odom_topic)
         if msg is None:
             return
@@ -352,6 +354,7 @@ class SegmenterNode(Node):
             ("frames received", str(snap.received)),
             ("frames processed", str(snap.processed)),
             ("frames dropped", str(snap.dropped_total)),
+            ("odometry received", str(self._odom_received)),
             ("errors", str(snap.errors_total)),
             ("rate (Hz)", f"{snap.rate_hz:.2f}"),
             ("model latency (ms)", f"{snap.model_ms:.1f}"),

@@ -6,6 +6,7 @@ modules); this turns them into declared ROS parameters.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Mapping
 from typing import Any
 
@@ -14,7 +15,10 @@ from rclpy.node import Node
 
 from ..errors import ConfigError
 
-__all__ = ["descriptor", "declare_dataclass", "coerce"]
+__all__ = ["descriptor", "declare_dataclass", "coerce", "check_unknown"]
+
+#: overrides rclpy itself reads (QoS overriding) rather than the node's own parameters
+_FOREIGN_PREFIXES = ("qos_overrides.",)
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -54,4 +58,27 @@ def declare_dataclass(node: Node, cls: type, specs: Mapping[str, Any]) -> dict[s
         except Exception as err:  # rclpy raises several types for bad overrides
             raise ConfigError(f"parameter {f.name}: {err}") from err
         values[f.name] = coerce(default, param.value)
+    check_unknown(node)
     return values
+
+
+def check_unknown(node: Node) -> None:
+    """A ConfigError naming every parameter given to ``node`` (``-p``, a params file) that it never
+    declared: a typo such as ``camera_heigth`` would otherwise be ignored without a word.
+
+    A params file shared by several nodes should give each its own section (``segmenter:``,
+    ``stamper:``) rather than put one node's keys under ``/**``, which every node receives.
+    """
+    overrides = getattr(node, "_parameter_overrides", None)  # rclpy keeps the node's overrides here
+    if not isinstance(overrides, Mapping):
+        return
+    unknown = sorted(n for n in overrides
+                     if not node.has_parameter(n) and not n.startswith(_FOREIGN_PREFIXES))
+    if not unknown:
+        return
+    known = sorted(node._parameters) if isinstance(getattr(node, "_parameters", None), Mapping) else []
+
+    close = {n: difflib.get_close_matches(n, known, n=1, cutoff=0.75) for n in unknown}
+    listed = ", ".join(f"{n} (did you mean {close[n][0]}?)" if close[n] else n for n in unknown)
+    rest = "" if all(close.values()) else f"; {node.get_name()} has: " + ", ".join(known)
+    raise ConfigError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {listed}{rest}")

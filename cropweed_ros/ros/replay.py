@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import struct
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,12 +125,18 @@ class BagReplayer:
 
     ``lockstep``: wait for ``mask_topic`` after each image of the trigger topic (see module doc).
     ``keep_masks``: store every received mask message in ``masks`` (stamp ns -> Image).
+    ``expect_subscribers``: topic -> the number of subscribers to be matched before the first message
+    (e.g. ``{"/odom": 2}`` for a segmenter and a stamper): discovery is per pair of processes, and a
+    subscriber that the graph does not show yet would miss the start of the bag.
+    ``settle``: seconds the matched subscriber counts must stay what the graph shows before the
+    first message (a participant discovered a little later is waited for too).
     """
 
     def __init__(self, node: Node, bag: str | Path, *, rate: float = 1.0, lockstep: bool = False,
                  mask_topic: str = DEFAULT_MASK_TOPIC, trigger_topic: str | None = None,
                  topics: Sequence[str] | None = None, timeout: float = 10.0, wait_subscribers: float = 30.0,
-                 keep_masks: bool = False, clock: bool = True, progress: bool = False) -> None:
+                 keep_masks: bool = False, clock: bool = True, progress: bool = False,
+                 expect_subscribers: Mapping[str, int] | None = None, settle: float = 0.0) -> None:
         if not rate > 0:
             raise BagError(f"rate must be > 0, got {rate}")
         self.node = node
@@ -143,6 +150,8 @@ class BagReplayer:
         self.wait_subscribers = wait_subscribers
         self.keep_masks = keep_masks
         self.progress = progress
+        self.expect_subscribers = dict(expect_subscribers or {})
+        self.settle = max(0.0, float(settle))
         # /clock: KEEP_LAST 1 like rosbag2's player; subscribers only need the newest time
         self._clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock else None
         self.masks: dict[int, Image] = {}
@@ -182,14 +191,37 @@ class BagReplayer:
                     self._cond.wait(0.02)
             return True
 
+        hint = (f"is the segmenter running with policy:=lockstep, on this ROS_DOMAIN_ID "
+                f"({os.environ.get('ROS_DOMAIN_ID', '0, the default')})?")
         if trigger is not None and trigger in pubs:  # paced replays too: no image before anyone listens
-            poll(lambda: pubs[trigger].get_subscription_count() > 0, f"a subscriber on {trigger}")
+            if not poll(lambda: pubs[trigger].get_subscription_count() > 0, f"a subscriber on {trigger}") \
+                    and self.lockstep:
+                raise BagError(f"lockstep: nobody subscribes to {trigger} after {self.wait_subscribers} s; {hint}")
         if self.lockstep and trigger is not None:
             assert self._mask_sub is not None
-            poll(lambda: self._mask_sub.get_publisher_count() > 0, f"a publisher on {self.mask_topic}")
+            if not poll(lambda: self._mask_sub.get_publisher_count() > 0, f"a publisher on {self.mask_topic}"):
+                raise BagError(f"lockstep: nobody publishes {self.mask_topic} after {self.wait_subscribers} s; "
+                               f"{hint}")
+        for topic, n in self.expect_subscribers.items():
+            if topic in pubs:
+                poll(lambda p=pubs[topic], n=n: p.get_subscription_count() >= n, f"{n} subscribers on {topic}")
+
+        def matched() -> tuple[int, ...] | None:
+            counts = tuple(p.get_subscription_count() for p in pubs.values())
+            shown = tuple(self.node.count_subscribers(t) for t in pubs)
+            return counts if all(c >= s for c, s in zip(counts, shown, strict=True)) else None
+
         for topic, pub in pubs.items():
             poll(lambda t=topic, p=pub: p.get_subscription_count() >= self.node.count_subscribers(t),
                  f"the subscribers of {topic}")
+        if self.settle > 0:  # the counts must hold still, all matched, for `settle` seconds
+            stable_since, last = time.monotonic(), matched()
+            while time.monotonic() - stable_since < self.settle and time.monotonic() < end:
+                with self._cond:
+                    self._cond.wait(0.05)
+                now = matched()
+                if now != last or now is None:
+                    stable_since, last = time.monotonic(), now
 
     def run(self) -> ReplayStats:
         from rosbags.highlevel import AnyReader
@@ -268,6 +300,9 @@ class BagReplayer:
 
     def _await_mask(self, stamp_ns: int) -> bool:
         ok = self._wait(lambda: stamp_ns in self._mask_stamps, self.timeout)
+        if not ok and self._mask_sub is not None and self._mask_sub.get_publisher_count() == 0:
+            raise BagError(f"lockstep: the publisher of {self.mask_topic} went away (did the segmenter stop?); "
+                           f"no mask for the image at {stamp_ns * 1e-9:.9f} s")
         if not ok:
             self.node.get_logger().warning(f"no {self.mask_topic} for the image at {stamp_ns * 1e-9:.9f} s "
                                            f"within {self.timeout} s; going on")
@@ -300,6 +335,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=10.0, help="lockstep: seconds to wait per mask")
     parser.add_argument("--wait-subscribers", type=float, default=30.0,
                         help="seconds to wait for subscribers before publishing")
+    parser.add_argument("--settle", type=float, default=1.0,
+                        help="seconds the matched subscribers must hold still before the first message, so "
+                             "that a node discovered a moment later (a stamper beside the segmenter) gets the "
+                             "whole bag (default 1.0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-clock", action="store_true",
                         help="do not publish the bag time on /clock (by default it is, so that a node run with "
@@ -309,6 +348,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.bag.exists():
         raise BagError(f"{args.bag}: no such bag")
+    from .launcher import use_shipped_dds_profile
+
+    use_shipped_dds_profile()  # camera-sized messages need the larger shared-memory segment
     rclpy.init()
     try:
         node = rclpy.create_node("cropweed_replay")
@@ -316,7 +358,7 @@ def run(args: argparse.Namespace) -> int:
                                mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
                                topics=args.topics, timeout=args.timeout,
                                wait_subscribers=args.wait_subscribers, clock=not args.no_clock,
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, settle=args.settle)
         stats = replayer.run()
         print(f"cropweed replay: {stats.summary()}")
         node.destroy_node()

@@ -45,7 +45,7 @@ from ..errors import BagError, ConfigError, CropweedError, InputError
 from ..types import CameraMount
 from . import convert
 from .entry import run_node
-from .launcher import NodeProcess, loopback_env, resolve_executable
+from .launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
 from .parameters import coerce, declare_dataclass
 
 __all__ = ["StamperNode", "main", "NODE_NAME", "targets_from_data", "trigger_message",
@@ -234,18 +234,20 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
     domain = 100 + os.getpid() % 100
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_DOMAIN_ID"] = str(domain)
+    use_shipped_dds_profile()  # the replay below publishes the camera images from this process
     env = loopback_env(domain_id=domain)
     env.setdefault("OMP_NUM_THREADS", "1")
     seg = NodeProcess(resolve_executable("segmenter"),
                       {"model_path": model, "policy": "lockstep", "camera_height": mount.height,
                        "camera_x": mount.x, "camera_y": mount.y, "camera_yaw": mount.yaw,
-                       "publish_overlay": False}, env, workdir / "segmenter.log")
+                       "publish_overlay": False, "diagnostics_period": 0.2}, env, workdir / "segmenter.log")
     stamper = NodeProcess(resolve_executable(NODE_NAME), stamper_params_for(cfg, diagnostics_period=0.2), env,
                           workdir / "stamper.log")
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, domain_id=domain)
     triggers: list[Trigger] = []
     counts: dict[str, str] = {}
+    seg_counts: dict[str, str] = {}
     cond = threading.Condition()
     try:
         seg.wait_ready(60.0)
@@ -258,16 +260,21 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
 
         def on_diag(msg: DiagnosticArray) -> None:
             for r in convert.reports_from_diagnostic_array(msg):
-                if r.name.startswith(f"{NODE_NAME}:"):
+                mine = counts if r.name.startswith(f"{NODE_NAME}:") else \
+                    seg_counts if r.name.startswith("segmenter:") else None
+                if mine is not None:
                     with cond:
-                        counts.clear()
-                        counts.update(dict(r.values))
+                        mine.clear()
+                        mine.update(dict(r.values))
                         cond.notify_all()
 
         keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         probe.create_subscription(String, f"/{NODE_NAME}/triggers", on_trigger, keep_all)
         probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-        stats = BagReplayer(probe, bag, lockstep=True, timeout=30.0).run()
+        # both nodes' /odom subscriptions matched before the first message: the graph may show the
+        # stamper a moment after the segmenter, and a replay started then loses its first odometry
+        stats = BagReplayer(probe, bag, lockstep=True, timeout=30.0, expect_subscribers={"/odom": 2},
+                            settle=0.5).run()
         if stats.timeouts:
             raise BagError(f"{bag}: {stats.timeouts} of {stats.images} images got no mask from the segmenter")
         ex = SingleThreadedExecutor(context=ctx)
@@ -277,13 +284,22 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
         end = time.monotonic() + timeout
         with cond:
             done = cond.wait_for(lambda: counts.get("odometry") == str(n_odom)
-                                 and len(triggers) >= int(counts.get("fired", "0")),
+                                 and len(triggers) >= int(counts.get("fired", "0"))
+                                 and seg_counts.get("frames processed") == str(stats.images),
                                  max(end - time.monotonic(), 0.0))
+            seg_now = dict(seg_counts)
         ex.shutdown()
         spinner.join(5.0)
         if not done:
             raise BagError(f"{bag}: the stamper saw {counts.get('odometry', 0)} of {n_odom} odometry messages "
+                           f"and the segmenter reported {seg_now.get('frames processed', 0)} of {stats.images} frames "
                            f"within {timeout} s; see {stamper.log}")
+        blind = int(seg_now.get("pipeline.frames_without_pose", "0"))
+        if blind > 1:  # the first frame may come before the odometry starts; more means none arrived
+            raise BagError(f"{bag}: the segmenter had no odometry pose for {blind} of {stats.images} frames, "
+                           f"so it published no targets for them ({seg_now.get('odometry received', '?')} of {n_odom} "
+                           f"odometry messages reached it); "
+                           f"see {seg.log}")
         probe.destroy_node()
     finally:
         stamper.stop()

@@ -422,11 +422,14 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
             csv.writer(fh).writerow([epoch + 1, step, f"{mean_loss:.6f}", f"{lr:.3g}", _fmt(f1), _fmt(iou),
                                      f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}",
                                      _fmt(intra)])
-        if cfg.progress:
-            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {intra:.4f}"
-            bar.write(f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
-                      f"{_fmt(f1) or 'n/a'}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} "
-                      f"(wall {_duration(wall)})")
+        if main:  # also without the bar (--no-progress, a log file): one line per epoch
+            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {_pct(intra)}"
+            line = (f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
+                    f"{_pct(f1)}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(wall)})")
+            if cfg.progress:
+                bar.write(line)
+            else:
+                print(line, flush=True)
         if tb is not None:
             tb.add_scalar("train/epoch_loss", mean_loss, step)
             tb.add_scalar("train/lr", lr, step)
@@ -551,6 +554,11 @@ def _learning_curve(history: list[dict[str, Any]], path: Path, name: str) -> Non
 
 def _fmt(v: float) -> str:
     return "" if math.isnan(v) else f"{v:.4f}"
+
+
+def _pct(v: float) -> str:
+    """A fraction as the closing line prints it (``36.5 %``); ``n/a`` without a validation set."""
+    return "n/a" if math.isnan(v) else f"{100 * v:.1f} %"
 
 
 def _tensorboard(path: Path) -> Any:

@@ -12,7 +12,7 @@ from cropweed_ros.cli import main
 from cropweed_ros.model.artifact import ModelMetadata, export_model
 from cropweed_ros.model.bench import PATHS, TOLERANCE, default_path, runner_step_ms
 from cropweed_ros.model.inference import ModelRunner
-from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+from cropweed_ros.model.network import NetworkConfig, SequentialFCN, count_parameters
 from cropweed_ros.model.profile import count_macs, roofline_counts
 
 CFG = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2)
@@ -48,6 +48,22 @@ def test_bench_paths_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-un
     assert defaults == [default_path()] == ["fused-fp32"]
     (roof,) = data["roofline"]
     assert roof["bytes_min"] < roof["bytes_eager"] and roof["macs"] <= roof["lane_macs"]
+    assert data["results_network"] == "NetworkConfig()"
+    assert "random weights of the reference network (NetworkConfig() defaults" in printed.out
+    assert {r["parameters"] for r in data["results"]} == {count_parameters(SequentialFCN(NetworkConfig()))}
+
+
+def test_bench_arch_model_times_the_artifacts_network(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``--arch model``: the naive/cached table is the --model artifact's network, not the reference one."""
+    meta = ModelMetadata(network=CFG, input_width=64, input_height=48, ground_resolution_m=0.004)
+    model = export_model(SequentialFCN(CFG), meta, tmp_path / "m.pt")
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--sizes", "64x48", "--repeats", "1", "--model", str(model), "--arch", "model",
+                 "--json", str(out), "--train-steps", "0", "--no-progress"]) == 0
+    assert "random weights of the network of m.pt" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["results_network"] == str(model)
+    assert {r["parameters"] for r in data["results"]} == {count_parameters(SequentialFCN(CFG))}
 
 
 def test_roofline_counts_agree_with_macs() -> None:

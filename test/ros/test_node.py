@@ -304,6 +304,25 @@ def test_diagnostics_published(harness_factory, runner) -> None:
         assert key in values
 
 
+def test_unknown_parameter_is_a_config_error(tmp_path: Path, rclpy_context, runner) -> None:
+    """A misspelt parameter stops the node with its name and the likely one, given with -p or in a
+    params file: ignored, it would leave the camera height at its default without a word."""
+    from cropweed_ros.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"unknown parameter camera_heigth \(did you mean camera_height\?\)"):
+        SegmenterNode(runner, context=rclpy_context,
+                      parameter_overrides=[Parameter("camera_heigth", value=0.9)]).destroy_node()
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("segmenter:\n  ros__parameters:\n    camera_heigth: 0.5\n    polcy: lockstep\n")
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, args=["segmenter", "--ros-args", "--params-file", str(typo)])
+    try:
+        with pytest.raises(ConfigError, match=r"unknown parameters camera_heigth .*, polcy \(did you mean policy\?\)"):
+            SegmenterNode(runner, context=ctx).destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_params_file_is_applied(tmp_path: Path, runner) -> None:
     """config/segmenter.yaml loads through rcl (its '/**/segmenter' key matches the node)."""
     repo = Path(__file__).resolve().parents[2]

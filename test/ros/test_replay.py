@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -122,11 +123,32 @@ def test_lockstep_replay_waits_for_every_mask(tmp_path: Path, rclpy_context: obj
     assert stats.published == 5 * 2 + 50  # image + camera_info per frame (no labels), odometry
 
 
-def test_lockstep_times_out_without_segmenter(tmp_path: Path, rclpy_context: object) -> None:
+def test_lockstep_without_segmenter_stops_at_once(tmp_path: Path, rclpy_context: object) -> None:
+    """No node on the image topic: one error with a hint after the subscriber wait, not a timeout per
+    image (10 s each by default: most of an hour for a 300-frame bag)."""
     bag = _bag(tmp_path, 2)
     node = rclpy.create_node("replay", context=rclpy_context)
-    stats = BagReplayer(node, bag, lockstep=True, timeout=0.2, wait_subscribers=0.2).run()
+    t0 = time.monotonic()
+    with pytest.raises(BagError, match=r"lockstep: nobody subscribes to /camera/rgbn/image_raw after 0.3 s; "
+                                       r"is the segmenter running with policy:=lockstep"):
+        BagReplayer(node, bag, lockstep=True, timeout=5.0, wait_subscribers=0.3).run()
+    assert time.monotonic() - t0 < 5.0
     node.destroy_node()
+
+
+def test_lockstep_counts_the_masks_that_do_not_come(tmp_path: Path, rclpy_context: object) -> None:
+    """A segmenter that listens and has a mask publisher but does not answer: each image times out
+    and the replay goes on (a slow node is not a missing one)."""
+    bag = _bag(tmp_path, 2)
+    mute = rclpy.create_node("segmenter", context=rclpy_context)
+    mute.create_publisher(Image, "~/label_mask", KEEP_ALL)
+    mute.create_subscription(Image, "/camera/rgbn/image_raw", lambda m: None, KEEP_ALL)
+    node = rclpy.create_node("replay", context=rclpy_context)
+    try:
+        stats = BagReplayer(node, bag, lockstep=True, timeout=0.2, wait_subscribers=10.0).run()
+    finally:
+        node.destroy_node()
+        mute.destroy_node()
     assert (stats.images, stats.masks, stats.timeouts) == (2, 0, 2)
 
 

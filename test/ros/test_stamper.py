@@ -3,6 +3,7 @@ targets (true weed positions of a simulated drive) published as the segmenter's 
 odometry; every targeted weed is stamped exactly once and no crop is hit."""
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -170,3 +171,24 @@ def test_node_parameters_in_process(rclpy_context: object) -> None:
         node.destroy_node()
     with pytest.raises(ConfigError, match="tool_radius"):
         StamperNode(context=rclpy_context, parameter_overrides=[Parameter("tool_radius", value=0.0)])
+    with pytest.raises(ConfigError, match=r"tool_radus \(did you mean tool_radius\?\)"):
+        StamperNode(context=rclpy_context, parameter_overrides=[Parameter("tool_radus", value=0.02)])
+
+
+def test_fieldtest_via_node_gets_every_pose(tiny_model: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`cropweed fieldtest --via-node`: a lockstep replay through real segmenter and stamper processes.
+    Every odometry message reaches the stamper, the segmenter has a pose for its frames (else the
+    run fails: without the shipped DDS profile in the replaying process, frames lost their pose and
+    the drive scored no stamps at all), and the node logs outlive the temporary bag folder."""
+    from cropweed_ros.actuator.commands import field_test
+
+    for var in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        monkeypatch.setenv(var, os.environ.get(var, ""))  # run_nodes_on_bag sets them; restored after
+    # 512x384 RGB+NIR frames (786 KB) do not fit Fast DDS's default 512 KiB shared-memory segment
+    sim = Simulator(preset("bonn2016", "arrangement"), seed=4)
+    score, _, drive = field_test("dds", sim, N_FRAMES, CFG, model=tiny_model, via_node=True, logs=tmp_path / "logs")
+    assert score.counters["odometry"] == len(drive.odometry)
+    assert score.counters["target messages"] == N_FRAMES
+    for log in ("segmenter.log", "stamper.log"):
+        text = (tmp_path / "logs" / log).read_text()
+        assert "ready" in text and "Traceback" not in text, text

@@ -114,6 +114,15 @@ def test_resume_continues_from_the_checkpoint(tiny_config: Callable[..., TrainCo
         torch.testing.assert_close(ckpt["model"][k], v, msg=k)
 
 
+def test_epoch_lines_are_printed_without_the_progress_bar(tiny_config: Callable[..., TrainConfig], tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """``--no-progress`` (a run logged to a file) drops the bar, not the line per epoch."""
+    train(dataclasses.replace(tiny_config(epochs=2, steps_per_epoch=1), progress=False), tmp_path)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("epoch ")]
+    assert [ln.split(":")[0] for ln in lines] == ["epoch 1/2 step 1", "epoch 2/2 step 2"], lines
+    assert all("val avg F1 " in ln and "steps/s, ETA" in ln for ln in lines), lines
+
+
 def test_resume_errors(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no checkpoint to resume from"):
         train(tiny_config(), tmp_path, resume=True)
