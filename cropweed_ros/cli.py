@@ -92,11 +92,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(module.run(args) or 0)
     except CropweedError as err:
+        _close_bars()
         print(f"cropweed {name}: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        _close_bars()
         print(f"cropweed {name}: interrupted", file=sys.stderr)
         return 130
+
+
+def _close_bars() -> None:
+    """End the progress bars still open (their line), so that the error gets a line of its own."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", None) or ()):
+        try:
+            bar.close()
+        except Exception:  # a bar's own stream may be gone: the message matters more
+            pass
 
 
 if __name__ == "__main__":

@@ -84,6 +84,8 @@ def _mcap_rows(bag: Path) -> tuple[list[tuple[str, str, int]], float] | None:
 def _info(bag: Path) -> str:
     from rosbags.highlevel import AnyReader
 
+    if not bag.exists():
+        raise BagError(f"{bag}: no such bag")
     try:
         fast = _mcap_rows(bag)
     except Exception:  # a damaged summary: fall back to reading the bag

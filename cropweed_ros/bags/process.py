@@ -20,6 +20,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -407,6 +408,10 @@ def run(args: argparse.Namespace) -> int:
         from ..model import default_model_path
         args.model = default_model_path()
     bags = find_bags(args.bags)
+    from ..model.artifact import blob_model_note, read_metadata
+    note = blob_model_note(read_metadata(args.model)) if Path(args.model).is_file() else None
+    if note:
+        print(f"cropweed process: warning: {note}", file=sys.stderr)
     single = len(bags) == 1
     rank, world = _rank()
     out: Path = args.out

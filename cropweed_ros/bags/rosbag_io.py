@@ -25,6 +25,7 @@ from ..types import CameraModel, Frame, Pose2D
 
 __all__ = [
     "BagTopics",
+    "bag_topic_names",
     "BagSummary",
     "TYPESTORE",
     "IMAGE_ENCODINGS",
@@ -251,6 +252,15 @@ def _open(path: Path) -> AnyReader:
             hint = "corrupt, truncated, or not a ROS 1 .bag file / ROS 2 bag directory"
         raise BagError(f"{path}: cannot open bag: {_reason(err)}; {hint}") from err
     return reader
+
+
+def bag_topic_names(path: str | Path) -> set[str]:
+    """The topics a bag holds (a BagError when it cannot be opened)."""
+    reader = _open(Path(path))
+    try:
+        return {c.topic for c in reader.connections}
+    finally:
+        reader.close()
 
 
 def _messages(reader: AnyReader, path: Path, wanted: Iterable[str], *, skip_bad: bool = False

@@ -298,7 +298,7 @@ class LabelledDataset:
                 raise DatasetError(
                     f"{root}: no calibration ({' or '.join(_CAMERA_FILES)}) and no ground resolution: give "
                     "the images' scale in mm/px (--mm-per-px; data.mm_per_px in a training config; "
-                    "ground_resolution_m= here) or add a calibration file")
+                    "ground_resolution_m in Python) or add a calibration file")
             self.camera = parse_camera_info_yaml(cam_path)
 
         stamp_path = _first_existing(root, _STAMP_FILES, is_dir=False)

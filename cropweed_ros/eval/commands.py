@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import ConfigError, DatasetError
+from ..errors import ConfigError, CropweedError, DatasetError
 from ..types import CameraMount, Frame, Pose2D
 from .metric import MetricResult, ObjectMetric, format_table
 from .weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
@@ -370,12 +371,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _bag_has_labels(path: Path) -> bool:
+    """Whether a bag holds the simulator's ground-truth topic (False when it cannot be read)."""
+    from ..bags.rosbag_io import BagTopics, bag_topic_names
+    try:
+        return BagTopics().labels in bag_topic_names(path)
+    except CropweedError:
+        return False
+
+
 def run(args: argparse.Namespace) -> int:
     from ..model.inference import configure_threads
     configure_threads(args.threads)
     spec = parse_data_spec(args.data, getattr(args, "mm_per_px", None))
     from ..model.inference import ModelRunner
     runner = ModelRunner.from_artifact(args.model, args.device)
+    from ..model.artifact import blob_model_note
+    note = blob_model_note(runner.meta)
+    if note and not (spec.kind == "sim" and spec.name.startswith("arrangement")):
+        print(f"cropweed evaluate: warning: {note}", file=sys.stderr)
     if spec.weak:
         return _run_weak(args, spec, runner)
     length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
@@ -409,6 +423,9 @@ def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> 
                                     max_frames=args.max_sequences)
     name = args.name or Path(args.model).stem
     print(f"{spec.label}: {name}, scored against weak truth (labels, if the data has any, are not read)")
+    if spec.kind == "bag" and _bag_has_labels(Path(spec.path)):
+        print(f"  note: this bag has ground-truth masks (/ground_truth/label_mask); `cropweed process {spec.path} "
+              "--out OUT` scores them with the object-wise metric")
     print("\n".join(result.lines()))
     out = {"model": str(args.model), "name": name, "data": spec.label, "synthetic": False,
            "truth": "weak truth", "weak_truth": result.to_dict()}

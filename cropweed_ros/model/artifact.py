@@ -26,7 +26,7 @@ from ..types import CHANNELS, CLASS_COLOURS, CLASS_NAMES
 from .network import NetworkConfig, SequentialFCN
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ModelMetadata", "DeployModule", "channels_for", "export_model",
-           "load_artifact", "read_metadata"]
+           "load_artifact", "read_metadata", "blob_model_note"]
 
 FORMAT = "cropweed_ros.model"
 FORMAT_VERSION = 1
@@ -99,6 +99,17 @@ class ModelMetadata:
             raise ConfigError(f"{where}: format_version {data.get('format_version')!r} is not supported "
                               f"(this is cropweed_ros {__version__}, format {FORMAT_VERSION})")
         return from_dict(ModelMetadata, data, where)
+
+
+def blob_model_note(meta: ModelMetadata) -> str | None:
+    """A warning for a model trained on the simulator's arrangement-only data (binary blobs in every
+    channel): on camera images its labels mean nothing. None for any other model."""
+    data = meta.training.get("data") if isinstance(meta.training, dict) else None
+    if not (isinstance(data, dict) and data.get("mode") == "arrangement"):
+        return None
+    return ("this model was trained on arrangement-only data (binary blobs, the same mask in every channel; "
+            "paper Table VI), not on camera images: its labels on RGB+NIR images mean nothing. For a field, "
+            "use the shipped default (cropweed_bonirob_seq.pt) or a model trained on realistic data")
 
 
 class DeployModule(nn.Module):

@@ -15,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .artifact import read_metadata
+    from .artifact import blob_model_note, read_metadata
     path = args.model or default_model_path()
     meta = read_metadata(path)
     if args.json:
@@ -27,6 +27,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"type:         {kind}, layer order {net.layer_order}")
     print(f"input:        {meta.input_width}x{meta.input_height} px, channels {', '.join(meta.channels)}, "
           f"{meta.ground_resolution_m * 1000:.2f} mm/px")
+    note = blob_model_note(meta)
+    if note:
+        print(f"warning:      {note}")
     print("classes:      " + ", ".join(f"{i} {c} {tuple(col)}" for i, (c, col)
                                         in enumerate(zip(meta.classes, meta.class_colours, strict=False))))
     print(f"architecture: levels {net.levels}, growth {net.growth}, encoder {list(net.encoder_layers)}, "

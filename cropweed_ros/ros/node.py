@@ -39,6 +39,7 @@ from .. import cdr, codec
 from ..codec import CodecError, InputIssue
 from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
+from ..model.artifact import blob_model_note
 from ..model.inference import InferenceOptions, ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
 from ..pipeline.feeder import Admitted, Event, FrameFeeder, Rejected
@@ -146,6 +147,9 @@ class SegmenterNode(Node):
         self._worker = threading.Thread(target=self._work, name="segmenter_worker", daemon=True)
         self._worker.start()
         meta = self.runner.meta
+        note = blob_model_note(meta)
+        if note:
+            self.get_logger().warning(note)
         # logged by entry.run_node once the executor spins (a Ctrl-C after it is a clean stop)
         self.ready_message = (
             f"ready: policy {p.policy}, input {p.input_mode}, model {meta.network.in_channels}ch "

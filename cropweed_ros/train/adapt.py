@@ -36,6 +36,7 @@ import dataclasses
 import itertools
 import json
 import math
+import sys
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -454,6 +455,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..model.artifact import blob_model_note, read_metadata
+    note = blob_model_note(read_metadata(args.model)) if Path(args.model).is_file() else None
+    if note:
+        print(f"cropweed adapt: warning: {note}", file=sys.stderr)
     weak = WeakTruthConfig(ndvi_threshold=args.ndvi_threshold, row_band_m=args.row_band)
     cfg = AdaptConfig(steps=args.steps, lr=args.lr, batch_size=args.batch_size, max_frames=args.max_frames,
                       weed_min_distance_m=args.weed_distance, threads=args.threads, seed=args.seed, weak=weak,

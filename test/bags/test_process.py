@@ -133,6 +133,10 @@ def test_folder_of_bags_in_parallel_and_torchrun_split(tmp_path: Path, model: Pa
     assert sorted(p.name for p in out.iterdir()) == ["b0", "b1"]
     table = capsys.readouterr().out
     assert "b0" in table and "b1" in table and "all" in table
+    # each bag's line names where its output is now, not the staging folder it was written in
+    summaries = [ln for ln in table.splitlines() if " -> " in ln]
+    assert sorted(ln.rsplit(" -> ", 1)[1] for ln in summaries) == [str(out / "b0"), str(out / "b1")], summaries
+    assert all("targets published" in ln for ln in summaries)
     monkeypatch.setenv("RANK", "1")
     monkeypatch.setenv("WORLD_SIZE", "2")
     out2 = tmp_path / "out2"
@@ -201,6 +205,8 @@ def test_bonirob_sample_to_bag_then_process(tmp_path: Path, model: Path, capsys:
     assert "wrote 6 frames" in capsys.readouterr().out
     assert main(["bag", "info", str(bag)]) == 0
     assert "/camera/rgbn/image_raw" in capsys.readouterr().out
+    assert main(["bag", "info", str(tmp_path / "nope")]) == 1
+    assert capsys.readouterr().err.strip() == f"cropweed bag: error: {tmp_path / 'nope'}: no such bag"
     assert main(["bag", "from-bonirob", "--sample", "--out", str(bag)]) == 1  # exists: refused
     out = tmp_path / "out"
     assert main(["process", str(bag), "--out", str(out), "--model", str(model), "--no-progress",

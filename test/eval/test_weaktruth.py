@@ -164,8 +164,9 @@ def test_crop_lattice_tells_intra_row_weeds_from_crops() -> None:
     assert math.isnan(d_few) and (few == 255).all()           # too few plants: the lattice cannot tell
 
 
-def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path) -> None:
-    """A bag's ground-truth topic is not read: weak truth only, frames fed as in `cropweed process`."""
+def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bag's ground-truth topic is not read: weak truth only, frames fed as in `cropweed process`,
+    and the command points to `cropweed process` for the labels it has."""
     from cropweed_ros.cli import main
     from cropweed_ros.eval.commands import evaluate_weak
     from cropweed_ros.model import default_model_path
@@ -179,3 +180,8 @@ def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path) -> None:
     assert res.frames == 12 and res.placed_frames == 12 and len(samples) == 4
     assert len(res.rows_lateral_m) >= 1 and res.row_plants > 0
     assert 0.0 <= res.soil_fp_rate <= 1.0 and 0.0 <= res.vegetation_recall <= 1.0
+    capsys.readouterr()
+    assert main(["evaluate", "--model", str(default_model_path()), "--data", str(bag), "--json",
+                 str(tmp_path / "e.json"), "--no-progress", "--max-sequences", "4"]) == 0
+    assert f"note: this bag has ground-truth masks (/ground_truth/label_mask); `cropweed process {bag}" \
+        in capsys.readouterr().out

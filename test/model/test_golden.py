@@ -63,3 +63,18 @@ def test_info_says_what_a_baseline_has_in_the_modules_place(capsys: pytest.Captu
     assert base
     assert main(["info", str(base[0])]) == 0
     assert "context:      the sequential module's convs in 2D" in capsys.readouterr().out
+
+
+def test_an_arrangement_model_says_it_is_not_for_camera_images(capsys: pytest.CaptureFixture[str]) -> None:
+    """The arrangement models take binary blobs: `cropweed info` and `cropweed evaluate` on camera-like
+    data say so (a user who runs one on a field gets labels that mean nothing); the others stay quiet."""
+    from cropweed_ros.cli import main
+    from cropweed_ros.model.artifact import blob_model_note, read_metadata
+    noted = {m.name for m in MODELS if blob_model_note(read_metadata(m))}
+    assert noted == {m.name for m in MODELS if m.name.startswith("cropweed_arrangement_")} and noted
+    arrangement = next(m for m in MODELS if m.name in noted)
+    assert main(["info", str(arrangement)]) == 0
+    assert "warning:      this model was trained on arrangement-only data" in capsys.readouterr().out
+    other = next(m for m in MODELS if m.name not in noted)
+    assert main(["info", str(other)]) == 0
+    assert "warning:" not in capsys.readouterr().out
