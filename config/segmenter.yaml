@@ -56,7 +56,7 @@
     # policy latest: frames older than this (node clock - stamp, s) get a mask but no targets [0, 60]
     max_latency: 0.5
     # lockstep: wait up to this long for odometry past the image stamp (s) [0, 10]
-    odom_wait: 1.0
+    odom_wait: 3.5
     # publish ~/overlay (computed only while subscribed)
     publish_overlay: true
     # latest: live, newest frame wins, older pending frames dropped; lockstep: replay, every frame in order (KEEP_ALL, RELIABLE) [latest | lockstep]

@@ -84,7 +84,8 @@ def _model_path(args: argparse.Namespace) -> Path:
 
 def field_test(name: str, sim: Any, n_frames: int, cfg: SchedulerConfig, *, model: Path | None,
                latency: float = 0.1, via_node: bool = False, workdir: Path | None = None,
-               progress: bool = False, logs: Path | None = None) -> tuple[FieldScore, list[Stamp], DriveData]:
+               progress: bool = False, logs: Path | None = None, node_timeout: float = 120.0
+               ) -> tuple[FieldScore, list[Stamp], DriveData]:
     """One scored drive of ``sim``: oracle targets when ``model`` is None, else the model's.
 
     ``logs``: with ``via_node``, where the two nodes' logs are kept (the bag's folder is removed)."""
@@ -108,7 +109,8 @@ def field_test(name: str, sim: Any, n_frames: int, cfg: SchedulerConfig, *, mode
                 bag = Path(tmp) / "drive"
                 write_bag(bag, frames(), drive.odometry)
                 try:
-                    triggers, counters = run_nodes_on_bag(bag, model, cfg, Path(tmp), mount=sim.mount)
+                    triggers, counters = run_nodes_on_bag(bag, model, cfg, Path(tmp), mount=sim.mount,
+                                                          timeout=node_timeout)
                 except CropweedError as err:
                     if logs is None:
                         raise

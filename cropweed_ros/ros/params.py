@@ -54,10 +54,11 @@ class SegmenterParams:
     safety_distance: float = _PIPE.safety_distance_m    # weeds closer to a crop (m): near_crop
     withhold_near_crop: bool = _PIPE.withhold_near_crop  # do not publish near_crop weeds
     max_latency: float = _PIPE.max_latency_s            # policy latest: older frames get no targets
-    # lockstep: wait up to this long for odometry past the stamp (s). The wait ends when it comes; a
-    # replaying process without the shipped DDS profile delivered it 0.75 s and more late (the 0.2 s
-    # of before then lost the pose of 2-11 of 12 frames in 3 of 5 fieldtest --via-node runs)
-    odom_wait: float = 1.0
+    # lockstep: wait up to this long for odometry past the stamp (s). The wait ends when it comes. A
+    # reliable sample a reader missed holds back the later ones until the writer's next heartbeat
+    # (Fast DDS: every 3 s); at 0.2 s that lost the pose of 2-11 of 12 frames in 3 of 5 fieldtest
+    # --via-node runs, and 2 of 8 frames once at 1.0 s with the shipped profile
+    odom_wait: float = 3.5
     publish_overlay: bool = True              # compute ~/overlay (only while it has subscribers)
     policy: str = "latest"                    # latest (live, drops) | lockstep (replay, never drops)
     diagnostics_period: float = 1.0           # seconds between /diagnostics messages

@@ -284,6 +284,7 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
         end = time.monotonic() + timeout
         with cond:
             done = cond.wait_for(lambda: counts.get("odometry") == str(n_odom)
+                                 and counts.get("target messages") == str(stats.images)
                                  and len(triggers) >= int(counts.get("fired", "0"))
                                  and seg_counts.get("frames processed") == str(stats.images),
                                  max(end - time.monotonic(), 0.0))
@@ -292,6 +293,7 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
         spinner.join(5.0)
         if not done:
             raise BagError(f"{bag}: the stamper saw {counts.get('odometry', 0)} of {n_odom} odometry messages "
+                           f"and {counts.get('target messages', 0)} of {stats.images} target messages, "
                            f"and the segmenter reported {seg_now.get('frames processed', 0)} of {stats.images} frames "
                            f"within {timeout} s; see {stamper.log}")
         blind = int(seg_now.get("pipeline.frames_without_pose", "0"))

@@ -4,6 +4,7 @@ odometry; every targeted weed is stamped exactly once and no crop is hit."""
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 import time
@@ -23,6 +24,7 @@ from std_msgs.msg import String  # noqa: E402
 
 from cropweed_ros.actuator.fieldscore import drive_for, oracle_batches, run_schedule, score_drive  # noqa: E402
 from cropweed_ros.actuator.scheduler import Scheduler, SchedulerConfig, Trigger  # noqa: E402
+from cropweed_ros.errors import BagError  # noqa: E402
 from cropweed_ros.pipeline import WeedTarget  # noqa: E402
 from cropweed_ros.ros import convert  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
@@ -186,7 +188,19 @@ def test_fieldtest_via_node_gets_every_pose(tiny_model: Path, tmp_path: Path, mo
         monkeypatch.setenv(var, os.environ.get(var, ""))  # run_nodes_on_bag sets them; restored after
     # 512x384 RGB+NIR frames (786 KB) do not fit Fast DDS's default 512 KiB shared-memory segment
     sim = Simulator(preset("bonn2016", "arrangement"), seed=4)
-    score, _, drive = field_test("dds", sim, N_FRAMES, CFG, model=tiny_model, via_node=True, logs=tmp_path / "logs")
+    try:
+        score, _, drive = field_test("dds", sim, N_FRAMES, CFG, model=tiny_model, via_node=True,
+                                     logs=tmp_path / "logs", node_timeout=30.0)
+    except BagError as err:
+        # known, not ours to fix: in about 1 run of 8 on the 2-core CI VM, Fast DDS stops delivering the
+        # segmenter's target messages to the stamper after the first (the stamper's executor runs on,
+        # odometry arrives). The run then fails loudly, as it should; one more try tells that apart
+        # from a regression, which fails every time
+        if not re.search(r"saw (\d+) of \1 odometry messages and \d+ of \d+ target messages, and the segmenter "
+                         r"reported (\d+) of \2 frames", str(err)):
+            raise
+        score, _, drive = field_test("dds", sim, N_FRAMES, CFG, model=tiny_model, via_node=True,
+                                     logs=tmp_path / "logs", node_timeout=30.0)
     assert score.counters["odometry"] == len(drive.odometry)
     assert score.counters["target messages"] == N_FRAMES
     for log in ("segmenter.log", "stamper.log"):
