@@ -380,22 +380,21 @@ def _worker(job: tuple[Path, Path, ProcessOptions]) -> BagReport:
 
 def _run_jobs(jobs: list[tuple[Path, Path, ProcessOptions]], n_jobs: int,
               final: Path | None = None) -> list[BagReport]:
-    """Process the jobs; each bag's summary line names where its output will be (``final / name``
-    when the jobs write into a staging folder that becomes ``final``)."""
-    def shown(rep: BagReport) -> str:
-        return (rep if final is None else dataclasses.replace(rep, out=final / rep.out.name)).summary()
+    """Process the jobs. Reports (and each bag's summary line) name where the output will be:
+    ``final / name`` when the jobs write into a staging folder that is renamed to ``final``."""
+    def done(rep: BagReport) -> None:
+        reports.append(rep if final is None else dataclasses.replace(rep, out=final / rep.out.name))
+        tqdm.write(reports[-1].summary())
 
     reports: list[BagReport] = []
     if n_jobs == 1 or len(jobs) <= 1:
         for job in jobs:
-            reports.append(_worker(job))
-            tqdm.write(shown(reports[-1]))
+            done(_worker(job))
         return reports
     pool = ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs)))
     try:
         for rep in pool.map(_worker, jobs):
-            reports.append(rep)
-            tqdm.write(shown(rep))
+            done(rep)
     finally:  # on a failure, bags not started yet are dropped instead of processed for nothing
         pool.shutdown(wait=True, cancel_futures=True)
     return reports
@@ -435,7 +434,6 @@ def run(args: argparse.Namespace) -> int:
         reports = _run_jobs(jobs, args.jobs, out if staged else None)
         if staged:
             target.rename(out)
-            reports = [dataclasses.replace(r, out=out / r.out.name) for r in reports]
     finally:
         if staged:
             shutil.rmtree(target, ignore_errors=True)

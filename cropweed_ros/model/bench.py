@@ -140,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
     from .artifact import read_metadata
     model = Path(args.model) if args.model else default_model_path()
     arch = getattr(args, "arch", "reference")
-    arch_cfg = read_metadata(model).network if arch == "model" else NetworkConfig()
+    train_steps = int(getattr(args, "train_steps", 0) or 0)
+    model_meta = read_metadata(model) if arch == "model" or train_steps > 0 else None
+    arch_cfg = model_meta.network if arch == "model" and model_meta is not None else NetworkConfig()
     variants = [("sequential", arch_cfg)]
     if args.baseline:
         variants.append(("baseline", dataclasses.replace(arch_cfg, sequential=False)))
@@ -149,8 +151,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..train.stepbench import measure_train_step, timed_steps
-    train_steps = int(getattr(args, "train_steps", 0) or 0)
-    meta = read_metadata(model) if train_steps > 0 else None
+    meta = model_meta if train_steps > 0 else None
     if meta is not None:
         tw, th = (parse_size(args.train_size) if getattr(args, "train_size", None)
                   else (meta.input_width, meta.input_height))

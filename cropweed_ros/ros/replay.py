@@ -206,14 +206,17 @@ class BagReplayer:
             if topic in pubs:
                 poll(lambda p=pubs[topic], n=n: p.get_subscription_count() >= n, f"{n} subscribers on {topic}")
 
+        def caught_up(topic: str, pub: Any) -> bool:
+            """The publisher is matched with every subscriber the graph shows on its topic."""
+            return bool(pub.get_subscription_count() >= self.node.count_subscribers(topic))
+
         def matched() -> tuple[int, ...] | None:
-            counts = tuple(p.get_subscription_count() for p in pubs.values())
-            shown = tuple(self.node.count_subscribers(t) for t in pubs)
-            return counts if all(c >= s for c, s in zip(counts, shown, strict=True)) else None
+            if not all(caught_up(t, p) for t, p in pubs.items()):
+                return None
+            return tuple(p.get_subscription_count() for p in pubs.values())
 
         for topic, pub in pubs.items():
-            poll(lambda t=topic, p=pub: p.get_subscription_count() >= self.node.count_subscribers(t),
-                 f"the subscribers of {topic}")
+            poll(lambda t=topic, p=pub: caught_up(t, p), f"the subscribers of {topic}")
         if self.settle > 0:  # the counts must hold still, all matched, for `settle` seconds
             stable_since, last = time.monotonic(), matched()
             while time.monotonic() - stable_since < self.settle and time.monotonic() < end:

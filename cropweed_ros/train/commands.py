@@ -14,7 +14,6 @@ editing a config.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import TYPE_CHECKING
 
@@ -60,8 +59,7 @@ def data_overrides(args: argparse.Namespace) -> dict[str, object]:
 
 def best_summary(res: TrainResult) -> str:
     """'best val avg F1 X %', or under ``select: avg_f1_intra`` the score with its two parts."""
-    def pct(v: float | None) -> str:
-        return "n/a" if v is None or math.isinf(v) or math.isnan(v) else f"{100 * v:.1f} %"
+    from .loop import pct
     if res.select == "avg_f1_intra":
         return (f"best val score {pct(res.best_val_f1)} (mean of avg F1 {pct(res.best_val_avg_f1)} and "
                 f"intra-row weed recall {pct(res.best_val_intra_recall)})")

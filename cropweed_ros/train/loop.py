@@ -423,9 +423,9 @@ def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo
                                      f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}",
                                      _fmt(intra)])
         if main:  # also without the bar (--no-progress, a log file): one line per epoch
-            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {_pct(intra)}"
+            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {pct(intra)}"
             line = (f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
-                    f"{_pct(f1)}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(wall)})")
+                    f"{pct(f1)}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(wall)})")
             if cfg.progress:
                 bar.write(line)
             else:
@@ -556,9 +556,10 @@ def _fmt(v: float) -> str:
     return "" if math.isnan(v) else f"{v:.4f}"
 
 
-def _pct(v: float) -> str:
-    """A fraction as the closing line prints it (``36.5 %``); ``n/a`` without a validation set."""
-    return "n/a" if math.isnan(v) else f"{100 * v:.1f} %"
+def pct(v: float | None) -> str:
+    """A fraction as the epoch and closing lines print it (``36.5 %``); ``n/a`` without a score (no
+    validation set: NaN, or the -inf a best score starts from)."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
 
 
 def _tensorboard(path: Path) -> Any:
