@@ -100,7 +100,7 @@ def vegetation_mask(image: np.ndarray, m_per_px: float, cfg: WeakTruthConfig | N
     min_px = cfg.min_plant_area_m2 / (m_per_px * m_per_px)
     keep = np.zeros(n, dtype=bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
-    return keep[comp]
+    return keep[np.asarray(comp, dtype=np.intp)]
 
 
 @dataclass(frozen=True)

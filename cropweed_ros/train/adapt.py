@@ -186,7 +186,7 @@ def pseudo_label_drive(name: str, frames: Iterable[Frame], mount: CameraMount, s
                     cls[j + 1] = IGNORE if c == ClassId.SOIL else c
                     counts["intra_row_weed_plants"] += int(c == ClassId.WEED)
             on = comp_s > 0
-            lab[on] = cls[comp_s[on]]
+            lab[on] = cls[np.asarray(comp_s[on], dtype=np.intp)]
             counts["crop_plants"] += int((cls[1:] == ClassId.CROP).sum())
             counts["weed_plants"] += int((cls[1:] == ClassId.WEED).sum())
             counts["ignored_plants"] += int((cls[1:] == IGNORE).sum())
