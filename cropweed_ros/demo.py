@@ -140,10 +140,10 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
 
 
 def _via_offline(bag: Path, model: Path, out: Path) -> DriveResult:
-    from .bags.process import lockstep
     from .bags.rosbag_io import read_odometry
     from .model.inference import ModelRunner
     from .pipeline import Pipeline, PipelineConfig
+    from .pipeline.lockstep import lockstep
     pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
     masks: dict[int, np.ndarray] = {}
     targets: dict[int, tuple[float, float]] = {}

@@ -1,6 +1,6 @@
 """``cropweed fieldtest``: drive the simulator, stamp the weeds the model finds, score by the true field.
 
-Default (offline): the node's pipeline (``bags.process.lockstep``) and the stamper's
+Default (offline): the node's pipeline (``pipeline.lockstep``) and the stamper's
 :class:`~cropweed_ros.actuator.scheduler.Scheduler` in-process, targets reaching the scheduler
 ``--latency`` seconds after their image. ``--via-node``: the drive is written to a bag and replayed
 over DDS (lockstep) through real ``segmenter`` and ``stamper`` processes; the triggers they publish

@@ -145,8 +145,8 @@ def oracle_batches(drive: DriveData, latency: float = 0.0, safety_m: float | Non
 
 def pipeline_batches(frames: Iterable[Any], odometry: Sequence[Pose2D], pipe: Any, latency: float
                      ) -> Iterator[TargetBatch]:
-    """The node's targets: ``bags.process.lockstep`` over ``frames``, each result at stamp + latency."""
-    from ..bags.process import lockstep
+    """The node's targets: ``pipeline.lockstep`` over ``frames``, each result at stamp + latency."""
+    from ..pipeline.lockstep import lockstep
 
     for frame, result in lockstep(frames, odometry, pipe):
         yield TargetBatch(frame.stamp + latency, tuple(result.targets))

@@ -22,7 +22,7 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,12 +35,12 @@ from ..atomic import clean_stale, staged_output, staging_dir
 from ..config import from_dict, load_yaml
 from ..errors import BagError, ConfigError, CropweedError
 from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
-from ..pipeline import FrameResult, Pipeline, PipelineConfig, WeedTarget, make_overlay
+from ..pipeline import Pipeline, PipelineConfig, WeedTarget, lockstep, make_overlay
 from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, Rejected
-from ..types import CameraMount, Frame, Pose2D
+from ..types import CameraMount
 from .rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
 
-__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "lockstep",
+__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags",
            "targets_to_pose_array_msg", "targets_to_marker_array_msg", "merge_metrics", "OUTPUT_TOPICS"]
 
 #: output topic suffixes under ``--namespace`` (the node publishes the same under ``~/``)
@@ -146,29 +146,6 @@ def _count_images(bag: Path, topics: BagTopics) -> int | None:
     return counts.get(topics.image) or counts.get(topics.nir) or counts.get(topics.rgb)
 
 
-class OdometryFeed:
-    """Feeds a pipeline the odometry up to the first pose at/after each image stamp (lockstep)."""
-
-    def __init__(self, odometry: Sequence[Pose2D], pipe: Pipeline) -> None:
-        self.odometry, self.pipe, self.i = odometry, pipe, 0
-
-    def upto(self, stamp: float) -> None:
-        odo = self.odometry
-        while self.i < len(odo) and not (self.i > 0 and odo[self.i - 1].stamp >= stamp):
-            self.pipe.add_odometry(odo[self.i])
-            self.i += 1
-
-
-def lockstep(frames: Iterable[Frame], odometry: Sequence[Pose2D], pipe: Pipeline
-              ) -> Iterator[tuple[Frame, FrameResult]]:
-    """Feed odometry up to the first pose at/after each image stamp, then the pose-less frame."""
-    feed = OdometryFeed(odometry, pipe)
-    for frame in frames:
-        feed.upto(frame.stamp)
-        bare = dataclasses.replace(frame, pose=None, labels=None)
-        yield frame, pipe.process(bare)
-
-
 def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagReport:
     """Process one bag into a new bag ``out`` (atomically); see the module docstring."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -217,19 +194,20 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
                     conns[key] = writer.add_connection(names[key], msg.__msgtype__, typestore=codec.TYPESTORE)
                 writer.write(conns[key], ns, codec.serialize(msg))
 
-            feed = OdometryFeed(odometry, pipe)
-            try:
-                events = read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
-                                     pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels)
-                for ev in events:
+            def admitted() -> Iterator[BagFrame]:
+                """The bag's frames; every message not used is skipped on the way."""
+                for ev in read_events(bag, opts.topics, source=opts.source, with_labels=opts.evaluate,
+                                      pair_tolerance_s=opts.pair_tolerance_s, max_image_pixels=opts.max_image_pixels):
                     if isinstance(ev, Rejected):
                         skip(ev)
                         bar.update(ev.topic in (opts.topics.image, opts.topics.rgb))
                         continue
                     assert isinstance(ev, BagFrame)
+                    yield ev
+
+            try:
+                for ev, res in lockstep(admitted(), odometry, pipe, BagFrame.frame):
                     frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
-                    feed.upto(frame.stamp)
-                    res = pipe.process(dataclasses.replace(frame, labels=None))
                     put("labels", codec.mono_msg(res.labels, t, frame.frame_id), t)
                     if opts.overlay:
                         rgb = make_overlay(frame.image, res.labels, res.targets)

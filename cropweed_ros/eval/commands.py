@@ -317,8 +317,8 @@ def evaluate_weak(runner: ModelRunner, data: str | DataSpec, *, mount: CameraMou
     predicted labels) samples."""
     from tqdm import tqdm
 
-    from ..bags.process import lockstep
     from ..pipeline import Pipeline, PipelineConfig
+    from ..pipeline.lockstep import lockstep
     spec = parse_data_spec(data) if isinstance(data, str) else data
     frames, mnt, odometry, total = weak_frames(spec, mount)
     pipe = Pipeline(runner, PipelineConfig(mount=mnt))

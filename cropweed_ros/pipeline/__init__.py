@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from .history import Footprint, HistoryBuffer
+from .lockstep import OdometryFeed, lockstep, odometry_ready
 from .odometry import OdometryBuffer, OdomEvent
 from .overlay import make_overlay
 from .pipeline import Counters, FrameResult, Pipeline, PipelineConfig
@@ -10,4 +11,4 @@ from .tracker import TargetTracker
 
 __all__ = ["Footprint", "HistoryBuffer", "OdomEvent", "OdometryBuffer", "make_overlay", "Counters",
            "FrameResult", "Pipeline", "PipelineConfig", "TargetConfig", "WeedDetection", "WeedTarget",
-           "extract_targets", "TargetTracker"]
+           "extract_targets", "TargetTracker", "OdometryFeed", "lockstep", "odometry_ready"]

@@ -43,6 +43,7 @@ from ..model.artifact import blob_model_note
 from ..model.inference import InferenceOptions, ModelRunner, configure_threads
 from ..pipeline import FrameResult, Pipeline, make_overlay
 from ..pipeline.feeder import Admitted, Event, FrameFeeder, Rejected
+from ..pipeline.lockstep import odometry_ready
 from ..types import Pose2D
 from . import convert
 from .entry import run_node
@@ -295,8 +296,8 @@ class SegmenterNode(Node):
             # lockstep: the odometry right after the stamp is on its way (the replay sends it before
             # waiting for this mask); a stream without any odometry is waited for only once
             if self._lockstep and (self._odom_latest > -math.inf or not self._odom_absent):
-                got = self._odom_cond.wait_for(lambda: self._odom_latest >= stamp or self._mailbox.closed,
-                                               self.params.odom_wait)
+                got = self._odom_cond.wait_for(
+                    lambda: odometry_ready(self._odom_latest, stamp) or self._mailbox.closed, self.params.odom_wait)
                 self._odom_absent = not got and self._odom_latest == -math.inf
             poses = list(self._odom_pending)
             self._odom_pending.clear()

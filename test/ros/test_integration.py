@@ -17,12 +17,12 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
-from cropweed_ros.bags.process import lockstep  # noqa: E402
 from cropweed_ros.bags.rosbag_io import read_frames, read_odometry, write_bag  # noqa: E402
 from cropweed_ros.errors import ModelLoadError  # noqa: E402
 from cropweed_ros.model import default_model_path  # noqa: E402
 from cropweed_ros.model.inference import ModelRunner  # noqa: E402
 from cropweed_ros.pipeline import Pipeline  # noqa: E402
+from cropweed_ros.pipeline.lockstep import lockstep  # noqa: E402
 from cropweed_ros.ros import convert  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.params import SegmenterParams  # noqa: E402
