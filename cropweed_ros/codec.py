@@ -22,14 +22,14 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from .errors import InputError
-from .types import CameraModel, Pose2D
+from .types import CameraModel, Pose2D, WeedTarget
 
 __all__ = [
     "TYPESTORE", "InputIssue", "CodecError", "FOUR_CHANNEL_ENCODINGS", "COLOUR_ENCODINGS", "MONO_ENCODINGS",
     "CHANNELS_OF", "NS", "fmt_ns", "stamp_ns", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
     "parse_mono", "parse_camera_info", "parse_odometry", "header", "image_msg", "rgbn_msg", "mono_msg",
     "camera_info_msg", "odometry_msg", "pose_array_msg", "marker_array_msg", "targets_msg",
-    "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport", "TargetRecord",
+    "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport",
     "serialize", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY",
     "MARKER_ARRAY", "POINT_CLOUD2", "DIAGNOSTIC_ARRAY", "WEED_COLOUR", "NEAR_CROP_COLOUR", "TARGET_FIELDS",
     "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "RGB_TOPIC", "NIR_TOPIC", "RGB_CAMERA_INFO_TOPIC", "ODOM_TOPIC",
@@ -318,7 +318,7 @@ def odometry_msg(pose: Pose2D, frame_id: str = "odom", child_frame_id: str = "ba
                         twist=_T[g + "TwistWithCovariance"](twist=tw, covariance=np.zeros(36)))
 
 
-def pose_array_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom") -> Any:
+def pose_array_msg(targets: Sequence[WeedTarget], ns: int, frame_id: str = "odom") -> Any:
     """Weed targets (``x``, ``y`` in ``frame_id``) -> geometry_msgs/PoseArray on the ground plane."""
     return _T[POSE_ARRAY](header=header(ns, frame_id), poses=[_pose(t.x, t.y) for t in targets])
 
@@ -338,7 +338,7 @@ def _marker(hdr: Any, ns: str, mid: int, mtype: int, action: int, pose: Any, sca
         mesh_use_embedded_materials=False)
 
 
-def marker_array_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom", marker_ns: str = "weeds",
+def marker_array_msg(targets: Sequence[WeedTarget], ns: int, frame_id: str = "odom", marker_ns: str = "weeds",
                      lifetime_s: float = 1.0) -> Any:
     """Targets -> DELETEALL, then per target a sphere (a disc of its area; red, orange when near a crop)
     and a text "#id area confidence" (for RViz; the stamper reads :func:`targets_msg`, not these)."""
@@ -348,12 +348,12 @@ def marker_array_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom", ma
     markers = [_marker(hdr, marker_ns, 0, m.ARROW, m.DELETEALL, _pose(0, 0), (0.0, 0.0, 0.0),
                        (0.0, 0.0, 0.0, 0.0), 0)]
     for t in targets:
-        d = max(2.0 * math.sqrt(max(float(t.area_m2), 0.0) / math.pi), 0.005)
-        near = bool(getattr(t, "near_crop", False))
-        text = f"#{int(t.id)} {float(t.area_m2) * 1e4:.1f}cm2 {float(t.confidence):.2f}" + (" near crop" if near else "")
-        markers.append(_marker(hdr, marker_ns, 2 * int(t.id), m.SPHERE, m.ADD, _pose(t.x, t.y), (d, d, 0.2 * d),
+        d = max(2.0 * math.sqrt(max(t.area_m2, 0.0) / math.pi), 0.005)
+        near = t.near_crop
+        text = f"#{t.id} {t.area_m2 * 1e4:.1f}cm2 {t.confidence:.2f}" + (" near crop" if near else "")
+        markers.append(_marker(hdr, marker_ns, 2 * t.id, m.SPHERE, m.ADD, _pose(t.x, t.y), (d, d, 0.2 * d),
                                NEAR_CROP_COLOUR if near else WEED_COLOUR, life))
-        markers.append(_marker(hdr, marker_ns + "_text", 2 * int(t.id) + 1, m.TEXT_VIEW_FACING, m.ADD,
+        markers.append(_marker(hdr, marker_ns + "_text", 2 * t.id + 1, m.TEXT_VIEW_FACING, m.ADD,
                                _pose(t.x, t.y, d + 0.01), (0.0, 0.0, 0.02), (1.0, 1.0, 1.0, 1.0), life, text))
     return _T[MARKER_ARRAY](markers=markers)
 
@@ -368,45 +368,28 @@ _TARGET_OFFSETS = {n: _TARGET_DTYPE.fields[n][1] for n, _ in TARGET_FIELDS}  # t
 _POINTFIELD = {"<f8": 8, "<f4": 7, "<u4": 6, "u1": 2, "<u2": 4}  # sensor_msgs/PointField datatypes
 
 
-@dataclass(frozen=True)
-class TargetRecord:
-    """One target as ``~/targets`` carries it (what the stamper needs; no marker is read)."""
-
-    id: int
-    x: float
-    y: float
-    area_m2: float
-    confidence: float
-    near_crop: bool
-    withheld: bool
-    hits: int
-
-
-def targets_msg(targets: Sequence[Any], ns: int, frame_id: str = "odom", *,
-                withheld: Sequence[Any] = ()) -> Any:
+def targets_msg(targets: Sequence[WeedTarget], ns: int, frame_id: str = "odom") -> Any:
     """Targets -> sensor_msgs/PointCloud2, one point per target with :data:`TARGET_FIELDS`.
 
     ``x``, ``y`` (float64, metres in ``frame_id``), ``z`` 0, ``id`` (the tracker's), ``area_m2``,
-    ``confidence`` (mean weed probability), ``near_crop`` (0/1), ``withheld`` (1: reported but not
-    to be treated: the ``withheld`` targets, near a crop, follow ``targets``), ``hits`` (frames seen).
-    RViz shows it as a point cloud; any program reads it with the field names.
+    ``confidence`` (mean weed probability; both float32), ``near_crop`` (0/1), ``withheld`` (1:
+    reported but not to be treated; the pipeline puts these after the others), ``hits`` (frames
+    seen). RViz shows it as a point cloud; any program reads it with the field names.
     """
-    items = [(t, False) for t in targets] + [(t, True) for t in withheld]
-    rec = np.zeros(len(items), _TARGET_DTYPE)
-    for i, (t, held) in enumerate(items):
-        near = bool(getattr(t, "near_crop", False))
-        rec[i] = (float(t.x), float(t.y), 0.0, int(t.id), float(t.area_m2), float(t.confidence), near,
-                  held, min(int(getattr(t, "hits", 1)), 65535))
+    rec = np.zeros(len(targets), _TARGET_DTYPE)
+    for i, t in enumerate(targets):
+        rec[i] = (t.x, t.y, 0.0, t.id, t.area_m2, t.confidence, t.near_crop, t.withheld, min(t.hits, 65535))
     fields = [_T["sensor_msgs/msg/PointField"](name=n, offset=_TARGET_OFFSETS[n],
                                                datatype=_POINTFIELD[t], count=1) for n, t in TARGET_FIELDS]
-    return _T[POINT_CLOUD2](header=header(ns, frame_id), height=1, width=len(items), fields=fields,
+    return _T[POINT_CLOUD2](header=header(ns, frame_id), height=1, width=len(targets), fields=fields,
                             is_bigendian=False, point_step=_TARGET_DTYPE.itemsize,
-                            row_step=_TARGET_DTYPE.itemsize * len(items),
+                            row_step=_TARGET_DTYPE.itemsize * len(targets),
                             data=np.frombuffer(rec.tobytes(), np.uint8), is_dense=True)
 
 
-def parse_targets(msg: Any, topic: str = "targets") -> list[TargetRecord]:
-    """``~/targets`` PointCloud2 -> records (fields found by name; CodecError when one is missing)."""
+def parse_targets(msg: Any, topic: str = "targets") -> list[WeedTarget]:
+    """``~/targets`` PointCloud2 -> targets stamped with the header's stamp (fields found by name;
+    CodecError when one is missing). The image position ``u``, ``v`` is not carried: NaN."""
     ns = stamp_ns(msg.header.stamp, topic)
     offsets = {str(f.name): int(f.offset) for f in msg.fields}
     missing = [n for n, _ in TARGET_FIELDS if n not in offsets]
@@ -421,8 +404,8 @@ def parse_targets(msg: Any, topic: str = "targets") -> list[TargetRecord]:
     dt = np.dtype({"names": [f for f, _ in TARGET_FIELDS], "formats": [t for _, t in TARGET_FIELDS],
                    "offsets": [offsets[f] for f, _ in TARGET_FIELDS], "itemsize": step})
     rec = np.frombuffer(data[: step * n], dt)
-    return [TargetRecord(int(r["id"]), float(r["x"]), float(r["y"]), float(r["area_m2"]), float(r["confidence"]),
-                         bool(r["near_crop"]), bool(r["withheld"]), int(r["hits"])) for r in rec]
+    return [WeedTarget(int(r["id"]), float(r["x"]), float(r["y"]), float(r["area_m2"]), float(r["confidence"]),
+                       bool(r["near_crop"]), ns / NS, int(r["hits"]), withheld=bool(r["withheld"])) for r in rec]
 
 
 # --- diagnostics ----------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ __all__ = [
     "CameraMount",
     "Pose2D",
     "Frame",
+    "WeedTarget",
     "colour_mask",
 ]
 
@@ -196,3 +197,28 @@ class Frame:
             raise InputError(f"labels shape {self.labels.shape} != image {img.shape[:2]}")
         if not math.isfinite(self.stamp):
             raise InputError(f"frame stamp is not finite: {self.stamp}")
+
+
+@dataclass(frozen=True)
+class WeedTarget:
+    """A tracked weed, from the tracker to ``~/targets`` and back (the one target type).
+
+    ``id`` is stable across frames, ``x``/``y`` its averaged position in the odometry frame (m),
+    ``hits`` the frames it was seen in, ``stamp`` the image's (s). ``near_crop`` is sticky (once
+    near a crop, always) because a treatment must never hit the crop; ``withheld`` marks a target
+    reported but not to be treated (near a crop, with ``withhold_near_crop``). ``u``/``v`` are its
+    centroid in the current image, for drawing only: ``~/targets`` does not carry them (NaN when
+    parsed) and equality ignores them.
+    """
+
+    id: int
+    x: float
+    y: float
+    area_m2: float
+    confidence: float
+    near_crop: bool
+    stamp: float
+    hits: int
+    u: float = field(default=math.nan, compare=False)
+    v: float = field(default=math.nan, compare=False)
+    withheld: bool = False

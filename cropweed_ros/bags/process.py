@@ -35,35 +35,16 @@ from ..atomic import clean_stale, staged_output, staging_dir
 from ..config import from_dict, load_yaml
 from ..errors import BagError, ConfigError, CropweedError
 from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
-from ..pipeline import Pipeline, PipelineConfig, WeedTarget, lockstep, make_overlay
+from ..outputs import OUTPUT_TOPICS, output_messages
+from ..pipeline import Pipeline, PipelineConfig, lockstep
 from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, Rejected
 from ..types import CameraMount
 from .rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
 
-__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags",
-           "targets_to_pose_array_msg", "targets_to_marker_array_msg", "merge_metrics", "OUTPUT_TOPICS"]
+__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "merge_metrics"]
 
-#: output topic suffixes under ``--namespace`` (the node publishes the same under ``~/``)
-OUTPUT_TOPICS = {"labels": "label_mask", "overlay": "overlay", "targets": "weed_targets", "markers": "markers",
-                 "target_data": "targets"}
 #: how many skipped messages a report lists one by one (all are counted)
 MAX_LISTED_ISSUES = 20
-
-
-# ----------------------------------------------------------------------------- message builders
-def targets_to_pose_array_msg(targets: Sequence[WeedTarget], stamp: float | int, frame_id: str = "odom") -> Any:
-    """Weed targets (x, y in ``frame_id``) -> geometry_msgs/PoseArray (stamp: int ns or float s)."""
-    return codec.pose_array_msg(targets, _ns(stamp), frame_id)
-
-
-def targets_to_marker_array_msg(targets: Sequence[WeedTarget], stamp: float | int, frame_id: str = "odom",
-                                ns: str = "weeds", lifetime_s: float = 1.0) -> Any:
-    """Targets -> the node's markers (:func:`cropweed_ros.codec.marker_array_msg`)."""
-    return codec.marker_array_msg(targets, _ns(stamp), frame_id, ns, lifetime_s)
-
-
-def _ns(stamp: float | int) -> int:
-    return stamp if isinstance(stamp, int) else codec.sec_to_ns(stamp)
 
 
 # ----------------------------------------------------------------------------------- processing
@@ -208,14 +189,9 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
             try:
                 for ev, res in lockstep(admitted(), odometry, pipe, BagFrame.frame):
                     frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
-                    put("labels", codec.mono_msg(res.labels, t, frame.frame_id), t)
-                    if opts.overlay:
-                        rgb = make_overlay(frame.image, res.labels, res.targets)
-                        put("overlay", codec.image_msg(rgb, "rgb8", t, frame.frame_id), t)
-                    put("targets", codec.pose_array_msg(res.targets, t, opts.odom_frame), t)
-                    put("markers", codec.marker_array_msg(res.targets, t, opts.odom_frame), t)
-                    put("target_data", codec.targets_msg(res.targets, t, opts.odom_frame,
-                                                         withheld=res.withheld_targets), t)
+                    for key, msg in output_messages(res, frame.image, t, frame.frame_id, opts.odom_frame,
+                                                    overlay=opts.overlay):
+                        put(key, msg, t)
                     if metric is not None and frame.labels is not None:
                         metric.update(res.labels, frame.labels, frame.camera.ground_resolution(opts.pipeline.mount.height))
                         scored += 1

@@ -83,7 +83,8 @@ class FrameResult:
     input_size: tuple[int, int]
     pose: Pose2D | None = None
     warnings: tuple[str, ...] = ()
-    #: near-crop targets left out of ``targets`` (withhold_near_crop): reported, never to be treated
+    #: near-crop targets left out of ``targets`` (withhold_near_crop), marked ``withheld``: reported,
+    #: never to be treated
     withheld_targets: tuple[WeedTarget, ...] = ()
 
 
@@ -262,7 +263,7 @@ class Pipeline:
             tracked = self.tracker.update(dets, frame.stamp)
             withheld = sum(t.near_crop for t in tracked)
             if self.cfg.withhold_near_crop:
-                held = tuple(t for t in tracked if t.near_crop)
+                held = tuple(dataclasses.replace(t, withheld=True) for t in tracked if t.near_crop)
                 tracked = [t for t in tracked if not t.near_crop]
             targets = tuple(tracked)
             c.detections += len(dets)

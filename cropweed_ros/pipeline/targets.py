@@ -4,8 +4,8 @@ Each 8-connected weed component larger than ``min_area_m2`` becomes a :class:`We
 at its pixel centroid, projected onto the ground plane (``CameraMount.pixel_to_base``) and into
 the odometry frame with the frame's pose. Its confidence is the mean weed probability over the
 component; its distance to the nearest crop pixel decides ``near_crop`` (a treatment there could
-hit the crop). :class:`WeedTarget` is what the tracker makes of detections: one per weed, with a
-stable id.
+hit the crop). :class:`~cropweed_ros.types.WeedTarget` is what the tracker makes of detections:
+one per weed, with a stable id.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..types import CameraModel, CameraMount, ClassId, Frame, Pose2D
+from ..types import CameraModel, CameraMount, ClassId, Frame, Pose2D, WeedTarget
 
 __all__ = ["TargetConfig", "WeedDetection", "WeedTarget", "extract_targets"]
 
@@ -56,26 +56,6 @@ class WeedDetection:
     near_crop: bool
     pixels: int
     stamp: float
-
-
-@dataclass(frozen=True)
-class WeedTarget:
-    """A tracked weed: stable ``id``, averaged odometry position, ``hits`` = frames it was seen in.
-
-    ``u``/``v`` are its centroid in the current image; ``near_crop`` is sticky (once near a crop,
-    always withheld) because a treatment must never hit the crop.
-    """
-
-    id: int
-    x: float
-    y: float
-    area_m2: float
-    confidence: float
-    near_crop: bool
-    stamp: float
-    hits: int
-    u: float
-    v: float
 
 
 def extract_targets(labels: np.ndarray, probs: np.ndarray, frame: Frame, mount: CameraMount,

@@ -7,39 +7,28 @@ track. Tracks not seen for ``max_age_s`` are dropped, and at most ``max_tracks``
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
-from .targets import WeedDetection, WeedTarget
+from ..types import WeedTarget
+from .targets import WeedDetection
 
 __all__ = ["TargetTracker"]
 
 
-@dataclass
-class _Track:
-    id: int
-    x: float
-    y: float
-    area_m2: float
-    confidence: float
-    near_crop: bool
-    first_seen: float
-    last_seen: float
-    hits: int = 1
-
-    def absorb(self, d: WeedDetection) -> None:
-        self.hits += 1
-        k = 1.0 / self.hits  # running means
-        self.x += k * (d.x - self.x)
-        self.y += k * (d.y - self.y)
-        self.area_m2 += k * (d.area_m2 - self.area_m2)
-        self.confidence += k * (d.confidence - self.confidence)
-        self.near_crop = self.near_crop or d.near_crop
-        self.last_seen = max(self.last_seen, d.stamp)
+def _absorb(t: WeedTarget, d: WeedDetection) -> WeedTarget:
+    """The track ``t`` seen again as ``d``: running means of position, area and confidence; its
+    stamp is the latest sighting's."""
+    hits = t.hits + 1
+    k = 1.0 / hits
+    return dataclasses.replace(
+        t, hits=hits, x=t.x + k * (d.x - t.x), y=t.y + k * (d.y - t.y),
+        area_m2=t.area_m2 + k * (d.area_m2 - t.area_m2), confidence=t.confidence + k * (d.confidence - t.confidence),
+        near_crop=t.near_crop or d.near_crop, stamp=max(t.stamp, d.stamp))
 
 
 class TargetTracker:
@@ -55,7 +44,7 @@ class TargetTracker:
         self.assoc_radius_m = float(assoc_radius_m)
         self.max_age_s = float(max_age_s)
         self.max_tracks = int(max_tracks)
-        self._tracks: dict[int, _Track] = {}
+        self._tracks: dict[int, WeedTarget] = {}  # by id, stamped with the latest sighting
         self._next_id = 1
         self._latest = -math.inf
 
@@ -77,7 +66,7 @@ class TargetTracker:
         self._latest = max(self._latest, stamp)
         self._drop_stale()
         tracks = list(self._tracks.values())
-        assigned: list[_Track | None] = [None] * len(detections)
+        assigned: list[WeedTarget | None] = [None] * len(detections)
         if tracks and detections:
             dx = np.array([d.x for d in detections])[:, None] - np.array([t.x for t in tracks])[None, :]
             dy = np.array([d.y for d in detections])[:, None] - np.array([t.y for t in tracks])[None, :]
@@ -92,24 +81,23 @@ class TargetTracker:
         out: list[WeedTarget] = []
         for d, tr in zip(detections, assigned, strict=True):
             if tr is None:
-                tr = _Track(self._next_id, d.x, d.y, d.area_m2, d.confidence, d.near_crop, d.stamp, d.stamp)
-                self._tracks[tr.id] = tr
+                tr = WeedTarget(self._next_id, d.x, d.y, d.area_m2, d.confidence, d.near_crop, d.stamp, 1)
                 self._next_id += 1
             else:
-                tr.absorb(d)
-            out.append(WeedTarget(id=tr.id, x=tr.x, y=tr.y, area_m2=tr.area_m2, confidence=tr.confidence,
-                                  near_crop=tr.near_crop, stamp=d.stamp, hits=tr.hits, u=d.u, v=d.v))
+                tr = _absorb(tr, d)
+            self._tracks[tr.id] = tr
+            out.append(dataclasses.replace(tr, stamp=d.stamp, u=d.u, v=d.v))
         self._bound()
         return out
 
     def _drop_stale(self) -> None:
         horizon = self._latest - self.max_age_s
-        for tid in [tid for tid, t in self._tracks.items() if t.last_seen < horizon]:
+        for tid in [tid for tid, t in self._tracks.items() if t.stamp < horizon]:
             del self._tracks[tid]
 
     def _bound(self) -> None:
         extra = len(self._tracks) - self.max_tracks
         if extra > 0:
-            oldest = sorted(self._tracks.values(), key=lambda t: (t.last_seen, t.id))[:extra]
+            oldest = sorted(self._tracks.values(), key=lambda t: (t.stamp, t.id))[:extra]
             for t in oldest:
                 del self._tracks[t.id]

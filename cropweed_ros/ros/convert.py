@@ -7,6 +7,7 @@ class, so an rclpy message built here is byte for byte what the node and ``cropw
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -131,7 +132,8 @@ def marker_array_from_targets(targets: Sequence[Any], header: Header, ns: str = 
 
 def targets_data_from_targets(targets: Sequence[Any], header: Header, *, withheld: Sequence[Any] = ()) -> PointCloud2:
     """Targets (and withheld near-crop ones) -> ``~/targets`` (:func:`cropweed_ros.codec.targets_msg`)."""
-    return _rclpy(codec.targets_msg(targets, _ns(header), header.frame_id, withheld=withheld), PointCloud2)
+    held = [dataclasses.replace(t, withheld=True) for t in withheld]
+    return _rclpy(codec.targets_msg([*targets, *held], _ns(header), header.frame_id), PointCloud2)
 
 
 def diagnostic_array(reports: Sequence[DiagnosticReport], stamp: float | Time) -> DiagnosticArray:

@@ -41,7 +41,8 @@ from ..errors import CropweedError, InputError, ModelLoadError
 from ..model import default_model_path
 from ..model.artifact import blob_model_note
 from ..model.inference import InferenceOptions, ModelRunner, configure_threads
-from ..pipeline import FrameResult, Pipeline, make_overlay
+from ..outputs import OUTPUT_TOPICS, output_messages
+from ..pipeline import FrameResult, Pipeline
 from ..pipeline.feeder import Admitted, Event, FrameFeeder, Rejected
 from ..pipeline.lockstep import odometry_ready
 from ..types import Pose2D
@@ -123,11 +124,11 @@ class SegmenterNode(Node):
         # callback, scripts/bench_executor.py); a subscriber with an incompatible QoS still reports
         # it on its side, and the inputs keep theirs
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        self.pub_mask = self.create_publisher(Image, "~/label_mask", out_qos, event_callbacks=quiet)
-        self.pub_overlay = self.create_publisher(Image, "~/overlay", out_qos, event_callbacks=quiet)
-        self.pub_targets = self.create_publisher(PoseArray, "~/weed_targets", out_qos, event_callbacks=quiet)
-        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", out_qos, event_callbacks=quiet)
-        self.pub_target_data = self.create_publisher(PointCloud2, "~/targets", out_qos, event_callbacks=quiet)
+        types = {"labels": Image, "overlay": Image, "targets": PoseArray, "markers": MarkerArray,
+                 "target_data": PointCloud2}
+        self._outputs = {key: self.create_publisher(types[key], "~/" + name, out_qos, event_callbacks=quiet)
+                         for key, name in OUTPUT_TOPICS.items()}
+        self.pub_mask, self.pub_overlay = self._outputs["labels"], self._outputs["overlay"]
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=quiet)
         # inputs arrive as CDR bytes (raw=True) read by cdr: no rclpy message objects, pixels not
         # copied. Two-argument callbacks: rclpy then passes the message info (DDS sequence numbers:
@@ -341,15 +342,10 @@ class SegmenterNode(Node):
         """Every output built by the codec (the bytes ``cropweed process`` writes), stamped with the
         input's own stamp to the nanosecond."""
         f = job.frame
-        ns, odom = f.stamp_ns, self.params.odom_frame
-        self.pub_mask.publish(codec.serialize(codec.mono_msg(result.labels, ns, f.frame_id)))
-        if self.params.publish_overlay and self.pub_overlay.get_subscription_count() > 0:
-            rgb = make_overlay(f.image, result.labels, result.targets)
-            self.pub_overlay.publish(codec.serialize(codec.image_msg(rgb, "rgb8", ns, f.frame_id)))
-        self.pub_targets.publish(codec.serialize(codec.pose_array_msg(result.targets, ns, odom)))
-        self.pub_markers.publish(codec.serialize(codec.marker_array_msg(result.targets, ns, odom)))
-        self.pub_target_data.publish(codec.serialize(codec.targets_msg(
-            result.targets, ns, odom, withheld=result.withheld_targets)))
+        overlay = self.params.publish_overlay and self.pub_overlay.get_subscription_count() > 0
+        for key, msg in output_messages(result, f.image, f.stamp_ns, f.frame_id, self.params.odom_frame,
+                                        overlay=overlay):
+            self._outputs[key].publish(codec.serialize(msg))
 
     # --- diagnostics --------------------------------------------------------------------------------
 

@@ -14,8 +14,6 @@ from cropweed_ros.bags.process import (
     find_bags,
     merge_metrics,
     process_bag,
-    targets_to_marker_array_msg,
-    targets_to_pose_array_msg,
 )
 from cropweed_ros.bags.rosbag_io import TYPESTORE, msg_to_image, write_bag
 from cropweed_ros.cli import main
@@ -159,9 +157,9 @@ def test_merge_metrics_sums_counts(tmp_path: Path) -> None:
 
 def test_target_messages() -> None:
     t = WeedTarget(3, 1.0, 2.0, 1e-4, 0.9, True, 5.0, 2, 10.0, 20.0)
-    pa = targets_to_pose_array_msg([t], 5.0)
+    pa = codec.pose_array_msg([t], codec.sec_to_ns(5.0))
     assert pa.header.frame_id == "odom" and pa.poses[0].position.x == 1.0
-    ma = targets_to_marker_array_msg([t], 5.0)
+    ma = codec.marker_array_msg([t], codec.sec_to_ns(5.0))
     kinds = [(m.ns, m.id, m.action) for m in ma.markers]
     assert kinds == [("weeds", 0, 3), ("weeds", 6, 0), ("weeds_text", 7, 0)]
     assert "near crop" in ma.markers[2].text
