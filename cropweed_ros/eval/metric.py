@@ -15,6 +15,10 @@ predictions over its pixels (a tie counts as its own class). Per class c:
 Precision = TP/(TP+FP), recall = TP/(TP+FN), F1 = 2TP/(2TP+FP+FN); NaN when undefined. The
 average F1 is the mean over crop and weed (NaN when either is undefined).
 
+Weeds by size: recall of the GT weed objects in each area bin (0.5-1, 1-2, 2-4, 4-8 and >= 8
+cm^2 by default, ``weed_size_bins_cm2``): the share predicted weed. Small weeds are the ones a stamper
+should hit early and the ones a coarse ground resolution loses first.
+
 Intra-row weeds (optional, per image): a flag map (H, W) bool, or an instance mask with the set of
 flagged instance ids. A GT weed object is intra-row when most of its pixels are flagged.
 Intra-row recall = intra-row weeds predicted weed / intra-row weeds. Intra-row precision counts
@@ -33,9 +37,12 @@ import numpy as np
 from ..errors import InputError
 from ..types import CLASS_NAMES, ClassId
 
-__all__ = ["DEFAULT_MIN_AREA_M2", "ClassScores", "MetricResult", "ObjectMetric", "format_table"]
+__all__ = ["DEFAULT_MIN_AREA_M2", "DEFAULT_SIZE_BINS_CM2", "ClassScores", "SizeBin", "MetricResult",
+           "ObjectMetric", "format_table", "format_size_table"]
 
 DEFAULT_MIN_AREA_M2 = 0.5e-4
+#: lower edges of the weed size bins in cm^2 (the last bin is open-ended)
+DEFAULT_SIZE_BINS_CM2 = (0.5, 1.0, 2.0, 4.0, 8.0)
 _N = len(ClassId)
 
 
@@ -73,6 +80,29 @@ def _json(v: float) -> float | None:
 
 
 @dataclass(frozen=True)
+class SizeBin:
+    """GT weed objects with an area in [lo_cm2, hi_cm2) (``hi_cm2`` inf: open) and how many of them
+    were predicted weed."""
+
+    lo_cm2: float
+    hi_cm2: float
+    found: int
+    total: int
+
+    @property
+    def recall(self) -> float:
+        return _ratio(self.found, self.total)
+
+    @property
+    def label(self) -> str:
+        return f">= {self.lo_cm2:g} cm2" if math.isinf(self.hi_cm2) else f"{self.lo_cm2:g}-{self.hi_cm2:g} cm2"
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        return {"lo_cm2": self.lo_cm2, "hi_cm2": None if math.isinf(self.hi_cm2) else self.hi_cm2,
+                "found": self.found, "total": self.total, "recall": _json(self.recall)}
+
+
+@dataclass(frozen=True)
 class MetricResult:
     """Accumulated object-wise and pixel-wise results over a set of images.
 
@@ -88,6 +118,14 @@ class MetricResult:
     n_images: int
     n_ignored: int
     min_area_m2: float
+    #: weed recall by object size (see the module docstring)
+    weed_by_size: tuple[SizeBin, ...] = ()
+
+    @property
+    def small_weed_recall(self) -> float:
+        """Recall of the weeds below 2 cm^2 (the bins that end at or below 2 cm^2)."""
+        small = [b for b in self.weed_by_size if b.hi_cm2 <= 2.0]
+        return _ratio(sum(b.found for b in small), sum(b.total for b in small))
 
     @property
     def avg_f1(self) -> float:
@@ -119,15 +157,22 @@ class MetricResult:
             "n_images": self.n_images,
             "n_ignored": self.n_ignored,
             "min_area_m2": self.min_area_m2,
+            "weed_by_size": [b.to_dict() for b in self.weed_by_size],
+            "small_weed_recall": _json(self.small_weed_recall),
         }
 
 
 class ObjectMetric:
     """Accumulates the object-wise metric over images: ``update()`` per image, then ``result()``."""
 
-    def __init__(self, min_area_m2: float = DEFAULT_MIN_AREA_M2, min_vegetation: float = 0.5) -> None:
+    def __init__(self, min_area_m2: float = DEFAULT_MIN_AREA_M2, min_vegetation: float = 0.5,
+                 weed_size_bins_cm2: tuple[float, ...] = DEFAULT_SIZE_BINS_CM2) -> None:
         if not (math.isfinite(min_area_m2) and min_area_m2 >= 0):
             raise InputError(f"min_area_m2 must be finite and >= 0, got {min_area_m2}")
+        edges = tuple(float(b) for b in weed_size_bins_cm2)
+        if not edges or any(b < 0 or not math.isfinite(b) for b in edges) or list(edges) != sorted(set(edges)):
+            raise InputError(f"weed_size_bins_cm2 must be increasing finite values >= 0, got {weed_size_bins_cm2}")
+        self._edges = edges
         if not 0.0 < min_vegetation <= 1.0:
             raise InputError(f"min_vegetation must be in (0, 1], got {min_vegetation}")
         self.min_area_m2 = min_area_m2
@@ -139,6 +184,7 @@ class ObjectMetric:
         self._obj = np.zeros((2, _N), dtype=np.int64)
         self._unmatched = np.zeros(_N, dtype=np.int64)  # predicted components on GT soil, by class
         self._intra = np.zeros(3, dtype=np.int64)  # tp, fn, fp
+        self._size = np.zeros((2, len(self._edges)), dtype=np.int64)  # found, total per weed size bin
         self._has_intra = False
         self._images = 0
         self._ignored = 0
@@ -175,7 +221,9 @@ class ObjectMetric:
             self._obj[cls - 1] += np.bincount(predicted, minlength=_N)
             if cls == ClassId.CROP:
                 crop_as_weed = int((predicted == ClassId.WEED).sum())
-            elif flags is not None:
+            else:
+                self._add_sizes(area * (m_per_px * m_per_px) * 1e4, predicted == ClassId.WEED)
+            if cls == ClassId.WEED and flags is not None:
                 flagged = np.bincount(lab.ravel(), weights=flags.ravel(), minlength=n)[1:][keep]
                 intra = flagged * 2 > area
                 hit = predicted == ClassId.WEED
@@ -186,6 +234,12 @@ class ObjectMetric:
             touch = np.bincount(lab.ravel(), weights=veg_gt, minlength=n)[1:]
             self._unmatched[cls] += int(((stats[1:, cv2.CC_STAT_AREA] >= min_px) & (touch == 0)).sum())
         self._images += 1
+
+    def _add_sizes(self, area_cm2: np.ndarray, hit: np.ndarray) -> None:
+        b = np.searchsorted(np.asarray(self._edges), area_cm2, side="right") - 1
+        ok = b >= 0
+        self._size[0] += np.bincount(b[ok & hit], minlength=len(self._edges))
+        self._size[1] += np.bincount(b[ok], minlength=len(self._edges))
 
     def _intra_flags(self, shape: tuple[int, ...], mask: np.ndarray | None, instances: np.ndarray | None,
                      ids: Collection[int] | None) -> np.ndarray | None:
@@ -221,7 +275,9 @@ class ObjectMetric:
             crop=scores(ClassId.CROP), weed=scores(ClassId.WEED), intra_weed=intra,
             pixel_confusion=tuple(tuple(int(v) for v in r) for r in self._pix),
             object_confusion=tuple(tuple(int(v) for v in r) for r in obj),
-            n_images=self._images, n_ignored=self._ignored, min_area_m2=self.min_area_m2)
+            n_images=self._images, n_ignored=self._ignored, min_area_m2=self.min_area_m2,
+            weed_by_size=tuple(SizeBin(lo, hi, int(f), int(t)) for lo, hi, f, t in zip(
+                self._edges, (*self._edges[1:], math.inf), self._size[0], self._size[1], strict=True)))
 
 
 def _pct(v: float) -> str:
@@ -249,3 +305,20 @@ def format_table(results: Mapping[str, MetricResult]) -> str:
 
     sep = "-+-".join("-" * w for w in widths)
     return "\n".join([line(head1), line(head2), sep, *(line(r) for r in rows)])
+
+
+def format_size_table(results: Mapping[str, MetricResult]) -> str:
+    """Weed recall by object size, one row per result: ``recall % (found/total)`` per bin."""
+    first = next(iter(results.values()), None)
+    if first is None or not first.weed_by_size:
+        return ""
+    head = ["Weed recall by size", *(b.label for b in first.weed_by_size)]
+    rows = [[name, *(f"{_pct(b.recall)} ({b.found}/{b.total})" for b in r.weed_by_size)]
+            for name, r in results.items()]
+    table = [head, *rows]
+    widths = [max(len(row[i]) for row in table) for i in range(len(head))]
+
+    def line(row: list[str]) -> str:
+        return " | ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths, strict=True)))
+
+    return "\n".join([line(head), "-+-".join("-" * w for w in widths), *(line(r) for r in rows)])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cropweed_ros.errors import InputError
-from cropweed_ros.eval.metric import ObjectMetric, format_table
+from cropweed_ros.eval.metric import ObjectMetric, format_size_table, format_table
 
 MPP = 1e-3
 S, C, W = 0, 1, 2
@@ -188,3 +188,27 @@ def test_constructor_errors() -> None:
         ObjectMetric(min_area_m2=-1.0)
     with pytest.raises(InputError, match="min_vegetation"):
         ObjectMetric(min_vegetation=0.0)
+    with pytest.raises(InputError, match="weed_size_bins_cm2"):
+        ObjectMetric(weed_size_bins_cm2=(2.0, 1.0))
+
+
+def test_weed_recall_by_size() -> None:
+    """At 1 mm/px: weeds of 0.64, 1.44, 3.24 and 12.25 cm^2; the 1.44 cm^2 one is missed (soil)."""
+    gt = np.zeros((80, 80), np.uint8)
+    gt[2:10, 2:10] = W          # 64 px = 0.64 cm2
+    gt[20:32, 2:14] = W         # 144 px = 1.44 cm2
+    gt[40:58, 2:20] = W         # 324 px = 3.24 cm2
+    gt[40:75, 40:75] = W        # 1225 px = 12.25 cm2
+    gt[2:5, 60:63] = W          # 9 px: below 0.5 cm2, ignored
+    pred = gt.copy()
+    pred[20:32, 2:14] = S
+    r = _run(pred, gt)
+    bins = {b.label: (b.found, b.total) for b in r.weed_by_size}
+    assert bins == {"0.5-1 cm2": (1, 1), "1-2 cm2": (0, 1), "2-4 cm2": (1, 1), "4-8 cm2": (0, 0),
+                    ">= 8 cm2": (1, 1)}
+    assert r.small_weed_recall == pytest.approx(0.5)
+    assert math.isnan(r.weed_by_size[3].recall)
+    d = json.loads(json.dumps(r.to_dict(), allow_nan=False))
+    assert d["weed_by_size"][4]["hi_cm2"] is None and d["small_weed_recall"] == pytest.approx(0.5)
+    table = format_size_table({"model": r})
+    assert "1-2 cm2" in table and "0.0 (0/1)" in table and "n/a (0/0)" in table
