@@ -12,6 +12,7 @@ no targets: a target must be placed in the odometry frame and acted upon in time
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -31,7 +32,7 @@ from .tracker import TargetTracker
 if TYPE_CHECKING:  # the model layer (torch) is needed once a runner exists, not to import this
     from ..model.inference import ModelRunner
 
-__all__ = ["PipelineConfig", "FrameResult", "Counters", "Pipeline"]
+__all__ = ["PipelineConfig", "FrameWarning", "FrameNote", "FrameResult", "Counters", "Pipeline"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,24 @@ class PipelineConfig:
                             max(TargetConfig.crop_search_m, self.safety_distance_m))
 
 
+class FrameWarning(str, enum.Enum):
+    """Why a frame got a mask but no targets (the value is the node's diagnostics key)."""
+
+    NO_POSE = "no_pose"  # no odometry pose at the frame's stamp
+    STALE = "stale"      # older than max_latency_s when processed
+
+
+@dataclass(frozen=True)
+class FrameNote:
+    """One warning about a frame: its kind and a message for people (stamp, age)."""
+
+    kind: FrameWarning
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
+
+
 @dataclass(frozen=True)
 class FrameResult:
     """What the pipeline makes of one frame. ``labels`` at camera size, ``probs`` at model size."""
@@ -82,7 +101,7 @@ class FrameResult:
     total_ms: float
     input_size: tuple[int, int]
     pose: Pose2D | None = None
-    warnings: tuple[str, ...] = ()
+    warnings: tuple[FrameNote, ...] = ()
     #: near-crop targets left out of ``targets`` (withhold_near_crop), marked ``withheld``: reported,
     #: never to be treated
     withheld_targets: tuple[WeedTarget, ...] = ()
@@ -246,17 +265,18 @@ class Pipeline:
         if labels.shape != (cam.height, cam.width):
             labels = resize_nearest(labels, cam.width, cam.height)
 
-        warnings: list[str] = []
+        warnings: list[FrameNote] = []
         targets: tuple[WeedTarget, ...] = ()
         held: tuple[WeedTarget, ...] = ()
         withheld = 0
         c = self.counters
         if pose is None:
-            warnings.append(f"no odometry pose at {frame.stamp:.6f} s: mask only, no targets")
+            warnings.append(FrameNote(FrameWarning.NO_POSE,
+                                      f"no odometry pose at {frame.stamp:.6f} s: mask only, no targets"))
             c.frames_without_pose += 1
         elif now is not None and now - frame.stamp > self.cfg.max_latency_s:
-            warnings.append(f"frame is {now - frame.stamp:.3f} s old (max_latency_s "
-                            f"{self.cfg.max_latency_s}): mask only, no targets")
+            warnings.append(FrameNote(FrameWarning.STALE, f"frame is {now - frame.stamp:.3f} s old (max_latency_s "
+                                                          f"{self.cfg.max_latency_s}): mask only, no targets"))
             c.stale_frames += 1
         else:
             dets = self._targets(step.labels, step.probs, frame, pose)

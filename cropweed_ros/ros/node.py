@@ -328,8 +328,7 @@ class SegmenterNode(Node):
         result = self.pipeline.process(frame, now, before_pose=lambda: self._feed_odometry(job.stamp))
         self._publish(job, result)
         for w in result.warnings:
-            kind = "no_pose" if w.startswith("no odometry") else "stale" if "old" in w else "pipeline"
-            self._fail(kind, w, error=False)
+            self._fail(w.kind.value, w.message, error=False)
         done_wall = time.monotonic()
         stamp_latency = self.get_clock().now().nanoseconds * 1e-9 - job.stamp
         need = max(self.runner.seq_len - 1, 1)

@@ -11,7 +11,7 @@ from cropweed_ros.config import from_dict
 from cropweed_ros.errors import ConfigError, InputError
 from cropweed_ros.imageops import resize_area
 from cropweed_ros.model.inference import ModelRunner, StepResult
-from cropweed_ros.pipeline.pipeline import Pipeline, PipelineConfig
+from cropweed_ros.pipeline.pipeline import FrameWarning, Pipeline, PipelineConfig
 from cropweed_ros.types import CameraModel, CameraMount, ClassId, Pose2D
 
 
@@ -133,9 +133,10 @@ def test_no_pose_and_stale_frames_give_mask_only(tiny_runner: ModelRunner) -> No
     pipe = Pipeline(_fixed_runner(tiny_runner), PipelineConfig(mount=MOUNT, max_latency_s=0.5))
     res = pipe.process(make_frame(0, 1.0, None))
     assert res.targets == () and res.labels.shape == (96, 128) and res.pose is None
-    assert "no odometry pose" in res.warnings[0]
+    assert res.warnings[0].kind is FrameWarning.NO_POSE and "no odometry pose" in res.warnings[0].message
     stale = pipe.process(make_frame(1, 2.0, _pose(20, 0.0)), now=2.8)
-    assert stale.targets == () and "0.800 s old" in stale.warnings[0]
+    assert stale.targets == () and stale.warnings[0].kind is FrameWarning.STALE
+    assert "0.800 s old" in str(stale.warnings[0])
     fresh = pipe.process(make_frame(2, 3.0, _pose(30, 0.0)), now=3.1)
     assert len(fresh.targets) == 1 and fresh.warnings == ()
     c = pipe.counters
