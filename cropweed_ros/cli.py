@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "adapt": ("cropweed_ros.train.adapt",
               "adapt a model to a new field from unlabelled drives (NDVI + row pseudo-labels, weak truth)"),
     "experiment": ("cropweed_ros.train.experiments", "rerun one of the paper's experiments on simulated data"),
+    "segment": ("cropweed_ros.segment",
+                "label a folder of images, a bag or sample:bonirob: masks, overlays, targets CSV, summary"),
     "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
     "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),
     "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),

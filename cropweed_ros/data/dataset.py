@@ -6,7 +6,7 @@ Layouts (all but the images optional)::
     camera/jai/timestamp/timestamps.txt, odometry/odom.txt, calibration/jai/jai_camera_rgb.yaml,
     calibration/extrinsics/extrinsics.yaml          (the raw-chunk layout of :mod:`.bonirob`)
 
-Flat folders ``rgb/`` (or ``images/``), ``nir/``, ``annotations/`` (or ``annotation/``, ``labels/``,
+Flat folders ``rgb/`` (or ``images/``, or ``images/rgb/`` beside ``images/nir/``), ``nir/``, ``annotations/`` (or ``annotation/``, ``labels/``,
 ``masks/``) beside ``timestamps.txt``, ``odom.txt``, ``camera_info.yaml`` are accepted too, and so is
 one folder with images and annotations side by side (``007_image.png`` + ``007_annotation.png``,
 optionally ``007_nir.png``). Files are matched by their stem with a known prefix and/or suffix
@@ -61,6 +61,7 @@ from .bonirob import (
 __all__ = [
     "ANN_DIR",
     "LabelledDataset",
+    "calibration_file",
     "camera_from_ground_resolution",
     "colour_from_labels",
     "holdout_split",
@@ -71,8 +72,8 @@ __all__ = [
 ]
 
 ANN_DIR = "camera/jai/annotations"
-_RGB_DIRS = ("camera/jai/rgb", "rgb", "images")
-_NIR_DIRS = ("camera/jai/nir", "nir")
+_RGB_DIRS = ("camera/jai/rgb", "images/rgb", "rgb", "images")
+_NIR_DIRS = ("camera/jai/nir", "images/nir", "nir")
 _ANN_DIRS = (ANN_DIR, "annotations", "annotation", "labels", "masks")
 _STAMP_FILES = (TIMESTAMPS_TXT, "timestamps.txt")
 _ODOM_FILES = (ODOM_TXT, "odom.txt")
@@ -156,6 +157,12 @@ def camera_from_ground_resolution(width: int, height: int, m_per_px: float,
         raise InputError(f"camera height must be finite and > 0, got {camera_height}")
     f = camera_height / m_per_px
     return CameraModel(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
+
+
+def calibration_file(root: str | Path) -> Path | None:
+    """The calibration file :class:`LabelledDataset` reads in ``root`` (None: the folder has none,
+    so its images' scale must be given as a ground resolution)."""
+    return _first_existing(Path(root), _CAMERA_FILES, is_dir=False)
 
 
 def holdout_split(sequences: Sequence[tuple[int, ...]], n_val: int, seed: int, *, source: str = "dataset"

@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..types import ClassId, colour_mask
 from .targets import WeedTarget
 
-__all__ = ["make_overlay", "legend_strip"]
+__all__ = ["make_overlay", "legend_strip", "drawn_legend", "overlay_with_legend"]
 
 _TARGET_COLOUR = (255, 255, 0)  # yellow: a target to treat
 _WITHHELD_COLOUR = (255, 0, 255)  # magenta: near a crop, not treated
@@ -53,12 +53,47 @@ def legend_strip(width: int, *, targets: bool = True, masks: bool = False) -> np
     if targets:
         entries += [("weed target to stamp (tracker id)", _TARGET_COLOUR, "circle"),
                     ("withheld: too close to a crop", _WITHHELD_COLOUR, "circle")]
-    scale, thick = 0.5, 1
-    pad, sw = 10, 16
+    return _strip(entries, width)
+
+
+def drawn_legend(width: int, labels: np.ndarray, targets: Sequence[WeedTarget] = ()) -> np.ndarray:
+    """The legend of one :func:`make_overlay` picture, with only what it shows: the classes present
+    in ``labels`` (crop, weed) and the kinds of circles drawn (target to stamp, withheld)."""
+    from ..types import CLASS_COLOURS
+    present = set(np.unique(labels).tolist())
+    entries: list[tuple[str, tuple[int, int, int], str]] = [
+        (name, CLASS_COLOURS[int(c)], "box") for name, c in (("crop", ClassId.CROP), ("weed", ClassId.WEED))
+        if int(c) in present]
+    if any(not t.near_crop for t in targets):
+        entries.append(("weed target to stamp (tracker id)", _TARGET_COLOUR, "circle"))
+    if any(t.near_crop for t in targets):
+        entries.append(("withheld: too close to a crop", _WITHHELD_COLOUR, "circle"))
+    if not entries:
+        entries.append(("no crop or weed found (soil only)", CLASS_COLOURS[0], "box"))
+    return _strip(entries, width)
+
+
+def overlay_with_legend(image: np.ndarray, labels: np.ndarray, targets: Sequence[WeedTarget] = ()
+                        ) -> np.ndarray:
+    """:func:`make_overlay` with its :func:`drawn_legend` below it, RGB (H + h, W, 3) uint8."""
+    picture = make_overlay(image, labels, targets)
+    return np.concatenate([picture, drawn_legend(picture.shape[1], labels, targets)], axis=0)
+
+
+def _strip(entries: Sequence[tuple[str, tuple[int, int, int], str]], width: int) -> np.ndarray:
+    """Legend entries (text, RGB colour, 'box' | 'circle') in lines that fit ``width``; the text
+    shrinks (down to 0.3) until the widest entry fits a line."""
+    font, thick = cv2.FONT_HERSHEY_SIMPLEX, 1
+    scale = 0.5
+    widest = max(cv2.getTextSize(text, font, scale, thick)[0][0] for text, _, _ in entries) + 48
+    if widest > width:
+        scale = max(0.3, scale * width / widest)
+    k = scale / 0.5
+    pad, sw, gap = max(4, round(10 * k)), max(8, round(16 * k)), round(6 * k)
     items = []
     for text, colour, kind in entries:
-        (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
-        items.append((text, colour, kind, sw + 6 + tw + 18))
+        (tw, _), _ = cv2.getTextSize(text, font, scale, thick)
+        items.append((text, colour, kind, sw + gap + tw + round(18 * k)))
     lines: list[list[tuple[str, tuple[int, int, int], str, int]]] = [[]]
     used = pad
     for it in items:
@@ -67,7 +102,7 @@ def legend_strip(width: int, *, targets: bool = True, masks: bool = False) -> np
             used = pad
         lines[-1].append(it)
         used += it[3]
-    line_h = 26
+    line_h = max(14, round(26 * k))
     out = np.full((pad + line_h * len(lines), width, 3), 40, np.uint8)
     for row, line in enumerate(lines):
         x, y = pad, pad + row * line_h + line_h // 2
@@ -77,7 +112,7 @@ def legend_strip(width: int, *, targets: bool = True, masks: bool = False) -> np
                 cv2.rectangle(out, (x, y - sw // 2), (x + sw, y + sw // 2), (160, 160, 160), 1)
             else:
                 cv2.circle(out, (x + sw // 2, y), sw // 2 - 1, colour, 2, cv2.LINE_AA)
-            cv2.putText(out, text, (x + sw + 6, y + 5), cv2.FONT_HERSHEY_SIMPLEX, scale, (235, 235, 235), thick,
+            cv2.putText(out, text, (x + sw + gap, y + round(5 * k)), font, scale, (235, 235, 235), thick,
                         cv2.LINE_AA)
             x += w
     return out
