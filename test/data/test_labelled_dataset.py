@@ -156,3 +156,16 @@ def test_calibration_of_other_aspect_is_rejected(written: tuple[Path, list[Frame
 def test_labels_from_colour_rejects_wrong_shape() -> None:
     with pytest.raises(DatasetError, match="my.png: colour annotation must be"):
         labels_from_colour(np.zeros((2, 2), np.uint8), source="my.png")
+
+
+def test_images_rgb_beside_images_nir_is_a_flat_layout(tmp_path: Path) -> None:
+    """The Sugar Beets ``images/rgb/*.png`` + ``images/nir/*.png`` layout pairs by frame key."""
+    from cropweed_ros.data.dataset import calibration_file
+    for sub, img in (("rgb", np.full((12, 16, 3), 90, np.uint8)), ("nir", np.full((12, 16), 200, np.uint8))):
+        for i in range(2):
+            (tmp_path / "images" / sub).mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(tmp_path / "images" / sub / f"{sub}_{i:03d}.png"), img)
+    ds = LabelledDataset(tmp_path, ground_resolution_m=0.004, require_labels=False)
+    assert ds.keys == ("000", "001") and ds.has_nir and ds.single_images
+    assert ds[1].image.shape == (12, 16, 4) and int(ds[1].image[0, 0, 3]) == 200
+    assert calibration_file(tmp_path) is None

@@ -166,7 +166,7 @@ def test_check_channels(tmp_path: Path) -> None:
     rgbn = LabelledDataset(tmp_path / "rgbn", ground_resolution_m=RES)
     rgb.check_channels(3)
     rgbn.check_channels(4)
-    with pytest.raises(DatasetError, match=r"rgb_only: no NIR folder \(looked for camera/jai/nir, nir, or "
+    with pytest.raises(DatasetError, match=r"rgb_only: no NIR folder \(looked for camera/jai/nir, images/nir, nir, or "
                                            r"\*_nir.png beside the images .*\) but the model takes 4 channels "
                                            r"\(R, G, B, NIR\); for RGB-only data use a 3-channel model"):
         rgb.check_channels(4)
