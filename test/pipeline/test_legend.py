@@ -17,3 +17,22 @@ def test_legend_shows_every_class_colour_and_the_target_circles() -> None:
     assert narrow.shape[0] > wide.shape[0]                        # wraps onto more lines
     no_targets = legend_strip(1200, targets=False)
     assert (255, 255, 0) not in {tuple(int(v) for v in px) for px in no_targets.reshape(-1, 3)}
+
+
+def test_drawn_legend_shows_only_what_the_overlay_draws() -> None:
+    from cropweed_ros.pipeline.overlay import drawn_legend, overlay_with_legend
+    from cropweed_ros.pipeline.targets import WeedTarget
+
+    def colours(strip: np.ndarray) -> set[tuple[int, ...]]:
+        return {tuple(int(v) for v in px) for px in strip.reshape(-1, 3)}
+    labels = np.zeros((40, 60), np.uint8)
+    labels[5:10, 5:10] = 1                                         # a crop, no weed
+    only_crop = colours(drawn_legend(400, labels))
+    assert tuple(CLASS_COLOURS[1]) in only_crop and tuple(CLASS_COLOURS[2]) not in only_crop
+    assert (255, 255, 0) not in only_crop and (255, 0, 255) not in only_crop
+    labels[20:25, 20:25] = 2
+    held = WeedTarget(3, 0.0, 0.0, 1e-4, 0.9, True, 0.0, 1, 22.0, 22.0)
+    both = colours(drawn_legend(400, labels, [held]))
+    assert tuple(CLASS_COLOURS[2]) in both and (255, 0, 255) in both and (255, 255, 0) not in both
+    picture = overlay_with_legend(np.zeros((40, 60, 4), np.uint8), labels, [held])
+    assert picture.shape[1] == 60 and picture.shape[0] > 40      # the legend fits the picture's width
