@@ -4,10 +4,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from report_browser import check_page
 
 from cropweed_ros.report import MapTarget, Report, Table, diagnostics_figure, target_map
-
-from report_browser import check_page
 
 
 def _clean(result: dict) -> None:  # type: ignore[type-arg]
