@@ -1,92 +1,22 @@
 # The arrangement recipe on the arrangement-tight fields: crops within sigma = 2-2.6 % of
 # the spacing of their slots (the paper's sigma^2 = 10 % of d read in mm; see
 # docs/experiments.md).
-# Recipe: weighted CE (1, 10, 10), Adam lr 1e-3 with 50 warm-up steps and a cosine decay in
-# steps, gradient clipping 5, no dropout, He init, B=2 sequences of S=5 (the paper's RMSprop
-# 0.01 cut per epoch and dropout 1/3 did not learn here: see docs/experiments.md).
+# Recipe (the defaults, not repeated below): weighted CE (1, 10, 10), Adam lr 1e-3 with 50
+# warm-up steps and a cosine decay in steps, gradient clipping 5, He init, B=2 sequences of S=5
+# (the paper's RMSprop 0.01 cut per epoch and dropout 1/3 did not learn here: docs/experiments.md).
 # cropweed train --config config/train_arrangement_tight.yaml --out runs/train_arrangement_tight
 name: arrangement-tight_sequential
 data:
-  source: sim
   mode: arrangement
-  preset: bonn2016
-  seed: 0
   sequences_per_field: 1
-  sequences_per_epoch: 200
-  train_sequences: null
   vary:
     row_spacing: [0.3, 0.6]
     intra_row_spacing: [0.15, 0.25]
     weed_pressure: [0.0, 2.0]
     row_offset: [-0.3, 0.3]
-    crop_size_scale: null
-    weed_size_scale: null
-    appearance: 0.0
-    real_soil: 0.0
-    real_plants: 0.0
-    real_frames: []
     position_noise: [0.02, 0.026]
-    same_sizes: 0.0
-  path: null
   val_sequences: 40
-  val_seed: 1000003
-  prefetch: 2
-  mm_per_px: null
-  val_fraction: null
-input: {width: 128, height: 96, ground_resolution_m: null}
 network:
-  in_channels: 4
-  num_classes: 3
-  sequential: true
-  seq_len: 5
-  growth: 4
-  first_filters: 32
   encoder_layers: [4, 4]
-  code_layers: 4
   decoder_layers: [4, 4]
-  seq_filters: 16
-  seq_kernels: [5, 7, 9]
-  seq_dilations: [1, 2, 4]
-  seq_module: conv3d
-  seq_gap: 0
-  strip_aux: false
-  seq_lattice: 0
-  lattice_aux: false
-  seq_periods: [7.0, 19.0, 49]
-  baseline_context: module   # the baseline's convs in the module's place: module (its kernels, 2D) | pointwise (1x1, the paper's)
-  merge_filters: 12
-  dropout: 0.0
-  layer_order: paper
-  blur_size: 5
-  blur_sigma: 1.0
-  clip_sigma: 3.0
-optim:
-  optimizer: adam
-  lr: 0.001
-  alpha: 0.9
-  eps: 1.0e-08
-  momentum: 0.0
-  weight_decay: 0.0
-  schedule: cosine
-  warmup_steps: 50
-  min_lr_ratio: 0.05
-  milestones: []
-  gamma: 0.1
-  class_weights: [1.0, 10.0, 10.0]
-  intra_row_weight: 1.0
-  strip_aux_weight: 0.0
-  lattice_aux_weight: 0.0
-  grad_clip: 5.0
-augment: {hflip: true, vflip: false, brightness: 0.0, contrast: 0.0}
-batch_size: 2
-epochs: 40
-steps_per_epoch: null
-seed: 0
-threads: 1
-device: auto
-checkpoint_every: 1
-export: best
-select: avg_f1          # or avg_f1_intra: best.ckpt by the mean of avg F1 and intra-row weed recall
-progress: true
-past_frames: backprop
-init_from: null
+augment: {vflip: false, brightness: 0.0, contrast: 0.0}

@@ -1,25 +1,30 @@
 """Write config/train_*.yaml from the experiment recipes (``cropweed_ros.train.experiments.recipe``).
 
-The shipped YAML files are the recipes, so a test can check they agree; rerun this after changing
-a recipe: ``python scripts/write_train_configs.py``.
+Each file holds a few comment lines and only the keys where its recipe differs from the defaults of
+:class:`~cropweed_ros.train.config.TrainConfig`, so that it reads in a screen; a test checks that
+every file loads to its recipe. Rerun this after changing a recipe or a default:
+``python scripts/write_train_configs.py``.
 """
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import yaml
 
+from cropweed_ros.train.config import TrainConfig
 from cropweed_ros.train.experiments import recipe
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMON = ("# Recipe: weighted CE (1, 10, 10), Adam lr 1e-3 with 50 warm-up steps and a cosine decay in\n"
-          "# steps, gradient clipping 5, no dropout, He init, B=2 sequences of S=5 (the paper's RMSprop\n"
-          "# 0.01 cut per epoch and dropout 1/3 did not learn here: see docs/experiments.md).\n")
+COMMON = ("# Recipe (the defaults, not repeated below): weighted CE (1, 10, 10), Adam lr 1e-3 with 50\n"
+          "# warm-up steps and a cosine decay in steps, gradient clipping 5, He init, B=2 sequences of S=5\n"
+          "# (the paper's RMSprop 0.01 cut per epoch and dropout 1/3 did not learn here: docs/experiments.md).\n")
+ARRANGEMENT = ("# 128x96 = 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, as the paper's\n"
+               "# 512x384 at 1 mm/px with four. Row offset, spacings and weed pressure drawn per field.\n")
 FILES = {
     "train_arrangement": ("arrangement", "sequential",
                           "# Paper Sec. IV-F / Table VI: sequential FCN on binary blob sequences (arrangement only).\n"
-                          "# 128x96 = 4 mm/px with two encoder levels: a 32x24 code of 1.6 cm cells, as the paper's\n"
-                          "# 512x384 at 1 mm/px with four. Row offset, spacings and weed pressure drawn per field.\n"),
+                          + ARRANGEMENT),
     "train_arrangement_baseline": ("arrangement", "baseline",
                                    "# Paper Sec. IV-F / Table VI: the single-image baseline on the same data.\n"),
     "train_arrangement_tight": ("arrangement-tight", "sequential",
@@ -45,18 +50,35 @@ FILES = {
 }
 #: comments kept on a key's line
 KEY_COMMENTS = {
-    "select: avg_f1": "          # or avg_f1_intra: best.ckpt by the mean of avg F1 and intra-row weed recall",
-    "  baseline_context: module": "   # the baseline's convs in the module's place: module (its kernels, 2D) | pointwise (1x1, the paper's)",
     "  baseline_context: pointwise": "   # the paper's baseline: 1x1 convs in the module's place, no spatial reach of their own",
+    "  clip_sigma: 8.0": "   # keeps NIR linear on plants (at 3 sigma it saturates most vegetation pixels)",
 }
+
+
+def differences(ours: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """The keys of ``ours`` whose values differ from ``defaults`` (sections compared key by key)."""
+    out: dict[str, Any] = {}
+    for key, value in ours.items():
+        base = defaults.get(key)
+        if isinstance(value, dict) and isinstance(base, dict):
+            inner = differences(value, base)
+            if inner:
+                out[key] = inner
+        elif value != base:
+            out[key] = value
+    return out
+
+
+def short_form(cfg: TrainConfig) -> str:
+    body = yaml.safe_dump(differences(cfg.to_dict(), TrainConfig().to_dict()), sort_keys=False,
+                          default_flow_style=None, width=100)
+    return "\n".join(line + KEY_COMMENTS.get(line, "") for line in body.split("\n"))
 
 
 def main() -> None:
     for name, (experiment, variant, head) in FILES.items():
-        cfg = recipe(experiment, variant)
-        body = yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=None, width=100)
-        body = "\n".join(line + KEY_COMMENTS.get(line, "") for line in body.split("\n"))
-        text = head + COMMON + f"# cropweed train --config config/{name}.yaml --out runs/{name}\n" + body
+        text = (head + COMMON + f"# cropweed train --config config/{name}.yaml --out runs/{name}\n"
+                + short_form(recipe(experiment, variant)))
         (ROOT / "config" / f"{name}.yaml").write_text(text)
         print(f"wrote config/{name}.yaml")
 

@@ -225,7 +225,7 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
     """
     from tqdm import tqdm
 
-    from ..train.data import drive_offsets, drive_sequences
+    from ..train.data import drive_sequences
     spec = parse_data_spec(data) if isinstance(data, str) else data
     meta = runner.meta
     length = seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
@@ -273,8 +273,7 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             history = [cache.code(i) for i in hist_idx]
             feats = runner.encode(image)
             cache.codes[target] = feats[-1]
-            offsets = drive_offsets(drive, hist_idx, target) if runner.uses_offsets else None
-            pred = runner.segment(feats, history, offsets).argmax(0).astype(np.uint8)
+            pred = runner.segment(feats, history).argmax(0).astype(np.uint8)
             metric.update(pred, labels, res, intra_row_mask=intra)
             if len(samples) < n_samples:
                 samples.append((image, pred, labels))

@@ -24,6 +24,7 @@ from ..config import from_dict
 from ..errors import ConfigError, MetadataMismatchError, ModelLoadError
 from ..types import CHANNELS, CLASS_COLOURS, CLASS_NAMES
 from .network import NetworkConfig, SequentialFCN
+from .retired import drop_retired
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ModelMetadata", "DeployModule", "channels_for", "export_model",
            "load_artifact", "read_metadata", "blob_model_note"]
@@ -98,6 +99,8 @@ class ModelMetadata:
         if data.get("format_version") != FORMAT_VERSION:
             raise ConfigError(f"{where}: format_version {data.get('format_version')!r} is not supported "
                               f"(this is cropweed_ros {__version__}, format {FORMAT_VERSION})")
+        if isinstance(data.get("network"), dict):  # written by a version with options since retired
+            data["network"] = drop_retired(data["network"], "network", where)
         return from_dict(ModelMetadata, data, where)
 
 
@@ -124,12 +127,11 @@ class DeployModule(nn.Module):
         return self.net.encode(x)
 
     @torch.jit.export
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
-                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
-        return torch.softmax(self.net.segment(feats, past_codes, past_offsets), 1)
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.net.segment(feats, past_codes), 1)
 
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
-        return torch.softmax(self.net(seq, past_offsets), 1)
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.net(seq), 1)
 
 
 def export_model(net: SequentialFCN, meta: ModelMetadata, path: str | Path) -> Path:

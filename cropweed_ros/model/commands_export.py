@@ -8,6 +8,7 @@ from pathlib import Path
 from ..config import from_dict, load_yaml
 from ..errors import ConfigError, ModelLoadError
 from .netconfig import NetworkConfig
+from .retired import drop_retired
 
 __all__ = ["add_arguments", "run"]
 
@@ -41,9 +42,12 @@ def run(args: argparse.Namespace) -> int:
     if args.checkpoint:
         try:
             ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-            cfg = from_dict(NetworkConfig, ckpt["network"], f"{args.checkpoint}:network")
-        except (OSError, RuntimeError, KeyError) as err:
+            network = drop_retired(ckpt["network"], "network", f"{args.checkpoint}")
+        except (OSError, RuntimeError, KeyError, TypeError) as err:
             raise ModelLoadError(f"{args.checkpoint}: not a cropweed_ros checkpoint ({err})") from err
+        except ConfigError as err:
+            raise ModelLoadError(str(err)) from err
+        cfg = from_dict(NetworkConfig, network, f"{args.checkpoint}:network")
         net = SequentialFCN(cfg)
         net.load_state_dict(ckpt["model"], strict=True)
         training = dict(ckpt.get("provenance", {}))

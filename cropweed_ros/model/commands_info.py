@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     net = meta.network
     kind = f"sequential (S={net.seq_len})" if net.sequential else "baseline (single image)"
     print(f"model:        {path}")
-    print(f"type:         {kind}, layer order {net.layer_order}")
+    print(f"type:         {kind}")
     print(f"input:        {meta.input_width}x{meta.input_height} px, channels {', '.join(meta.channels)}, "
           f"{meta.ground_resolution_m * 1000:.2f} mm/px")
     note = blob_model_note(meta)
@@ -33,11 +33,9 @@ def run(args: argparse.Namespace) -> int:
     print("classes:      " + ", ".join(f"{i} {c} {tuple(col)}" for i, (c, col)
                                         in enumerate(zip(meta.classes, meta.class_colours, strict=False))))
     print(f"architecture: levels {net.levels}, growth {net.growth}, encoder {list(net.encoder_layers)}, "
-          f"decoder {list(net.decoder_layers)}, dropout {net.dropout:.3f}")
+          f"decoder {list(net.decoder_layers)}")
     if net.sequential:
-        how = ("codes stacked in time, 3D convs" if net.seq_module == "conv3d" else
-               f"codes laid out along the drive by odometry (nominal gap {net.seq_gap} cells), 2D convs")
-        print(f"sequential:   {net.seq_module}: {how}; {net.seq_filters} kernels, k {list(net.seq_kernels)}, "
+        print(f"sequential:   codes stacked in time, 3D convs; {net.seq_filters} kernels, k {list(net.seq_kernels)}, "
               f"dilation {list(net.seq_dilations)}")
     elif net.baseline_context == "pointwise":
         print("context:      1x1 convs in the sequential module's place (the paper's baseline: no spatial "

@@ -18,8 +18,7 @@ copies all earlier features again, and every BatchNorm and ReLU is one more pass
   weights and bias absorb ``a`` and ``b``. This is exact for 1x1 convs and transposed convs; for a
   padded kxk conv the zero padding of the BN output is not zero in ``r``'s terms, so the bias is
   wrong on the outermost rows/columns by a fixed amount per output size, which is precomputed once
-  per size and added back (:class:`_BorderFix`: on those bands only, or as one add on small maps). In the conv-BN-ReLU order BN
-  folds into its own conv as usual.
+  per size and added back (:class:`_BorderFix`: on those bands only, or as one add on small maps).
 
 Only batch 1 takes the fused route per image (larger batches loop over it). Codes returned by
 ``encode`` are true values, identical in meaning to the eager network's; the skips it returns are
@@ -36,7 +35,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN, split_sequence, strip_canvas
+from .network import ConvLayer, Decoder, DenseBlock, SequentialFCN, split_sequence
 
 __all__ = ["FusedFCN", "fuse_network"]
 
@@ -71,15 +70,10 @@ def _bn_affine(bn: nn.Module) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def _layer_parts(layer: ConvLayer) -> tuple[torch.Tensor, torch.Tensor, _Affine]:
-    """(weight, bias) of the conv with its own BN folded where the order allows, and the affine
-    its output still owes (paper order) or identity (conv-BN-ReLU)."""
+    """(weight, bias) of the conv, and the affine (its BatchNorm after the ReLU) its output still owes."""
     w = layer.conv.weight.detach()
     bias = layer.conv.bias.detach() if layer.conv.bias is not None else w.new_zeros(w.shape[0])
-    a, b = _bn_affine(layer.bn)
-    if layer.paper_order:
-        return w, bias, _Affine(a, b)
-    shape = (-1,) + (1,) * (w.dim() - 1)
-    return w * a.view(shape), bias * a + b, _Affine()
+    return w, bias, _Affine(*_bn_affine(layer.bn))
 
 
 def _fold_input(w: torch.Tensor, bias: torch.Tensor, aff: _Affine) -> tuple[torch.Tensor, torch.Tensor]:
@@ -445,9 +439,6 @@ class FusedFCN(nn.Module):
         self.code_aff = self.code_block.out_aff
         self.visual_decoder = _FusedDecoder(net.visual_decoder, _Affine(), skip_affs, skip_pieces)
         self.context = copy.deepcopy(net.context)  # at code resolution: cheap, run as is
-        self.strip = net.strip
-        self.seq_gap = net.seq_gap
-        self.lattice = copy.deepcopy(net.lattice)
         self.context_decoder = _FusedDecoder(net.context_decoder, _Affine(), None, None)
         m1, m3a, m3b, last = net.merge[0], net.merge[1], net.merge[2], net.merge[3]
         assert isinstance(m1, ConvLayer) and isinstance(last, nn.Conv2d)
@@ -489,21 +480,13 @@ class FusedFCN(nn.Module):
         code = self.code_aff.apply(self.code_block.forward(buf)[:, 1:])  # without the ones channel
         return skips + [code.contiguous()]
 
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
-                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
         if feats[-1].shape[0] != 1:
-            return torch.cat([self.segment([f[i:i + 1] for f in feats], past_codes[i:i + 1],
-                                           None if past_offsets is None else past_offsets[i:i + 1])
+            return torch.cat([self.segment([f[i:i + 1] for f in feats], past_codes[i:i + 1])
                               for i in range(feats[-1].shape[0])], 0)
         code, skips = feats[-1], feats[:-1]
         visual = self.visual_decoder.forward(code, skips)
-        if self.strip:
-            canvas = strip_canvas(code, past_codes, self.seq_gap, past_offsets)
-            ctx = self.context(canvas)
-            if self.lattice is not None:
-                ctx = self.lattice(ctx, canvas[:, -1:])
-            ctx = ctx[:, :, :code.shape[2]]
-        elif self.sequential:
+        if self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             ctx = self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
         else:
@@ -513,12 +496,12 @@ class FusedFCN(nn.Module):
         m = self.merge3b.forward(self.merge3a.forward(m))
         return torch.softmax(self.classify.forward([m]), 1)
 
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
         b, s = seq.shape[0], seq.shape[1]
         if not self.sequential:
-            return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0), None)
+            return self.segment(self.encode(seq[:, -1]), seq.new_zeros(b, 0))
         current, past = split_sequence(self.encode(seq.flatten(0, 1)), b, s)
-        return self.segment(current, past, past_offsets)
+        return self.segment(current, past)
 
 
 def fuse_network(net: SequentialFCN) -> FusedFCN:

@@ -232,53 +232,22 @@ class ModelRunner:
             return torch.stack(codes, 1)
         return current.unsqueeze(1)[:, :0]
 
-    @property
-    def uses_offsets(self) -> bool:
-        """Whether the model lays the past frames out where odometry puts them (``strip``)."""
-        net = self.meta.network
-        return net.sequential and net.seq_module == "strip" and self.seq_len > 1
-
-    def offsets_tensor(self, past_offsets: Sequence[float] | None, n_past: int) -> torch.Tensor | None:
-        """(1, S-1) offsets for the ``strip`` module (None: its nominal spacing), padded as
-        :meth:`past_tensor` pads the codes: a missing slot repeats the oldest frame at the oldest
-        frame's place, so it adds nothing; with no past frame at all, offset 0 (on the current
-        frame, so dropped): the module sees the current frame alone."""
-        if past_offsets is None or not self.uses_offsets:
-            return None
-        need = self.seq_len - 1
-        offs = [float(o) for o in list(past_offsets)[-need:]]
-        if len(offs) != min(n_past, need):
-            raise InputError(f"{len(offs)} past offsets for {min(n_past, need)} past codes")
-        offs = [offs[0] if offs else 0.0] * (need - len(offs)) + offs
-        return torch.tensor([offs], dtype=torch.float32, device=self.device)
-
-    def segment(self, feats: list[torch.Tensor], past_codes: Sequence[torch.Tensor],
-                past_offsets: Sequence[float] | None = None) -> np.ndarray:
-        """Probabilities (C, H, W) of the current frame. ``past_offsets``: how far behind the
-        current frame each past code's frame lies, in frame lengths (oldest first, one per code;
-        :func:`cropweed_ros.keyframes.along_offsets`); only a ``strip`` model uses them."""
-        offsets = self.offsets_tensor(past_offsets, len(past_codes))
+    def segment(self, feats: list[torch.Tensor], past_codes: Sequence[torch.Tensor]) -> np.ndarray:
+        """Probabilities (C, H, W) of the current frame given the cached ``past_codes`` (oldest first)."""
         with self._context():
-            past = self.past_tensor(past_codes, feats[-1])
-            if offsets is None:
-                probs = self.module.segment(feats, past)
-            else:
-                probs = self.module.segment(feats, past, offsets)
+            probs = self.module.segment(feats, self.past_tensor(past_codes, feats[-1]))
         return probs[0].float().cpu().numpy()
 
-    def step(self, image: np.ndarray, past_codes: Sequence[torch.Tensor],
-             past_offsets: Sequence[float] | None = None) -> StepResult:
+    def step(self, image: np.ndarray, past_codes: Sequence[torch.Tensor]) -> StepResult:
         """Encode ``image`` once and segment it given the cached ``past_codes`` (oldest first)."""
         feats = self.encode(image)
-        return StepResult(self.segment(feats, past_codes, past_offsets), feats[-1])
+        return StepResult(self.segment(feats, past_codes), feats[-1])
 
-    def full(self, images: Sequence[np.ndarray], past_offsets: Sequence[float] | None = None) -> np.ndarray:
+    def full(self, images: Sequence[np.ndarray]) -> np.ndarray:
         """Full recomputation over S images (oldest first, current last): probabilities (C, H, W)."""
         if len(images) != self.seq_len:
             raise InputError(f"full recomputation needs {self.seq_len} images, got {len(images)}")
         seq = torch.stack([torch.from_numpy(np.ascontiguousarray(im)).permute(2, 0, 1).float()
                            for im in images], 0).unsqueeze(0).to(self.device)
-        offsets = self.offsets_tensor(past_offsets, self.seq_len - 1)
         with self._context():
-            out = self.module(seq) if offsets is None else self.module(seq, offsets)
-            return out[0].float().cpu().numpy()
+            return self.module(seq)[0].float().cpu().numpy()

@@ -14,11 +14,6 @@ Shape of the network (``NetworkConfig`` sets every number):
   last has no time padding and collapses it, so every output sees the whole sequence. A separate
   spatio-temporal decoder (same structure as the visual decoder, no skips, no shared weights)
   brings the sequence code to full resolution.
-* **Strip module** (``seq_module='strip'``, an option, not the paper's): the S codes laid out on
-  the ground along the drive (current on top, the keyframes below it where odometry puts them,
-  :func:`strip_canvas`), 2D convs with the same kernels over the strip, optionally a
-  :class:`LatticeLayer`; the current frame's rows go to the spatio-temporal decoder. Measured
-  against the paper's module in docs/experiments.md (not better on the arrangement data).
 * **Merge**: concatenation, 1x1 conv to 12, two 3x3 conv layers, 1x1 conv to 3 class logits
   (softmax is applied by the caller / the exported artifact).
 * **Baseline** (``sequential=False``): identical, but the 3D module is replaced by convs on the
@@ -27,12 +22,11 @@ Shape of the network (``NetworkConfig`` sets every number):
   (``baseline_context='module'``: the module's spatial reach without time), or 1x1 convs
   (``'pointwise'``: no reach beyond the encoder-decoder's, the paper's baseline).
 
-Layers are conv-ReLU-BN-dropout as in the paper (``layer_order='paper'``) or conv-BN-ReLU-dropout
-(``'conv_bn_relu'``), where BatchNorm can be folded into the conv for deployment.
+Every layer is conv-ReLU-BN, the paper's order without its dropout (docs/experiments.md); the BatchNorm
+folds into the next conv for deployment (:mod:`.fused`).
 """
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import torch
@@ -41,7 +35,7 @@ from torch import nn
 from .netconfig import NetworkConfig
 from .preprocess import Preprocess
 
-__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "dilated_conv", "onednn_dilated_convs", "split_sequence", "strip_canvas"]
+__all__ = ["NetworkConfig", "SequentialFCN", "count_parameters", "dilated_conv", "onednn_dilated_convs", "split_sequence"]
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -99,9 +93,9 @@ def onednn_dilated_convs(module: nn.Module) -> int:
 
 
 class ConvLayer(nn.Module):
-    """conv -> ReLU -> BN -> dropout (paper) or conv -> BN -> ReLU -> dropout, 2D or 3D."""
+    """conv -> ReLU -> BN (the paper's order), 2D or 3D."""
 
-    def __init__(self, cin: int, cout: int, kernel: int | tuple[int, ...], cfg: NetworkConfig, *,
+    def __init__(self, cin: int, cout: int, kernel: int | tuple[int, ...], *,
                  stride: int = 1, dilation: int | tuple[int, ...] = 1,
                  padding: int | tuple[int, ...] | None = None, dims: int = 2) -> None:
         super().__init__()
@@ -111,7 +105,7 @@ class ConvLayer(nn.Module):
             assert isinstance(kernel, int) and isinstance(dilation, int)
             padding = dilation * (kernel - 1) // 2
         self.conv = conv_t(cin, cout, kernel, stride=stride, padding=padding,
-                           dilation=dilation, bias=cfg.layer_order == "paper")
+                           dilation=dilation, bias=True)
         # dilated 'same' convs run as dense convs on sub-grids (dilated_conv: the same numbers, the
         # whole model 20x faster on an AVX2 CPU); the parameters stay those of the plain conv
         conv = self.conv
@@ -122,19 +116,13 @@ class ConvLayer(nn.Module):
         self.dense_dilation = d if d > 1 and same and square and time_ok and all(int(v) == 1 for v in conv.stride) else 1
         self.time_padding = int(conv.padding[0]) if dims == 3 else 0
         self.bn = bn_t(cout)
-        self.paper_order = cfg.layer_order == "paper"
-        self.drop = nn.Dropout(cfg.dropout) if cfg.dropout > 0 else nn.Identity()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.dense_dilation > 1:
             x = dilated_conv(x, self.conv.weight, self.conv.bias, self.dense_dilation, self.time_padding)
         else:
             x = self.conv(x)
-        if self.paper_order:
-            x = self.bn(torch.relu(x))
-        else:
-            x = torch.relu(self.bn(x))
-        return self.drop(x)
+        return self.bn(torch.relu(x))
 
 
 class DenseBlock(nn.Module):
@@ -145,8 +133,8 @@ class DenseBlock(nn.Module):
         g = cfg.growth
         self.layers = nn.ModuleList()
         for i in range(layers):
-            self.layers.append(nn.Sequential(ConvLayer(cin + i * g, 2 * g, 1, cfg),
-                                             ConvLayer(2 * g, g, 3, cfg)))
+            self.layers.append(nn.Sequential(ConvLayer(cin + i * g, 2 * g, 1),
+                                             ConvLayer(2 * g, g, 3)))
         self.keep_input = keep_input
         self.out_channels = (cin if keep_input else 0) + layers * g
 
@@ -165,7 +153,7 @@ class Encoder(nn.Module):
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
         self.pre = Preprocess(cfg.in_channels, cfg.blur_size, cfg.blur_sigma, cfg.clip_sigma)
-        self.first = ConvLayer(cfg.in_channels, cfg.first_filters, 5, cfg)
+        self.first = ConvLayer(cfg.in_channels, cfg.first_filters, 5)
         c = cfg.first_filters
         self.blocks = nn.ModuleList()
         self.downs = nn.ModuleList()
@@ -176,8 +164,8 @@ class Encoder(nn.Module):
             c = block.out_channels
             self.skip_channels.append(c)
             half = max(c // 2, 1)
-            self.downs.append(nn.Sequential(ConvLayer(c, half, 1, cfg),
-                                            ConvLayer(half, half, 5, cfg, stride=2)))
+            self.downs.append(nn.Sequential(ConvLayer(c, half, 1),
+                                            ConvLayer(half, half, 5, stride=2)))
             c = half
         self.code_block = DenseBlock(c, cfg.code_layers, cfg, keep_input=True)
         self.code_channels = self.code_block.out_channels
@@ -209,7 +197,7 @@ class Decoder(nn.Module):
             cat_c = up_c + (skip_channels[level] if skip_channels is not None else 0)
             bott = max(cat_c // 2, 1)
             block = DenseBlock(bott, n, cfg, keep_input=False)
-            self.fuse.append(nn.Sequential(ConvLayer(cat_c, bott, 1, cfg), block))
+            self.fuse.append(nn.Sequential(ConvLayer(cat_c, bott, 1), block))
             c = block.out_channels
         self.out_channels = c
 
@@ -251,85 +239,6 @@ def _baseline_width(cfg: NetworkConfig, cin: int) -> int:
     return min(range(1, 64 * cfg.seq_filters + 1), key=lambda w: abs(params_2d(w) - target))
 
 
-class LatticeLayer(nn.Module):
-    """Periodicity along the drive on the strip (``seq_lattice``; see NetworkConfig).
-
-    For each of ``groups`` learnt evidence maps e = sigmoid(1x1 conv) (zero where no frame was
-    seen) and each strip column: the Fourier coefficients A_k = sum_y e(y) exp(-i w_k y) over the
-    strip's rows for the candidate spacings 2 pi / w_k, smoothed over +-2 columns (the row is a few
-    cells wide and drifts a little), their amplitudes |A_k| / sum_y e, a softmax over k (learnt
-    temperature) and at every row y the phase agreement sum_k p_k cos(w_k y - arg A_k) plus the
-    confidence sum_k p_k |A_k| / sum e. Both (2 x groups channels) join the input through a 1x1
-    conv with a residual."""
-
-    def __init__(self, cin: int, groups: int, periods: tuple[float, float, int]) -> None:
-        super().__init__()
-        self.evidence = nn.Conv2d(cin, groups, 1)
-        self.log_temp = nn.Parameter(torch.full((groups, 1, 1), math.log(20.0)))
-        self.periods = (float(periods[0]), float(periods[1]), int(periods[2]))
-        self.mix = nn.Conv2d(cin + 2 * groups, cin, 1)
-
-    def omega(self, like: torch.Tensor) -> torch.Tensor:
-        """(K,) angular frequencies 2 pi / spacing of the candidate spacings."""
-        lo, hi, n = self.periods
-        return 2.0 * math.pi / torch.linspace(lo, hi, n, dtype=like.dtype, device=like.device)
-
-    def forward(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        r = x.shape[2]
-        e = torch.sigmoid(self.evidence(x)) * valid  # B, G, R, W
-        y = torch.arange(r, dtype=x.dtype, device=x.device)
-        phase = self.omega(x).unsqueeze(1) * y.unsqueeze(0)  # K, R
-        cos, sin = torch.cos(phase), torch.sin(phase)
-        ac = torch.einsum("bgrw,kr->bgkw", e, cos)
-        asn = torch.einsum("bgrw,kr->bgkw", e, sin)
-        ac = nn.functional.avg_pool2d(ac, (1, 5), stride=1, padding=(0, 2), count_include_pad=False)
-        asn = nn.functional.avg_pool2d(asn, (1, 5), stride=1, padding=(0, 2), count_include_pad=False)
-        mass = nn.functional.avg_pool2d(e.sum(2, keepdim=True), (1, 5), stride=1, padding=(0, 2),
-                                        count_include_pad=False)  # B, G, 1, W
-        norm = torch.sqrt(ac * ac + asn * asn + 1e-8)
-        amp = norm / (mass + 1e-3)
-        p = torch.softmax(amp * torch.exp(self.log_temp), 2)  # B, G, K, W
-        agree = (torch.einsum("bgkw,kr->bgrw", p * ac / norm, cos)
-                 + torch.einsum("bgkw,kr->bgrw", p * asn / norm, sin))
-        conf = (p * amp).sum(2, keepdim=True).expand(-1, -1, r, -1)
-        return x + torch.relu(self.mix(torch.cat([x, agree, conf], 1)))
-
-
-def strip_canvas(code: torch.Tensor, past_codes: torch.Tensor, gap: int,
-                 offsets: torch.Tensor | None = None) -> torch.Tensor:
-    """The ``strip`` module's input (B, C + 1, h + (S-1) (h + gap), w): the current code (B, C, h, w)
-    on top, the past codes (B, S-1, C, h, w; oldest first) below it, and a last channel that is 1
-    where a frame was seen and 0 elsewhere.
-
-    ``offsets`` (B, S-1): how far behind the current frame each past frame lies, in frame lengths
-    (:func:`cropweed_ros.keyframes.along_offsets`, from odometry); a frame goes ``round(offset h)``
-    rows below the current one's top. Rows of the current frame are never overwritten, a more recent
-    frame overwrites an older one, and what falls outside the strip is dropped (a frame ahead, or
-    far behind). Without offsets the frames are laid out at the nominal keyframe spacing: the most
-    recent right below the current one, ``gap`` empty rows between two frames."""
-    b, c, h, w = code.shape
-    n = past_codes.shape[1]
-    step = h + gap
-    rows = h + n * step
-    canvas = code.new_zeros(b, c + 1, rows, w)
-    canvas[:, :c, :h] = code
-    canvas[:, c, :h] = 1.0
-    if offsets is None:
-        for i in range(n):
-            top = (n - i) * step  # the most recent past code (index n - 1) sits right below the current
-            canvas[:, :c, top:top + h] = past_codes[:, i]
-            canvas[:, c, top:top + h] = 1.0
-        return canvas
-    for k in range(b):
-        for i in range(n):  # oldest first: a more recent frame overwrites an older one
-            top = int(torch.round(offsets[k, i] * h).item())
-            lo, hi = max(top, h), min(top + h, rows)
-            if hi > lo:
-                canvas[k, :c, lo:hi] = past_codes[k, i, :, lo - top:hi - top]
-                canvas[k, c, lo:hi] = 1.0
-    return canvas
-
-
 def split_sequence(feats: list[torch.Tensor], b: int, s: int) -> tuple[list[torch.Tensor], torch.Tensor]:
     """``encode`` output of a whole sequence (B x S frames, current last) -> the current frame's
     features (skips and code) and the earlier codes (B, S-1, C, h, w), oldest first."""
@@ -358,34 +267,22 @@ class SequentialFCN(nn.Module):
         n = len(cfg.seq_kernels)
         kernels, dilations = ((cfg.seq_kernels, cfg.seq_dilations) if cfg.sequential
                               else baseline_kernels(cfg))
-        self.strip = cfg.sequential and cfg.seq_module == "strip"
-        self.seq_gap = cfg.seq_gap
-        if self.strip:
-            c += 1  # the validity channel
         for i, (k, d) in enumerate(zip(kernels, dilations, strict=False)):
             sp = d * (k - 1) // 2
-            if self.strip:
-                ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
-            elif cfg.sequential:
+            if cfg.sequential:
                 tpad = cfg.seq_len // 2 if i < n - 1 else 0
-                ctx.append(ConvLayer(c, width, (cfg.seq_len, k, k), cfg, dilation=(1, d, d),
+                ctx.append(ConvLayer(c, width, (cfg.seq_len, k, k), dilation=(1, d, d),
                                      padding=(tpad, sp, sp), dims=3))
             else:
-                ctx.append(ConvLayer(c, width, k, cfg, dilation=d))
+                ctx.append(ConvLayer(c, width, k, dilation=d))
             c = width
         self.context = nn.Sequential(*ctx)
-        self.lattice = (LatticeLayer(width, cfg.seq_lattice, cfg.seq_periods)
-                        if self.strip and cfg.seq_lattice > 0 else None)
-        # training-time head of the auxiliary strip loss (see segment_with_strip)
-        self.strip_aux = nn.Conv2d(width, cfg.num_classes, 1) if self.strip and cfg.strip_aux else None
-        # training-time head of the auxiliary lattice loss (see segment_with_lattice)
-        self.lattice_head = nn.Conv2d(width, 3, 1) if cfg.sequential and cfg.lattice_aux else None
         self.context_decoder = Decoder(width, cfg, None)
         m = cfg.merge_filters
         self.merge = nn.Sequential(
-            ConvLayer(self.visual_decoder.out_channels + self.context_decoder.out_channels, m, 1, cfg),
-            ConvLayer(m, m, 3, cfg),
-            ConvLayer(m, m, 3, cfg),
+            ConvLayer(self.visual_decoder.out_channels + self.context_decoder.out_channels, m, 1),
+            ConvLayer(m, m, 3),
+            ConvLayer(m, m, 3),
             nn.Conv2d(m, cfg.num_classes, 1),
         )
         self._init_weights()
@@ -403,20 +300,14 @@ class SequentialFCN(nn.Module):
         return self.encoder(x)
 
     @torch.jit.export
-    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
-                past_offsets: torch.Tensor | None = None) -> torch.Tensor:
+    def segment(self, feats: list[torch.Tensor], past_codes: torch.Tensor) -> torch.Tensor:
         """Logits (B, classes, H, W) of the current frame from its ``encode`` output and the
-        S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline).
-        ``past_offsets`` (B, S-1): where the past frames lie behind the current one, in frame lengths
-        (used by the ``strip`` module only; None: the nominal keyframe spacing)."""
-        return self.decode(feats, self.context_of(feats[-1], past_codes, past_offsets))
+        S-1 earlier codes ``past_codes`` (B, S-1, Cc, h, w), oldest first (ignored by the baseline)."""
+        return self.decode(feats, self.context_of(feats[-1], past_codes))
 
-    def context_of(self, code: torch.Tensor, past_codes: torch.Tensor,
-                   past_offsets: torch.Tensor | None) -> torch.Tensor:
+    def context_of(self, code: torch.Tensor, past_codes: torch.Tensor) -> torch.Tensor:
         """The sequential module's (or the baseline's context convs') output (B, C', h, w) for the
         current code and the S-1 earlier ones."""
-        if self.strip:
-            return self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))[:, :, :code.shape[2]]
         if self.sequential:
             seq = torch.cat([past_codes, code.unsqueeze(1)], 1)  # B, S, C, h, w
             return self.context(seq.transpose(1, 2)).squeeze(2)  # B, C', h, w
@@ -429,38 +320,11 @@ class SequentialFCN(nn.Module):
         visual = self.visual_decoder(feats[-1], skips)
         return self.merge(torch.cat([visual, self.context_decoder(ctx, skips)], 1))
 
-    def run_strip(self, canvas: torch.Tensor) -> torch.Tensor:
-        """The strip module's convs (and lattice layer) over :func:`strip_canvas` output."""
-        x = self.context(canvas)
-        if self.lattice is not None:
-            x = self.lattice(x, canvas[:, -1:])
-        return x
-
-    @torch.jit.unused
-    def segment_with_strip(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
-                           past_offsets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Training only (``strip`` with ``strip_aux``): the logits of :meth:`segment` and the
-        auxiliary head's logits over the whole strip (B, classes, h + (S-1)(h + gap), w)."""
-        assert self.strip and self.strip_aux is not None
-        code = feats[-1]
-        strip = self.run_strip(strip_canvas(code, past_codes, self.seq_gap, past_offsets))
-        return self.decode(feats, strip[:, :, :code.shape[2]]), self.strip_aux(strip)
-
-    @torch.jit.unused
-    def segment_with_lattice(self, feats: list[torch.Tensor], past_codes: torch.Tensor,
-                             past_offsets: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Training only (``lattice_aux``): the logits of :meth:`segment` and the lattice head's
-        map (B, 3, h, w) at code resolution."""
-        assert self.lattice_head is not None
-        ctx = self.context_of(feats[-1], past_codes, past_offsets)
-        return self.decode(feats, ctx), self.lattice_head(ctx)
-
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
-        """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it
-        (``past_offsets`` as in :meth:`segment`)."""
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+        """Full recomputation: (B, S, C, H, W) with the current frame last -> logits of it."""
         b, s = seq.shape[0], seq.shape[1]
         if self.sequential:
             current, past = split_sequence(self.encode(seq.flatten(0, 1)), b, s)
-            return self.segment(current, past, past_offsets)
+            return self.segment(current, past)
         feats = self.encode(seq[:, -1])
-        return self.segment(feats, feats[-1].unsqueeze(1)[:, :0], None)
+        return self.segment(feats, feats[-1].unsqueeze(1)[:, :0])

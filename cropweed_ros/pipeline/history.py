@@ -21,7 +21,7 @@ from collections import deque
 from typing import TYPE_CHECKING
 
 from ..errors import InputError
-from ..keyframes import Footprint, KeyframeSelector, along_offsets
+from ..keyframes import Footprint, KeyframeSelector
 from ..types import CameraModel, CameraMount, Pose2D
 
 if TYPE_CHECKING:
@@ -62,14 +62,6 @@ class HistoryBuffer:
         if self.seq_len <= 1:
             return []
         return list(self._codes)[-(self.seq_len - 1):]
-
-    def offsets(self, pose: Pose2D | None, camera: CameraModel, n: int) -> list[float] | None:
-        """How far behind the frame at ``pose`` the last ``n`` kept keyframes lie, in frame lengths
-        (oldest first, :func:`~cropweed_ros.keyframes.along_offsets`); None without a pose."""
-        if pose is None:
-            return None
-        fps = self.footprints[-n:] if n > 0 else []
-        return along_offsets(Footprint.of(pose, camera, self.mount), fps)
 
     def reset(self, reason: str) -> None:
         """Forget every keyframe; ``reason`` is counted in ``resets``."""

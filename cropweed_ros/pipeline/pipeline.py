@@ -220,10 +220,9 @@ class Pipeline:
         """Run one frame; ``now`` (same clock as stamps) enables the latency check.
 
         ``before_pose``: called once before the frame's pose is looked up in the odometry buffer (to
-        feed it the odometry received so far). A model that needs no pose to segment (every model
-        but the ``strip`` one, which takes the keyframe offsets) runs first, so odometry that
-        arrives while it runs still counts for this frame: the node then waits for the odometry
-        after the image stamp during the model's compute instead of before it."""
+        feed it the odometry received so far). The model needs no pose to segment, so it runs first
+        and odometry that arrives while it runs still counts for this frame: the node then waits for
+        the odometry after the image stamp during the model's compute instead of before it."""
         try:
             return self._process(frame, now, before_pose)
         except CropweedError as err:
@@ -244,22 +243,18 @@ class Pipeline:
             if before_pose is not None:
                 before_pose()
             return frame.pose if frame.pose is not None else self.odometry.at(frame.stamp)
-        # a strip model needs the pose first (the offsets); the odometry fed may reset the history
-        pose = lookup() if self.runner.uses_offsets else None
         past = self.history.past_codes()
-        offsets = self.history.offsets(pose, cam, len(past)) if self.runner.uses_offsets else None
         t1 = time.perf_counter()
-        step = self.runner.step(image, past, offsets)
+        step = self.runner.step(image, past)
         model_ms = (time.perf_counter() - t1) * 1e3
-        if not self.runner.uses_offsets:
-            pose = lookup()
-            if past and len(self.history) == 0:
-                # the odometry that came in meanwhile reset the history (a jump, a gap): segment the
-                # frame again without it, as if that odometry had come before the model ran
-                past = self.history.past_codes()
-                t1 = time.perf_counter()
-                step = self.runner.step(image, past, None)
-                model_ms = (time.perf_counter() - t1) * 1e3
+        pose = lookup()
+        if past and len(self.history) == 0:
+            # the odometry that came in meanwhile reset the history (a jump, a gap): segment the
+            # frame again without it, as if that odometry had come before the model ran
+            past = self.history.past_codes()
+            t1 = time.perf_counter()
+            step = self.runner.step(image, past)
+            model_ms = (time.perf_counter() - t1) * 1e3
         keyframe = self.history.offer(pose, step.code, cam)
         labels = step.labels
         if labels.shape != (cam.height, cam.width):

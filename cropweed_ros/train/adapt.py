@@ -16,8 +16,9 @@ labels itself, weakly. Per drive (a bag or an unpacked BoniRob chunk, frames wit
    plants of frames without a pose are not labelled (ignored by the loss): only confident pixels
    teach.
 3. **Fine-tune** the model on sequences of the drive's keyframes (the node's history rule) with these
-   pseudo-labels: Adam, a short cosine schedule, weighted cross-entropy, horizontal flips and a
-   brightness jitter. BatchNorm runs in training mode, so its statistics move to the new field.
+   pseudo-labels, with the training loop's optimiser, schedule and step (Adam, a short cosine
+   schedule, gradient clipping; :mod:`.loop`), weighted cross-entropy, and its augmentation
+   restricted to horizontal flips and a brightness jitter. BatchNorm runs in training mode, so its statistics move to the new field.
    When the model was trained on the simulator, every step also replays ``replay_sequences``
    labelled simulated sequences of its own training recipe: a sample of a sown field has few weeds
    (the shipped six frames have none), and pseudo-labels alone would teach "every plant is crop".
@@ -50,6 +51,7 @@ from ..errors import ConfigError, DatasetError
 from ..eval.weaktruth import WeakTruthConfig, _lateral, drive_rows, lattice_classes, plant_map
 from ..imageops import resize_area
 from ..types import CameraMount, ClassId, Frame, Pose2D
+from .config import AugmentConfig, OptimConfig
 
 __all__ = ["AdaptConfig", "PseudoLabelled", "pseudo_label_drive", "adapt", "add_arguments", "run", "IGNORE"]
 
@@ -66,6 +68,7 @@ class AdaptConfig:
     batch_size: int = 2
     warmup_steps: int = 20
     class_weights: tuple[float, float, float] = (1.0, 10.0, 10.0)
+    grad_clip: float | None = 5.0
     weed_min_distance_m: float = 0.08   # off-row plants at least this far from every row line -> weed
     #: on a row, only plants on the crop lattice (seeding distance, local phase) are crop
     #: pseudo-labels, the others are left out; False: every row plant is a crop pseudo-label.
@@ -95,9 +98,22 @@ class AdaptConfig:
             raise ConfigError("adapt: steps and batch_size must be >= 1, warmup_steps >= 0")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ConfigError(f"adapt: lr must be > 0, got {self.lr}")
+        if self.grad_clip is not None and not self.grad_clip > 0:
+            raise ConfigError(f"adapt: grad_clip must be > 0 or None, got {self.grad_clip}")
         if self.weed_min_distance_m <= self.weak.row_band_m:
             raise ConfigError(f"adapt: weed_min_distance_m ({self.weed_min_distance_m}) must exceed the row "
                               f"band ({self.weak.row_band_m})")
+
+    @property
+    def optim(self) -> OptimConfig:
+        """The fine-tune's optimiser, schedule and loss, as the training loop takes them."""
+        return OptimConfig(lr=self.lr, warmup_steps=self.warmup_steps, class_weights=self.class_weights,
+                           grad_clip=self.grad_clip)
+
+    @property
+    def augment(self) -> AugmentConfig:
+        """Horizontal flips and a brightness jitter (no vertical flip, no contrast jitter)."""
+        return AugmentConfig(hflip=self.hflip, vflip=False, brightness=self.brightness, contrast=0.0)
 
 
 @dataclass
@@ -243,14 +259,14 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
           report: str | Path | None = None, progress: bool = True, log: Any = print) -> dict[str, Any]:
     """Adapt ``model`` to the field of ``drives`` and write the artifact ``out``; returns the report."""
     import torch
-    from torch import nn
     from tqdm import tqdm
 
     from ..eval.commands import evaluate_weak
     from ..model.artifact import export_model, read_metadata
     from ..model.inference import ModelRunner, model_input_size
     from ..model.network import SequentialFCN
-    from .loop import initial_weights
+    from .data import SeqSample, augment, to_batch
+    from .loop import initial_weights, make_loss, make_optimizer, train_step
 
     cfg = cfg or AdaptConfig()
     t0 = time.perf_counter()
@@ -288,18 +304,10 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     if not any(d.counts["crop_px"] + d.counts["weed_px"] for d in data):
         log("adapt: warning: no plant was pseudo-labelled (no rows found?); adapting to soil only")
 
-    w = torch.tensor(cfg.class_weights, dtype=torch.float32)
-    loss_fn = nn.CrossEntropyLoss(weight=w, ignore_index=IGNORE)
-    sim_loss = nn.CrossEntropyLoss(weight=w)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-
-    def lr_at(step: int) -> float:
-        if step < cfg.warmup_steps:
-            return (step + 1) / cfg.warmup_steps
-        p = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
-        return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, p)))
-
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
+    loss_fn = make_loss(cfg.optim, ignore_index=IGNORE)
+    sim_loss = make_loss(cfg.optim)
+    params = list(net.parameters())
+    opt, sched = make_optimizer(cfg.optim, params, cfg.steps)
     replay = _replay_stream(meta.training, cfg, log)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
@@ -307,30 +315,16 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     losses: list[float] = []
     bar = tqdm(total=cfg.steps, desc="adapt", unit="step", disable=not progress, dynamic_ncols=True)
     for _step in range(cfg.steps):
-        xs, ys = [], []
-        for j in rng.integers(0, len(seqs), cfg.batch_size):
-            di, seq = seqs[int(j)]
-            d = data[di]
-            imgs, lab = d.images[list(seq)].astype(np.float32), d.labels[seq[-1]]
-            if cfg.hflip and rng.random() < 0.5:
-                imgs, lab = imgs[:, :, ::-1], lab[:, ::-1]
-            if cfg.brightness > 0:
-                imgs = np.clip(imgs + rng.uniform(-cfg.brightness, cfg.brightness), 0, 255)
-            xs.append(np.ascontiguousarray(imgs))
-            ys.append(np.ascontiguousarray(lab))
-        x = torch.from_numpy(np.stack(xs)).permute(0, 1, 4, 2, 3)
-        y = torch.from_numpy(np.stack(ys).astype(np.int64))
+        picked = [seqs[int(j)] for j in rng.integers(0, len(seqs), cfg.batch_size)]
+        x, y = to_batch([augment(SeqSample(data[di].images[list(seq)], data[di].labels[seq[-1]]), cfg.augment, rng)
+                         for di, seq in picked])
         loss = loss_fn(net(x), y)
         if replay is not None:
             rb = next(replay)
-            loss = loss + cfg.replay_weight * sim_loss(net(rb.images, rb.offsets), rb.labels)
-        opt.zero_grad(set_to_none=True)
-        if torch.isfinite(loss):
-            loss.backward()
-            nn.utils.clip_grad_norm_(net.parameters(), 5.0)
-            opt.step()
-            losses.append(float(loss.detach()))
-        sched.step()
+            loss = loss + cfg.replay_weight * sim_loss(net(rb.images), rb.labels)
+        lv = train_step(loss, params, opt, sched, cfg.grad_clip)
+        if math.isfinite(lv):  # a step without a finite loss is skipped, not fatal
+            losses.append(lv)
         bar.update(1)
         bar.set_postfix(loss=f"{losses[-1]:.4f}" if losses else "n/a")
     bar.close()
@@ -391,6 +385,7 @@ def _replay_stream(training: dict[str, Any], cfg: AdaptConfig, log: Any) -> Any:
     if cfg.replay_sequences <= 0:
         return None
     from ..config import from_dict
+    from ..model.retired import drop_retired_train
     from .config import TrainConfig
     raw = training.get("config")
     if not isinstance(raw, dict) or not isinstance(raw.get("data"), dict) or raw["data"].get("source") != "sim":
@@ -398,7 +393,7 @@ def _replay_stream(training: dict[str, Any], cfg: AdaptConfig, log: Any) -> Any:
         return None
     raw = {**raw, "batch_size": cfg.replay_sequences, "steps_per_epoch": 50, "progress": False,
            "data": {**raw["data"], "val_sequences": 0, "prefetch": 0, "seed": raw["data"].get("seed", 0) + 7919}}
-    tcfg = from_dict(TrainConfig, raw, "model training config")
+    tcfg = from_dict(TrainConfig, drop_retired_train(raw, "model training config"), "model training config")
     from .data import TrainStream
     stream = TrainStream(tcfg)
 

@@ -2,9 +2,9 @@
 
 Defaults follow the paper (Sec. IV-B) where it learns here: weighted cross-entropy (soil 1, crop
 10, weed 10), He initialisation, mini-batches of B=2 sequences of S=5 images. They depart from it
-where the paper's recipe measurably did not learn (training issue): Adam 1e-3 with warm-up and a
-cosine decay in steps instead of RMSprop 0.01 cut per epoch (``optim.optimizer: rmsprop`` is
-still there), and gradient clipping.
+where the paper's recipe measurably did not learn (docs/experiments.md): Adam 1e-3 with warm-up
+and a cosine decay in steps instead of RMSprop 0.01 cut per epoch, and gradient clipping. Keys of
+options since retired are read by :mod:`cropweed_ros.model.retired`.
 """
 from __future__ import annotations
 
@@ -14,9 +14,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from ..config import from_dict, load_yaml, to_dict
+import yaml
+
+from ..config import from_dict, to_dict
 from ..errors import ConfigError
 from ..model.netconfig import NetworkConfig
+from ..model.retired import drop_retired_train
 
 __all__ = [
     "cli_overrides",
@@ -171,55 +174,27 @@ class InputConfig:
 class OptimConfig:
     """Loss, optimiser and learning-rate schedule. Every schedule length is in optimiser steps.
 
-    ``optimizer: adam`` (default) or ``rmsprop`` (the paper's; its square average starts at 1 as in
-    TensorFlow 1, not at 0 as in torch, where step 1 moves every weight by about lr whatever its
-    gradient). ``schedule: cosine`` decays from ``lr`` to ``lr * min_lr_ratio`` over the run after
-    ``warmup_steps`` of linear warm-up; ``schedule: step`` multiplies the rate by ``gamma`` at
-    each of ``milestones`` (steps).
+    Adam; the rate rises linearly over ``warmup_steps`` to ``lr``, then decays on a cosine to
+    ``lr * min_lr_ratio`` at the run's last step.
     """
 
-    optimizer: Literal["adam", "rmsprop"] = "adam"
     lr: float = 1e-3
-    alpha: float = 0.9           # RMSprop decay (TensorFlow's default 0.9, the paper used TensorFlow)
     eps: float = 1e-8
-    momentum: float = 0.0
     weight_decay: float = 0.0
-    schedule: Literal["cosine", "step"] = "cosine"
     warmup_steps: int = 50
     min_lr_ratio: float = 0.05
-    milestones: tuple[int, ...] = ()
-    gamma: float = 0.1
     class_weights: tuple[float, ...] = (1.0, 10.0, 10.0)
     #: extra loss weight of weed pixels inside the crop row (simulated data flags them), on top of
     #: the weed class weight: the weeds only the arrangement tells apart (1 = plain class weights)
     intra_row_weight: float = 1.0
-    #: weight of the auxiliary loss of a ``strip`` model with ``network.strip_aux``: every frame of
-    #: the strip (the earlier keyframes too, which have labels in training) is classified at code
-    #: resolution from the strip features, so those features must say crop or weed all along the
-    #: row (0 = off)
-    strip_aux_weight: float = 0.0
-    #: weight of the auxiliary lattice loss of a network with ``network.lattice_aux`` (mean squared
-    #: error of the head against the simulator's crop lattice map of the current frame, averaged
-    #: to code resolution; simulated data only; 0 = off)
-    lattice_aux_weight: float = 0.0
     grad_clip: float | None = 5.0
 
     def __post_init__(self) -> None:
-        if self.optimizer not in ("adam", "rmsprop"):
-            raise ConfigError(f"optim.optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
-        if self.schedule not in ("cosine", "step"):
-            raise ConfigError(f"optim.schedule must be 'cosine' or 'step', got {self.schedule!r}")
-        if not self.lr > 0 or not 0.0 < self.alpha < 1.0 or not self.eps > 0:
-            raise ConfigError(f"optim: need lr > 0, 0 < alpha < 1, eps > 0; got {self.lr}, {self.alpha}, {self.eps}")
-        if list(self.milestones) != sorted(self.milestones) or any(m < 1 for m in self.milestones):
-            raise ConfigError(f"optim.milestones must be increasing steps >= 1, got {self.milestones}")
+        if not self.lr > 0 or not self.eps > 0:
+            raise ConfigError(f"optim: need lr > 0, eps > 0; got {self.lr}, {self.eps}")
         if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ConfigError(f"optim: need warmup_steps >= 0 and 0 <= min_lr_ratio <= 1; got "
                               f"{self.warmup_steps}, {self.min_lr_ratio}")
-        if not self.lattice_aux_weight >= 0:
-            raise ConfigError(f"optim.lattice_aux_weight must be >= 0, got {self.lattice_aux_weight}")
-        if not self.strip_aux_weight >= 0:
-            raise ConfigError(f"optim.strip_aux_weight must be >= 0, got {self.strip_aux_weight}")
         if not self.intra_row_weight > 0:
             raise ConfigError(f"optim.intra_row_weight must be > 0, got {self.intra_row_weight}")
         if any(w < 0 for w in self.class_weights):
@@ -299,25 +274,6 @@ class TrainConfig:
             raise ConfigError(f"past_frames must be backprop or no_grad, got {self.past_frames!r}")
         if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
             raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
-        if self.optim.strip_aux_weight > 0 and not (self.network.sequential and self.network.strip_aux):
-            raise ConfigError("optim.strip_aux_weight needs a sequential network with seq_module 'strip' "
-                              "and strip_aux: true")
-        if self.optim.lattice_aux_weight > 0 and not (self.network.sequential and self.network.lattice_aux):
-            raise ConfigError("optim.lattice_aux_weight needs a sequential network with lattice_aux: true")
-        if self.optim.lattice_aux_weight > 0 and self.data.source != "sim":
-            raise ConfigError("optim.lattice_aux_weight needs simulated data (data.source: sim): the "
-                              "target is the simulator's crop lattice")
-        if self.optim.lattice_aux_weight > 0 and self.optim.strip_aux_weight > 0:
-            raise ConfigError("optim.lattice_aux_weight and optim.strip_aux_weight cannot be combined")
-        if self.optim.lattice_aux_weight > 0 and self.past_frames == "no_grad":
-            raise ConfigError("optim.lattice_aux_weight needs past_frames: backprop")
-        if self.optim.strip_aux_weight > 0 and self.past_frames == "no_grad":
-            raise ConfigError("optim.strip_aux_weight needs past_frames: backprop (the earlier frames' "
-                              "codes are trained by it)")
-        if self.network.sequential and self.network.seq_module == "strip" and self.augment.vflip:
-            raise ConfigError("augment.vflip must be false with network.seq_module 'strip': the strip lays "
-                              "the earlier frames out below the current one (the robot drives image-up), "
-                              "and a vertical flip would reverse the drive inside each frame")
 
     @property
     def seq_len(self) -> int:
@@ -331,8 +287,18 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path) -> TrainConfig:
-    """Read a TrainConfig from YAML."""
-    return load_yaml(TrainConfig, path)
+    """Read a TrainConfig from YAML (retired keys at their neutral values are dropped:
+    :mod:`cropweed_ros.model.retired`)."""
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except FileNotFoundError as err:
+        raise ConfigError(f"{p}: no such config file") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{p}: not valid YAML: {err}") from err
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a mapping at the top level")
+    return from_dict(TrainConfig, drop_retired_train(data, str(p)), str(p))
 
 
 def add_tuning_arguments(p: Any, init_from_help: str | None = None) -> None:

@@ -24,7 +24,6 @@ import torch
 from ..data.sequences import build_sequences
 from ..errors import DatasetError, InputError
 from ..imageops import resize_area
-from ..keyframes import Footprint, along_offsets
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .config import AugmentConfig, FieldVariation, TrainConfig
 
@@ -38,11 +37,6 @@ _T = TypeVar("_T")
 
 __all__ = [
     "Batch",
-    "batch_offsets",
-    "batch_lattice",
-    "batch_past_labels",
-    "drive_offsets",
-    "pose_offsets",
     "SeqSample",
     "Drive",
     "field_seed",
@@ -69,8 +63,8 @@ ARRANGEMENT_VARIATION = FieldVariation(row_spacing=(0.30, 0.60), intra_row_spaci
 #: The simulated arrangement test sets (``sim:NAME:N:SEED``). The paper's crop position noise,
 #: "sigma^2 = 10 % of the intra-row distance", has no unit. ``arrangement`` reads it as sigma = 10 %
 #: of the spacing (2 cm at 20 cm): then even the true lattice cannot give the paper's Table VI (a
-#: crop recall of 95 % admits the 39 % of the intra-row weeds nearest the slots; docs/experiments.md,
-#: ``scripts/lattice_probe.py``). ``arrangement-tight`` reads it in millimetres, sigma^2 [mm^2] =
+#: crop recall of 95 % admits the 39 % of the intra-row weeds nearest the slots; docs/experiments.md).
+#: ``arrangement-tight`` reads it in millimetres, sigma^2 [mm^2] =
 #: 0.1 d [mm]: sigma = 3.9-5.0 mm, 2.0-2.6 % of d = 150-250 mm (drawn per field in that range).
 ARRANGEMENT_TEST_SETS: dict[str, FieldVariation] = {
     "arrangement": ARRANGEMENT_VARIATION,
@@ -102,26 +96,13 @@ class SeqSample:
     images: np.ndarray
     labels: np.ndarray
     intra_row: np.ndarray | None = None
-    #: (S-1,) where the earlier frames lie behind the last, in frame lengths (odometry), or None
-    offsets: np.ndarray | None = None
-    #: (S-1, H, W) labels of the earlier frames when known (for ``optim.strip_aux_weight``)
-    past_labels: np.ndarray | None = None
-    #: (3, H, W) the crop lattice under the last frame (simulated data, for
-    #: ``optim.lattice_aux_weight``; :meth:`cropweed_ros.sim.simulator.Simulator.lattice_target`)
-    lattice: np.ndarray | None = None
-
 
 class Batch(NamedTuple):
     """One training batch: images (B, S, C, H, W) float32 in uint8 range, labels of the last frames
-    (B, H, W) int64, the earlier frames' offsets (B, S-1) float32 or None
-    (:func:`batch_offsets`), their labels (B, S-1, H, W) int64 or None, the last frames' crop
-    lattice maps (B, 3, H, W) float32 or None."""
+    (B, H, W) int64."""
 
     images: torch.Tensor
     labels: torch.Tensor
-    offsets: torch.Tensor | None
-    past_labels: torch.Tensor | None
-    lattice: torch.Tensor | None = None
 
 
 def field_seed(*key: int) -> int:
@@ -208,25 +189,19 @@ def _vary_render(r: Any, spread: float, rng: np.random.Generator) -> Any:
         vignetting=float(np.clip(r.vignetting + rng.uniform(-0.1, 0.1), 0.0, 0.5)))
 
 
-def _sample_from_frames(frames: Sequence[Frame], mount: CameraMount, lattice: np.ndarray | None = None) -> SeqSample:
+def _sample_from_frames(frames: Sequence[Frame]) -> SeqSample:
     from ..sim.simulator import SIM_EXTRAS_KEY
     last = frames[-1]
     if last.labels is None:
         raise InputError(f"frame at stamp {last.stamp} has no labels")
     info = last.extras.get(SIM_EXTRAS_KEY)
     intra = getattr(info, "intra_row_mask", None) if info is not None else None
-    offs = pose_offsets([f.pose for f in frames[:-1]], last.pose, last.camera, mount)
-    past = [f.labels for f in frames[:-1] if f.labels is not None]
-    past_labels = np.stack(past).astype(np.uint8) if past and len(past) == len(frames) - 1 else None
-    return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra,
-                     None if offs is None else np.asarray(offs, np.float32), past_labels, lattice)
+    return SeqSample(np.stack([f.image for f in frames]), last.labels.astype(np.uint8), intra)
 
 
 def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVariation | None,
-                  seq_len: int, per_field: int, key: Sequence[int], *, lattice: bool = False
-                  ) -> Iterator[SeqSample]:
-    """Endless training sequences: field k has seed ``field_seed(*key, k)``; ``lattice``: with
-    :attr:`SeqSample.lattice`.
+                  seq_len: int, per_field: int, key: Sequence[int]) -> Iterator[SeqSample]:
+    """Endless training sequences: field k has seed ``field_seed(*key, k)``.
 
     Each field's sequences start at a random frame of the first ``START_SPREAD_FRAMES``: starting
     every field at frame 0 showed the model one phase of the robot's steering and speed wander
@@ -240,7 +215,7 @@ def sim_sequences(mode: str, preset: str, width: int, height: int, vary: FieldVa
         sim = Simulator(sim_config_for(mode, preset, width, height, vary, seed), seed)
         start = int(np.random.default_rng([seed, 79]).integers(0, START_SPREAD_FRAMES))
         for frames in sim.sequences(seq_len, count=per_field, start=start):
-            yield _sample_from_frames(frames, sim.mount, sim.lattice_target(frames[-1]) if lattice else None)
+            yield _sample_from_frames(frames)
         k += 1
 
 
@@ -285,21 +260,6 @@ def dataset_drive(root: str | Path | LabelledDataset, *, mm_per_px: float | None
 def drive_sequences(drive: Drive, seq_len: int, *, pad: bool = False) -> list[tuple[int, ...]]:
     """Sequences of non-overlapping keyframes (the data/sequences rule), oldest first."""
     return build_sequences(list(drive.poses), seq_len, camera=drive.camera, mount=drive.mount, pad=pad)
-
-
-def drive_offsets(drive: Drive, history: Sequence[int], target: int) -> list[float] | None:
-    """Where the ``history`` frames (oldest first) lie behind ``target``, in frame lengths
-    (:func:`cropweed_ros.keyframes.along_offsets`); None when a pose is missing."""
-    return pose_offsets([drive.poses[i] for i in history], drive.poses[target], drive.camera, drive.mount)
-
-
-def pose_offsets(history: Sequence[Pose2D | None], target: Pose2D | None, camera: CameraModel,
-                 mount: CameraMount) -> list[float] | None:
-    """:func:`drive_offsets` from poses; None when a pose is missing."""
-    if target is None or any(p is None for p in history):
-        return None
-    return along_offsets(Footprint.of(target, camera, mount),
-                         [Footprint.of(p, camera, mount) for p in history if p is not None])
 
 
 def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, height: int,
@@ -358,10 +318,7 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 
     def load(seq: tuple[int, ...]) -> SeqSample:
         items = [frame(i) for i in seq]
-        offs = drive_offsets(drive, seq[:-1], seq[-1])
-        return SeqSample(np.stack([im for im, _ in items]), items[-1][1],
-                         offsets=None if offs is None else np.asarray(offs, np.float32),
-                         past_labels=np.stack([lab for _, lab in items[:-1]]) if len(items) > 1 else None)
+        return SeqSample(np.stack([im for im, _ in items]), items[-1][1])
 
     res = drive.camera.scaled(width, height).ground_resolution(drive.mount.height)
     return seqs, load, res
@@ -370,55 +327,25 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 # ------------------------------------------------------------------------------- augmentation
 def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
     """Flips (same for every frame and the labels) and a per-sequence brightness/contrast jitter."""
-    images, labels, intra, past = sample.images, sample.labels, sample.intra_row, sample.past_labels
-    lattice = sample.lattice
+    images, labels, intra = sample.images, sample.labels, sample.intra_row
     if cfg.hflip and rng.random() < 0.5:
         images, labels = images[:, :, ::-1], labels[:, ::-1]
         intra = None if intra is None else intra[:, ::-1]
-        past = None if past is None else past[:, :, ::-1]
-        lattice = None if lattice is None else lattice[:, :, ::-1]
     if cfg.vflip and rng.random() < 0.5:
         images, labels = images[:, ::-1], labels[::-1]
         intra = None if intra is None else intra[::-1]
-        past = None if past is None else past[:, ::-1]
-        # the drive reverses in the picture: the phase runs the other way
-        lattice = None if lattice is None else lattice[:, ::-1] * np.array([1, 1, -1], np.float32)[:, None, None]
     if cfg.brightness > 0 or cfg.contrast > 0:
         gain = 1.0 + rng.uniform(-cfg.contrast, cfg.contrast)
         bias = rng.uniform(-cfg.brightness, cfg.brightness)
         mean = images.mean(axis=(1, 2), keepdims=True)
         images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
     return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
-                     None if intra is None else np.ascontiguousarray(intra), sample.offsets,
-                     None if past is None else np.ascontiguousarray(past),
-                     None if lattice is None else np.ascontiguousarray(lattice))
+                     None if intra is None else np.ascontiguousarray(intra))
 
 
 #: training label of a weed pixel inside the crop row (``optim.intra_row_weight`` != 1): the loss
 #: scores it as a weed with that extra weight (:func:`cropweed_ros.train.loop.make_loss`)
 INTRA_ROW_LABEL = 3
-
-
-def batch_offsets(samples: Sequence[SeqSample]) -> torch.Tensor | None:
-    """(B, S-1) float32 offsets of the samples (:attr:`SeqSample.offsets`), or None unless every
-    sample has them (the ``strip`` module then lays the frames out at its nominal spacing)."""
-    if not samples or any(s.offsets is None for s in samples):
-        return None
-    return torch.from_numpy(np.stack([np.asarray(s.offsets, np.float32) for s in samples]))
-
-
-def batch_lattice(samples: Sequence[SeqSample]) -> torch.Tensor | None:
-    """(B, 3, H, W) float32 lattice maps of the samples, or None unless every sample has one."""
-    if not samples or any(s.lattice is None for s in samples):
-        return None
-    return torch.from_numpy(np.stack([np.asarray(s.lattice, np.float32) for s in samples]))
-
-
-def batch_past_labels(samples: Sequence[SeqSample]) -> torch.Tensor | None:
-    """(B, S-1, H, W) int64 labels of the earlier frames, or None unless every sample has them."""
-    if not samples or any(s.past_labels is None for s in samples):
-        return None
-    return torch.from_numpy(np.stack([np.asarray(s.past_labels) for s in samples]).astype(np.int64))
 
 
 def to_batch(samples: Sequence[SeqSample], *, mark_intra_row: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
@@ -475,17 +402,16 @@ class TrainStream:
             return self.cfg.steps_per_epoch
         return max(1, self.sequences_per_epoch // (self.cfg.batch_size * self.world))
 
-    def _sim_source(self, key: Sequence[int], lattice: bool = False) -> Iterator[SeqSample]:
-        """``lattice``: training samples carry the lattice maps when the loss uses them."""
+    def _sim_source(self, key: Sequence[int]) -> Iterator[SeqSample]:
         d, i = self.cfg.data, self.cfg.input
         return sim_sequences(d.mode, d.preset, i.width, i.height, self._vary, self.cfg.seq_len,
-                             d.sequences_per_field, key, lattice=lattice and self.cfg.optim.lattice_aux_weight > 0)
+                             d.sequences_per_field, key)
 
     def _pool_samples(self) -> list[SeqSample]:
         if self._pool is None:
             d = self.cfg.data
             n = max(1, (d.train_sequences or 1) // self.world)
-            src = self._sim_source((d.seed, self.rank, 0xF00D), lattice=True)
+            src = self._sim_source((d.seed, self.rank, 0xF00D))
             self._pool = [next(src) for _ in range(n)]
         return self._pool
 
@@ -499,8 +425,7 @@ class TrainStream:
         return [next(src) for _ in range(d.val_sequences)]
 
     def epoch(self, epoch: int) -> Iterator[Batch]:
-        """``steps_per_epoch`` :class:`Batch` es of epoch ``epoch`` (0-based); past labels only
-        with ``optim.strip_aux_weight``."""
+        """``steps_per_epoch`` :class:`Batch` es of epoch ``epoch`` (0-based)."""
         cfg, d = self.cfg, self.cfg.data
         rng = np.random.default_rng([d.seed, self.rank, epoch, 5])
         source: Iterator[SeqSample]
@@ -518,16 +443,12 @@ class TrainStream:
                         yield load(it) if load is not None else it  # type: ignore[arg-type,misc]
             source = cycle()
         else:
-            source = self._sim_source((d.seed, self.rank, epoch), lattice=True)
-
-        aux = cfg.optim.strip_aux_weight > 0
+            source = self._sim_source((d.seed, self.rank, epoch))
 
         def batches() -> Iterator[Batch]:
             for _ in range(self.steps_per_epoch):
                 samples = [augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)]
-                x, y = to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0)
-                yield Batch(x, y, batch_offsets(samples), batch_past_labels(samples) if aux else None,
-                            batch_lattice(samples))
+                yield Batch(*to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0))
         return prefetch(batches(), d.prefetch)
 
 

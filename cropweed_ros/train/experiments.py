@@ -103,7 +103,7 @@ def recipe(experiment: str, variant: str, quick: bool = False) -> TrainConfig:
     # (6.4 cm cells) in which intra-row weeds (+-3 cm of the row) and crops share a cell.
     context: Literal["module", "pointwise"] = "pointwise" if variant == "paper-baseline" else "module"
     net = NetworkConfig(sequential=variant == "sequential", encoder_layers=(4, 4), decoder_layers=(4, 4),
-                        dropout=0.0, baseline_context=context)
+                        baseline_context=context)
     if experiment in ARRANGEMENT_TEST_SETS:
         data = DataConfig(mode="arrangement", preset="bonn2016", seed=0, sequences_per_field=1,
                           sequences_per_epoch=200, vary=ARRANGEMENT_TEST_SETS[experiment], val_sequences=40)

@@ -1,13 +1,19 @@
 """The training loop: seeded, resumable, validated every epoch, exported as a TorchScript artifact.
 
 ``out_dir`` receives ``config.yaml`` (the resolved config), ``log.csv`` (one row per epoch),
-``last.ckpt`` / ``best.ckpt`` (checkpoints, best by validation avg. F1), ``model.pt`` (the
-artifact, with the run's provenance in its metadata) and ``result.json``. TensorBoard event files
-are written to ``out_dir/tb`` only when ``torch.utils.tensorboard`` is importable.
+``last.ckpt`` / ``best.ckpt`` (checkpoints, best by ``TrainConfig.select``), ``model.pt`` (the
+artifact, with the run's provenance in its metadata), ``result.json`` and ``learning_curve.png``.
+TensorBoard event files are written to ``out_dir/tb`` only when ``torch.utils.tensorboard`` is
+importable.
+
+Read top to bottom: :func:`train` sets up (:func:`set_up`), resumes (:func:`resume_state`), runs
+the epochs (:func:`train_step` per batch, :func:`validate` and one :class:`EpochRecord` per epoch,
+:func:`save_checkpoint`) and exports (:func:`export_run`). Only rank 0 validates, logs, checkpoints
+and exports.
 
 Determinism: model initialisation uses ``seed``; at the start of every epoch each rank reseeds
-torch (dropout) from (seed, rank, epoch), and the data of an epoch depends only on
-(data.seed, rank, epoch), so a run resumed from an epoch-boundary checkpoint continues exactly.
+torch from (seed, rank, epoch), and the data of an epoch depends only on (data.seed, rank, epoch),
+so a run resumed from an epoch-boundary checkpoint continues exactly.
 """
 from __future__ import annotations
 
@@ -17,8 +23,8 @@ import json
 import math
 import subprocess
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +39,15 @@ from ..config import from_dict
 from ..errors import ConfigError, InputError, ModelLoadError
 from ..eval.metric import MetricResult, ObjectMetric
 from ..model.artifact import ModelMetadata, export_model
-from ..model.network import NetworkConfig, SequentialFCN, count_parameters, split_sequence, strip_canvas
+from ..model.network import NetworkConfig, SequentialFCN, count_parameters
+from ..model.retired import drop_retired
 from . import distributed
-from .config import TrainConfig
-from .data import SeqSample, TrainStream, batch_offsets, field_seed, to_batch
+from .config import OptimConfig, TrainConfig
+from .data import Batch, SeqSample, TrainStream, field_seed, to_batch
 
-__all__ = ["TrainResult", "train", "make_optimizer", "make_loss", "evaluate_samples", "git_commit",
-           "load_checkpoint", "CSV_FIELDS"]
+__all__ = ["TrainResult", "EpochRecord", "train", "set_up", "train_step", "validate", "make_optimizer",
+           "make_loss", "evaluate_samples", "git_commit", "save_checkpoint", "load_checkpoint",
+           "selection_score", "best_record", "CSV_FIELDS"]
 
 CSV_FIELDS = ("epoch", "step", "loss", "lr", "val_avg_f1", "val_pixel_iou", "seconds", "wall_s", "steps_per_s",
               "val_intra_recall")
@@ -65,37 +73,88 @@ class TrainResult:
     best_val_intra_recall: float | None = None
 
 
-def make_optimizer(cfg: TrainConfig, params: Any, total_steps: int | None = None
-                   ) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
-    """The optimiser and its learning-rate schedule, stepped once per optimiser step.
+# ----------------------------------------------------------------------------- one epoch's record
+def selection_score(avg_f1: float, intra_recall: float, select: str) -> float:
+    """The figure best.ckpt is chosen by (``TrainConfig.select``); -inf without a validation score.
+    ``avg_f1_intra`` falls back to avg F1 where the validation set holds no intra-row weeds (NaN)."""
+    if math.isnan(avg_f1):
+        return -math.inf
+    if select == "avg_f1_intra" and not math.isnan(intra_recall):
+        return 0.5 * (avg_f1 + intra_recall)
+    return avg_f1
 
-    ``total_steps`` (default: ``epochs`` x ``steps_per_epoch`` or 1,000 when unknown) sets the length
-    of the cosine decay.
-    """
-    o = cfg.optim
-    plist = list(params)
-    opt: torch.optim.Optimizer
-    if o.optimizer == "adam":
-        opt = torch.optim.Adam(plist, lr=o.lr, eps=o.eps, weight_decay=o.weight_decay)
-    else:
-        opt = torch.optim.RMSprop(plist, lr=o.lr, alpha=o.alpha, eps=o.eps, momentum=o.momentum,
-                                  weight_decay=o.weight_decay)
-        # TensorFlow 1's RMSProp starts its square average at 1; torch's at 0, where the first step
-        # moves every weight by ~lr / sqrt(1 - alpha) whatever its gradient.
-        for group in opt.param_groups:
-            for p in group["params"]:
-                opt.state[p]["step"] = torch.tensor(0.0)
-                opt.state[p]["square_avg"] = torch.ones_like(p, memory_format=torch.preserve_format)
-                if o.momentum > 0:
-                    opt.state[p]["momentum_buffer"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-    total = max(1, total_steps or (cfg.epochs * cfg.steps_per_epoch if cfg.steps_per_epoch else 1000))
-    warm, floor = o.warmup_steps, o.min_lr_ratio
-    milestones = list(o.milestones)
+
+def _nan(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _json(v: float) -> float | None:
+    return None if math.isnan(v) else v
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    """One epoch of a run: a row of log.csv, the epoch line, and an entry of the checkpoint's history.
+    Figures without a validation set (or, for the intra-row recall, without intra-row weeds) are NaN."""
+
+    epoch: int
+    step: int
+    loss: float
+    lr: float            # at the epoch's end (the schedule runs per step)
+    val_avg_f1: float
+    val_pixel_iou: float
+    val_intra_recall: float
+    seconds: float       # training and validating this epoch
+    wall_s: float        # since the run began, earlier (resumed) parts included
+    steps_per_s: float   # training steps of this epoch per second
+    #: the whole validation report (``MetricResult.to_dict()``, {} without validation): what the
+    #: artifact's metadata records as ``final_val``
+    val: Mapping[str, Any] = field(default_factory=dict)
+
+    def score(self, select: str) -> float:
+        return selection_score(self.val_avg_f1, self.val_intra_recall, select)
+
+    def csv_row(self) -> list[str]:
+        def fmt(v: float) -> str:
+            return "" if math.isnan(v) else f"{v:.4f}"
+        return [str(self.epoch), str(self.step), f"{self.loss:.6f}", f"{self.lr:.3g}", fmt(self.val_avg_f1),
+                fmt(self.val_pixel_iou), f"{self.seconds:.2f}", f"{self.wall_s:.1f}", f"{self.steps_per_s:.3f}",
+                fmt(self.val_intra_recall)]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The checkpoint's history row (also what :func:`~cropweed_ros.eval.report.plot_learning_curves` reads)."""
+        return {"epoch": self.epoch, "step": self.step, "loss": self.loss, "lr": self.lr, "val": dict(self.val),
+                "seconds": self.seconds, "wall_s": round(self.wall_s, 2), "steps_per_s": round(self.steps_per_s, 4)}
+
+    @classmethod
+    def from_dict(cls, row: Mapping[str, Any]) -> EpochRecord:
+        """A history row of a checkpoint (rows of earlier versions may lack ``wall_s``/``steps_per_s``)."""
+        val = row.get("val") or {}
+        return cls(int(row["epoch"]), int(row["step"]), _nan(row.get("loss")), _nan(row.get("lr")),
+                   _nan(val.get("avg_f1")), _nan(val.get("mean_iou")),
+                   _nan((val.get("intra_weed") or {}).get("recall")), _nan(row.get("seconds")),
+                   _nan(row.get("wall_s")), _nan(row.get("steps_per_s")), val)
+
+
+def best_record(history: Iterable[EpochRecord], select: str) -> EpochRecord | None:
+    """The best epoch under ``select`` (the first of equals, as best.ckpt); None without a score."""
+    best, out = -math.inf, None
+    for rec in history:
+        if rec.score(select) > best:
+            best, out = rec.score(select), rec
+    return out
+
+
+# ------------------------------------------------------------------------------------- set-up
+def make_optimizer(optim: OptimConfig, params: Iterable[nn.Parameter], total_steps: int
+                   ) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
+    """Adam and its schedule, stepped once per optimiser step: a linear warm-up over
+    ``warmup_steps`` to ``lr``, then a cosine decay to ``lr * min_lr_ratio`` at ``total_steps``."""
+    opt = torch.optim.Adam(list(params), lr=optim.lr, eps=optim.eps, weight_decay=optim.weight_decay)
+    total, warm, floor = max(1, total_steps), optim.warmup_steps, optim.min_lr_ratio
 
     def factor(step: int) -> float:
         w = min(1.0, (step + 1) / warm) if warm > 0 else 1.0
-        if o.schedule == "step":
-            return w * o.gamma ** sum(1 for m in milestones if step >= m)
         t = min(1.0, max(0.0, (step - warm) / max(1, total - warm)))
         return w * (floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * t)))
 
@@ -125,23 +184,90 @@ class IntraRowWeightedCE(nn.Module):
         return (ce * w).sum() / w.sum().clamp_min(1e-12)
 
 
-def make_loss(cfg: TrainConfig, device: str | torch.device = "cpu") -> nn.Module:
-    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default); with ``optim.intra_row_weight``
-    != 1 the intra-row weed pixels weigh that much more (:class:`IntraRowWeightedCE`)."""
-    w = torch.tensor(cfg.optim.class_weights, dtype=torch.float32, device=device)
-    if cfg.optim.intra_row_weight != 1.0:
-        return IntraRowWeightedCE(w, cfg.optim.intra_row_weight).to(device)
-    return nn.CrossEntropyLoss(weight=w)
+def make_loss(optim: OptimConfig, device: str | torch.device = "cpu", ignore_index: int = -100) -> nn.Module:
+    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default); with ``intra_row_weight`` != 1
+    the intra-row weed pixels weigh that much more (:class:`IntraRowWeightedCE`). Labels
+    ``ignore_index`` do not count."""
+    w = torch.tensor(optim.class_weights, dtype=torch.float32, device=device)
+    if optim.intra_row_weight != 1.0:
+        return IntraRowWeightedCE(w, optim.intra_row_weight, ignore_index).to(device)
+    return nn.CrossEntropyLoss(weight=w, ignore_index=ignore_index)
 
 
-def git_commit() -> str | None:
-    """``git rev-parse HEAD`` of the source tree, or None outside a git checkout."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=10, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
+class PastNoGrad(nn.Module):
+    """Training forward with the S-1 earlier frames encoded under ``no_grad``: their codes feed the
+    sequential module, but only the current frame's pass trains the encoder (``past_frames:
+    no_grad``). The parameters are the wrapped network's."""
+
+    def __init__(self, net: SequentialFCN) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, seq: torch.Tensor) -> torch.Tensor:
+        net = self.net
+        if not net.sequential or seq.shape[1] == 1:
+            return net(seq)
+        b, s = seq.shape[0], seq.shape[1]
+        with torch.no_grad():
+            past = net.encode(seq[:, :-1].flatten(0, 1))[-1].unflatten(0, (b, s - 1))
+        return net.segment(net.encode(seq[:, -1]), past)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What a run trains with: the network, its training forward (``model``: ``past_frames`` and
+    DDP wrapped around ``net``), the data, the optimiser with its schedule, and the loss."""
+
+    net: SequentialFCN
+    model: nn.Module
+    stream: TrainStream
+    opt: torch.optim.Optimizer
+    sched: torch.optim.lr_scheduler.LambdaLR
+    loss_fn: nn.Module
+    device: torch.device
+    total_steps: int
+
+
+def set_up(cfg: TrainConfig, out: Path, info: distributed.DistInfo) -> Setup:
+    """Threads, the run folder with its ``config.yaml`` (rank 0), the seeded network, data,
+    optimiser and loss; ``init_from`` weights are loaded by :func:`train`, a checkpoint by
+    :func:`resume_state`."""
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    if info.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    device = torch.device(info.device)
+    torch.manual_seed(cfg.seed)
+    net = SequentialFCN(cfg.network).to(device)
+    stream = TrainStream(cfg, info.rank, info.world_size)
+    model = distributed.wrap(PastNoGrad(net) if cfg.past_frames == "no_grad" else net, info)
+    total_steps = cfg.epochs * stream.steps_per_epoch
+    opt, sched = make_optimizer(cfg.optim, model.parameters(), total_steps)
+    return Setup(net, model, stream, opt, sched, make_loss(cfg.optim, device), device, total_steps)
+
+
+# ------------------------------------------------------------------------------ step and epoch
+def batch_loss(model: nn.Module, batch: Batch, loss_fn: nn.Module, device: torch.device) -> torch.Tensor:
+    """The loss of ``model`` (training forward) on one batch."""
+    x = batch.images.to(device, non_blocking=True)
+    return loss_fn(model(x), batch.labels.to(device, non_blocking=True))
+
+
+def train_step(loss: torch.Tensor, params: Sequence[nn.Parameter], opt: torch.optim.Optimizer,
+               sched: torch.optim.lr_scheduler.LRScheduler, grad_clip: float | None) -> float:
+    """One optimiser step on ``loss`` (gradients clipped to ``grad_clip``), then one schedule step;
+    returns the loss value. A non-finite loss takes no optimiser step (the schedule still
+    advances): the caller decides whether that ends the run."""
+    opt.zero_grad(set_to_none=True)
+    value = float(loss.detach())
+    if math.isfinite(value):
+        loss.backward()
+        if grad_clip:
+            nn.utils.clip_grad_norm_(params, grad_clip)
+        opt.step()
+    sched.step()
+    return value
 
 
 def evaluate_samples(net: nn.Module, samples: Sequence[SeqSample], m_per_px: float,
@@ -154,43 +280,39 @@ def evaluate_samples(net: nn.Module, samples: Sequence[SeqSample], m_per_px: flo
         for i in range(0, len(samples), batch):
             chunk = samples[i:i + batch]
             x, _ = to_batch(chunk)
-            offs = batch_offsets(chunk)
-            pred = net(x.to(device), None if offs is None else offs.to(device)).argmax(1).cpu().numpy()
+            pred = net(x.to(device)).argmax(1).cpu().numpy()
             for p, s in zip(pred, chunk, strict=True):
                 metric.update(p, s.labels, m_per_px, intra_row_mask=s.intra_row)
     net.train(was)
     return metric.result()
 
 
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    p = Path(path)
-    try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError) as err:
-        raise ModelLoadError(f"{p}: not a readable checkpoint ({err})") from err
-    if not isinstance(ckpt, dict) or "model" not in ckpt or "network" not in ckpt:
-        raise ModelLoadError(f"{p}: not a cropweed_ros checkpoint (no 'model'/'network')")
-    return ckpt
+def validate(net: nn.Module, val: Sequence[SeqSample], m_per_px: float, device: torch.device
+             ) -> MetricResult | None:
+    """The validation metric, None without a validation set."""
+    return evaluate_samples(net, val, m_per_px, device) if val else None
 
 
-def _score(v: float | None) -> float:
-    return -math.inf if v is None or math.isnan(v) else v
+def epoch_record(epoch: int, step: int, loss: float, lr: float, res: MetricResult | None, seconds: float,
+                 wall_s: float, steps_per_s: float) -> EpochRecord:
+    if res is None:
+        return EpochRecord(epoch, step, loss, lr, math.nan, math.nan, math.nan, seconds, wall_s, steps_per_s)
+    intra = res.intra_weed.recall if res.intra_weed is not None else math.nan
+    return EpochRecord(epoch, step, loss, lr, res.avg_f1, res.mean_iou, intra, seconds, wall_s, steps_per_s,
+                       res.to_dict())
 
 
-def intra_recall(val: Mapping[str, Any]) -> float:
-    """Intra-row weed recall of a validation result dict (NaN when it holds no intra-row weeds)."""
-    r = (val.get("intra_weed") or {}).get("recall")
-    return math.nan if r is None else float(r)
+# ------------------------------------------------------------------------------- checkpoints
+@dataclass(frozen=True)
+class RunState:
+    """Where a run stands at an epoch boundary: epochs and optimiser steps done, the best selection
+    score, the history, and the wall time of earlier (resumed) parts."""
 
-
-def selection_score(val: Mapping[str, Any], select: str) -> float:
-    """The figure best.ckpt is chosen by (``TrainConfig.select``); -inf without a validation score."""
-    f1 = _score(val.get("avg_f1"))
-    if select == "avg_f1_intra":
-        r = intra_recall(val)
-        if math.isfinite(f1) and not math.isnan(r):
-            return 0.5 * (f1 + r)
-    return f1
+    epoch: int = 0
+    step: int = 0
+    best: float = -math.inf
+    history: tuple[EpochRecord, ...] = ()
+    prior_s: float = 0.0
 
 
 def _save(obj: dict[str, Any], path: Path) -> None:
@@ -199,68 +321,75 @@ def _save(obj: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
-class PastNoGrad(nn.Module):
-    """Training forward with the S-1 earlier frames encoded under ``no_grad``: their codes feed the
-    sequential module, but only the current frame's pass trains the encoder (``past_frames:
-    no_grad``). The parameters are the wrapped network's."""
-
-    def __init__(self, net: SequentialFCN) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None) -> torch.Tensor:
-        net = self.net
-        if not net.sequential or seq.shape[1] == 1:
-            return net(seq, past_offsets)
-        b, s = seq.shape[0], seq.shape[1]
-        with torch.no_grad():
-            past = net.encode(seq[:, :-1].flatten(0, 1))[-1].unflatten(0, (b, s - 1))
-        return net.segment(net.encode(seq[:, -1]), past, past_offsets)
-
-
-class AuxForward(nn.Module):
-    """Training forward with an auxiliary head: (logits, auxiliary output) from
-    :meth:`SequentialFCN.segment_with_strip` (``head='strip'``: a ``strip`` model with
-    ``strip_aux``, ``optim.strip_aux_weight``) or :meth:`SequentialFCN.segment_with_lattice`
-    (``head='lattice'``: ``lattice_aux``, ``optim.lattice_aux_weight``)."""
-
-    def __init__(self, net: SequentialFCN, head: str) -> None:
-        super().__init__()
-        if head not in ("strip", "lattice"):
-            raise ValueError(f"head must be 'strip' or 'lattice', got {head!r}")
-        self.net = net
-        self.head = head
-
-    def forward(self, seq: torch.Tensor, past_offsets: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-        current, past = split_sequence(self.net.encode(seq.flatten(0, 1)), seq.shape[0], seq.shape[1])
-        run = self.net.segment_with_strip if self.head == "strip" else self.net.segment_with_lattice
-        return run(current, past, past_offsets)
+def checkpoint_dict(cfg: TrainConfig, run: Setup, state: RunState, wall: float,
+                    info: distributed.DistInfo) -> dict[str, Any]:
+    """The checkpoint; 'model', 'network', 'provenance' and 'input' are what ``cropweed export`` reads."""
+    history = [r.to_dict() for r in state.history]
+    provenance = {
+        "data": dataclasses.asdict(cfg.data), "config": cfg.to_dict(), "name": cfg.name,
+        "epochs": state.epoch, "steps": state.step, "wall_time_s": round(wall, 2),
+        "final_val": history[-1]["val"] if history else {}, "git_commit": git_commit(),
+        "package_version": __version__, "torch_version": torch.__version__, "world_size": info.world_size,
+        "device": info.device, "synthetic": cfg.data.source == "sim",
+    }
+    return {
+        "model": {k: v.detach().cpu() for k, v in run.net.state_dict().items()},
+        "network": dataclasses.asdict(cfg.network),
+        "provenance": provenance,
+        "input": {"width": cfg.input.width, "height": cfg.input.height,
+                  "ground_resolution_m": float(run.stream.m_per_px)},
+        "optimizer": run.opt.state_dict(),
+        "scheduler": run.sched.state_dict(),
+        "epoch": state.epoch,
+        "step": state.step,
+        "best_val_f1": state.best,
+        "history": history,
+        "wall_s": wall,
+        "rng": {"torch": torch.get_rng_state()},
+        "config": cfg.to_dict(),
+    }
 
 
-def lattice_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Mean squared error of the lattice head (B, 3, h, w) against the simulator's map
-    (B, 3, H, W), averaged to the head's resolution."""
-    small = nn.functional.adaptive_avg_pool2d(target, (int(pred.shape[-2]), int(pred.shape[-1])))
-    return nn.functional.mse_loss(pred, small)
+def save_checkpoint(path: Path, cfg: TrainConfig, run: Setup, state: RunState, wall: float,
+                    info: distributed.DistInfo) -> None:
+    _save(checkpoint_dict(cfg, run, state, wall, info), path)
 
 
-def strip_targets(labels: torch.Tensor, past_labels: torch.Tensor, offsets: torch.Tensor | None, gap: int,
-                  stride: int, num_classes: int) -> torch.Tensor:
-    """(B, rows, w) targets of the auxiliary strip loss: each frame's labels (B, H, W) and
-    (B, S-1, H, W) at code resolution (a cell is vegetation when at least a quarter of it is, then
-    of its larger class), laid out as :func:`strip_canvas` lays out the codes; -100 (ignored) where
-    no frame was seen."""
-    b, s1 = past_labels.shape[0], past_labels.shape[1]
-    every = torch.cat([past_labels, labels.unsqueeze(1)], 1).clamp(0, num_classes - 1)  # intra-row -> weed
-    onehot = nn.functional.one_hot(every.flatten(0, 1), num_classes).permute(0, 3, 1, 2).float()
-    frac = nn.functional.avg_pool2d(onehot, stride)
-    veg = frac[:, 1:].sum(1) >= 0.25
-    cls = torch.where(veg, frac[:, 1:].argmax(1) + 1, torch.zeros_like(veg, dtype=torch.long))
-    small = nn.functional.one_hot(cls, num_classes).permute(0, 3, 1, 2).float().unflatten(0, (b, s1 + 1))
-    canvas = strip_canvas(small[:, -1], small[:, :-1], gap, offsets)
-    target = canvas[:, :num_classes].argmax(1)
-    return torch.where(canvas[:, num_classes] > 0.5, target, torch.full_like(target, -100))
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """A run's checkpoint; its ``network`` without the keys of retired options
+    (:mod:`cropweed_ros.model.retired`: a checkpoint that used one is refused)."""
+    p = Path(path)
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError, EOFError) as err:
+        raise ModelLoadError(f"{p}: not a readable checkpoint ({err})") from err
+    if not isinstance(ckpt, dict) or "model" not in ckpt or not isinstance(ckpt.get("network"), dict):
+        raise ModelLoadError(f"{p}: not a cropweed_ros checkpoint (no 'model'/'network')")
+    try:
+        ckpt["network"] = drop_retired(ckpt["network"], "network", str(p))
+    except ConfigError as err:
+        raise ModelLoadError(str(err)) from err
+    return ckpt
+
+
+def resume_state(cfg: TrainConfig, path: Path, run: Setup) -> RunState:
+    """Load ``path`` (last.ckpt) into the network, optimiser and schedule; the run's state. The best
+    score so far is rescored under this run's ``select`` (it may differ from the one the run started
+    with; best.ckpt on disk stays the old choice until an epoch beats it)."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: no checkpoint to resume from")
+    ckpt = load_checkpoint(path)
+    # a checkpoint written before a network field existed has that field's default
+    if dataclasses.asdict(from_dict(NetworkConfig, ckpt["network"])) != dataclasses.asdict(cfg.network):
+        raise ConfigError(f"{path}: checkpoint network differs from the config's network")
+    run.net.load_state_dict(ckpt["model"], strict=True)
+    run.opt.load_state_dict(ckpt["optimizer"])
+    run.sched.load_state_dict(ckpt["scheduler"])
+    if "rng" in ckpt:
+        torch.set_rng_state(ckpt["rng"]["torch"])
+    history = tuple(EpochRecord.from_dict(h) for h in ckpt.get("history", []))
+    best = max((r.score(cfg.select) for r in history), default=float(ckpt.get("best_val_f1", -math.inf)))
+    return RunState(int(ckpt["epoch"]), int(ckpt["step"]), best, history, float(ckpt.get("wall_s", 0.0)))
 
 
 def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
@@ -277,7 +406,7 @@ def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch
         module, meta = load_artifact(p)
         theirs = dataclasses.asdict(meta.network)
         # the artifact also holds export-time buffers (e.g. preprocessing kernels): keep the network's
-        keys = set(SequentialFCN(from_dict(NetworkConfig, theirs)).state_dict())
+        keys = set(SequentialFCN(meta.network).state_dict())
         weights = {k.removeprefix("net."): v for k, v in module.state_dict().items()
                    if k.removeprefix("net.") in keys}
     ours = dataclasses.asdict(network)
@@ -288,198 +417,158 @@ def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch
     return weights
 
 
+# ------------------------------------------------------------------------------------ logging
+class RunLog:
+    """Where a run reports: the progress bar over all steps, log.csv, the epoch line, TensorBoard
+    (rank 0 only; the other ranks' log does nothing)."""
+
+    def __init__(self, cfg: TrainConfig, out: Path, resume: bool, main: bool, total_steps: int, step: int) -> None:
+        self.cfg, self.main = cfg, main
+        self.csv_path = out / "log.csv"
+        if main and (not resume or not self.csv_path.is_file()):
+            with self.csv_path.open("w", newline="") as fh:
+                csv.writer(fh).writerow(CSV_FIELDS)
+        elif main:
+            _upgrade_csv(self.csv_path)
+        self.tb = _tensorboard(out / "tb") if main else None
+        # one bar over the whole run: tqdm shows steps/s and the ETA; one line per epoch is printed too
+        self.bar = tqdm(total=total_steps, initial=step, desc=cfg.name, unit="step", dynamic_ncols=True,
+                        disable=not (main and cfg.progress), smoothing=0.05)
+        self.total_steps, self.t0, self.step0 = total_steps, time.perf_counter(), step
+
+    def step(self, epoch: int, step: int, loss: float, lr: float) -> None:
+        self.bar.update(1)
+        self.bar.set_postfix(epoch=f"{epoch + 1}/{self.cfg.epochs}", loss=f"{loss:.4f}", lr=f"{lr:.2g}")
+        if self.tb is not None:
+            self.tb.add_scalar("train/loss", loss, step)
+
+    def epoch(self, rec: EpochRecord) -> None:
+        with self.csv_path.open("a", newline="") as fh:
+            csv.writer(fh).writerow(rec.csv_row())
+        rate = (rec.step - self.step0) / max(1e-9, time.perf_counter() - self.t0)
+        eta = (self.total_steps - rec.step) / rate if rate > 0 else math.nan
+        intra = "" if math.isnan(rec.val_intra_recall) else f", intra-row weed recall {pct(rec.val_intra_recall)}"
+        line = (f"epoch {rec.epoch}/{self.cfg.epochs} step {rec.step}: loss {rec.loss:.4f}, val avg F1 "
+                f"{pct(rec.val_avg_f1)}{intra}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(rec.wall_s)})")
+        if self.cfg.progress:
+            self.bar.write(line)
+        else:  # also without the bar (--no-progress, a log file): one line per epoch
+            print(line, flush=True)
+        if self.tb is not None:
+            self.tb.add_scalar("train/epoch_loss", rec.loss, rec.step)
+            self.tb.add_scalar("train/lr", rec.lr, rec.step)
+            for name, v in (("val/avg_f1", rec.val_avg_f1), ("val/pixel_iou", rec.val_pixel_iou),
+                            ("val/intra_recall", rec.val_intra_recall)):
+                if not math.isnan(v):
+                    self.tb.add_scalar(name, v, rec.step)
+
+    def close(self) -> None:
+        self.bar.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+# ---------------------------------------------------------------------------------- the loop
 def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False) -> TrainResult:
     """Train ``cfg`` into ``out_dir`` (see the module docstring); under torchrun, one rank of many."""
-    out = Path(out_dir)
     info = distributed.setup(cfg.device)
     try:
-        return _train(cfg, out, resume, info)
+        return _train(cfg, Path(out_dir), resume, info)
     finally:
         distributed.cleanup(info)
 
 
 def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo) -> TrainResult:
     t_start = time.perf_counter()
-    main = info.is_main
-    if cfg.threads > 0:
-        torch.set_num_threads(cfg.threads)
-    device = torch.device(info.device)
-    last_path, best_path = out / "last.ckpt", out / "best.ckpt"
-    if main:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
-
-    torch.manual_seed(cfg.seed)
-    net = SequentialFCN(cfg.network).to(device)
-    stream = TrainStream(cfg, info.rank, info.world_size)
-    aux_w, lat_w = cfg.optim.strip_aux_weight, cfg.optim.lattice_aux_weight
-    wrapped = (AuxForward(net, "strip") if aux_w > 0 else AuxForward(net, "lattice") if lat_w > 0
-               else PastNoGrad(net) if cfg.past_frames == "no_grad" else net)
-    model = distributed.wrap(wrapped, info)
-    steps_per_epoch = stream.steps_per_epoch
-    total_steps = cfg.epochs * steps_per_epoch
-    opt, sched = make_optimizer(cfg, model.parameters(), total_steps)
-    loss_fn = make_loss(cfg, device)
-    aux_loss_fn = nn.CrossEntropyLoss(weight=torch.tensor(cfg.optim.class_weights, dtype=torch.float32,
-                                                          device=device), ignore_index=-100)
-
-    start_epoch, step, best, history, prior_s = 0, 0, -math.inf, [], 0.0
+    run = set_up(cfg, out, info)
     if cfg.init_from and not resume:
-        net.load_state_dict(initial_weights(cfg.init_from, cfg.network), strict=True)
-    if resume:
-        if not last_path.is_file():
-            raise ConfigError(f"{last_path}: no checkpoint to resume from")
-        ckpt = load_checkpoint(last_path)
-        # a checkpoint written before a network field existed has that field's default
-        if dataclasses.asdict(from_dict(NetworkConfig, ckpt["network"])) != dataclasses.asdict(cfg.network):
-            raise ConfigError(f"{last_path}: checkpoint network differs from the config's network")
-        net.load_state_dict(ckpt["model"], strict=True)
-        opt.load_state_dict(ckpt["optimizer"])
-        sched.load_state_dict(ckpt["scheduler"])
-        start_epoch, step = int(ckpt["epoch"]), int(ckpt["step"])
-        history = list(ckpt.get("history", []))
-        # the best so far, scored by this run's criterion (it may differ from the one the run
-        # started with; best.ckpt on disk stays the old choice until an epoch beats this)
-        best = max((selection_score(h.get("val") or {}, cfg.select) for h in history),
-                   default=float(ckpt.get("best_val_f1", -math.inf)))
-        prior_s = float(ckpt.get("wall_s", 0.0))
-        if "rng" in ckpt:
-            torch.set_rng_state(ckpt["rng"]["torch"])
+        run.net.load_state_dict(initial_weights(cfg.init_from, cfg.network), strict=True)
+    state = resume_state(cfg, out / "last.ckpt", run) if resume else RunState()
+    val = run.stream.validation() if info.is_main and cfg.data.val_sequences > 0 else []
+    log = RunLog(cfg, out, resume, info.is_main, run.total_steps, state.step)
+    params = list(run.model.parameters())
 
-    val = stream.validation() if main and cfg.data.val_sequences > 0 else []
-    tb = _tensorboard(out / "tb") if main else None
-    csv_path = out / "log.csv"
-    if main and (not resume or not csv_path.is_file()):
-        with csv_path.open("w", newline="") as fh:
-            csv.writer(fh).writerow(CSV_FIELDS)
-    elif main:
-        _upgrade_csv(csv_path)
-    final_val: dict[str, Any] = history[-1]["val"] if history else {}
-    # one bar over the whole run: tqdm shows steps/s and the ETA; one line per epoch is printed too
-    bar = tqdm(total=total_steps, initial=step, desc=cfg.name, unit="step", dynamic_ncols=True,
-               disable=not (main and cfg.progress), smoothing=0.05)
-    run_t0, run_step0 = time.perf_counter(), step
-
-    for epoch in range(start_epoch, cfg.epochs):
+    for epoch in range(state.epoch, cfg.epochs):
         torch.manual_seed(field_seed(cfg.seed, info.rank, epoch, 3))
-        model.train()
+        run.model.train()
         t0 = time.perf_counter()
-        losses: list[float] = []
-        for batch in stream.epoch(epoch):
-            x, y = batch.images.to(device, non_blocking=True), batch.labels.to(device, non_blocking=True)
-            offs = None if batch.offsets is None else batch.offsets.to(device)
-            if aux_w > 0:
-                if batch.past_labels is None:
-                    raise ConfigError("optim.strip_aux_weight needs the labels of every frame of a "
-                                      "sequence; this data has none for the earlier frames")
-                logits, aux = model(x, offs)
-                target = strip_targets(y, batch.past_labels.to(device), offs, cfg.network.seq_gap,
-                                       cfg.network.stride, cfg.network.num_classes)
-                loss = loss_fn(logits, y) + aux_w * aux_loss_fn(aux, target)
-            elif lat_w > 0:
-                if batch.lattice is None:
-                    raise ConfigError("optim.lattice_aux_weight needs the simulator's lattice maps; "
-                                      "this data has none")
-                logits, lat = model(x, offs)
-                loss = loss_fn(logits, y) + lat_w * lattice_loss(lat, batch.lattice.to(device))
-            else:
-                loss = loss_fn(model(x, offs), y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.optim.grad_clip:
-                nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip)
-            opt.step()
-            sched.step()
+        step, losses = state.step, []
+        for batch in run.stream.epoch(epoch):
+            lv = train_step(batch_loss(run.model, batch, run.loss_fn, run.device), params, run.opt, run.sched,
+                            cfg.optim.grad_clip)
             step += 1
-            lv = float(loss.detach())
             if not math.isfinite(lv):
                 raise ConfigError(f"training diverged at epoch {epoch + 1}, step {step}: loss {lv}")
             losses.append(lv)
-            bar.update(1)
-            bar.set_postfix(epoch=f"{epoch + 1}/{cfg.epochs}", loss=f"{lv:.4f}",
-                            lr=f"{opt.param_groups[0]['lr']:.2g}")
-            if tb is not None:
-                tb.add_scalar("train/loss", lv, step)
+            log.step(epoch, step, lv, run.opt.param_groups[0]["lr"])
         mean_loss = distributed.all_reduce_mean(float(np.mean(losses)) if losses else math.nan, info)
-        if not main:
+        if not info.is_main:
+            state = dataclasses.replace(state, epoch=epoch + 1, step=step)
             continue
         train_s = time.perf_counter() - t0
-        lr = opt.param_groups[0]["lr"]  # the rate at the epoch's end (the schedule runs per step)
-        res = evaluate_samples(net, val, stream.m_per_px, device) if val else None
-        val_dict = res.to_dict() if res is not None else {}
-        f1 = res.avg_f1 if res is not None else math.nan
-        intra = intra_recall(val_dict)
-        iou = res.mean_iou if res is not None else math.nan
-        seconds = time.perf_counter() - t0
-        wall = prior_s + time.perf_counter() - t_start
-        rate = (step - run_step0) / max(1e-9, time.perf_counter() - run_t0)
-        eta = (total_steps - step) / rate if rate > 0 else math.nan
-        history.append({"epoch": epoch + 1, "step": step, "loss": mean_loss, "lr": lr, "val": val_dict,
-                        "seconds": seconds, "wall_s": round(wall, 2),
-                        "steps_per_s": round(len(losses) / max(1e-9, train_s), 4)})
-        final_val = val_dict
-        with csv_path.open("a", newline="") as fh:
-            csv.writer(fh).writerow([epoch + 1, step, f"{mean_loss:.6f}", f"{lr:.3g}", _fmt(f1), _fmt(iou),
-                                     f"{seconds:.2f}", f"{wall:.1f}", f"{len(losses) / max(1e-9, train_s):.3f}",
-                                     _fmt(intra)])
-        if main:  # also without the bar (--no-progress, a log file): one line per epoch
-            intra_txt = "" if math.isnan(intra) else f", intra-row weed recall {pct(intra)}"
-            line = (f"epoch {epoch + 1}/{cfg.epochs} step {step}: loss {mean_loss:.4f}, val avg F1 "
-                    f"{pct(f1)}{intra_txt}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(wall)})")
-            if cfg.progress:
-                bar.write(line)
-            else:
-                print(line, flush=True)
-        if tb is not None:
-            tb.add_scalar("train/epoch_loss", mean_loss, step)
-            tb.add_scalar("train/lr", lr, step)
-            if res is not None:
-                tb.add_scalar("val/avg_f1", f1, step)
-                tb.add_scalar("val/pixel_iou", iou, step)
-                if not math.isnan(intra):
-                    tb.add_scalar("val/intra_recall", intra, step)
-        wall = prior_s + time.perf_counter() - t_start
-        score = selection_score(val_dict, cfg.select)
-        improved = score > best or (not val and epoch == cfg.epochs - 1)
+        res = validate(run.net, val, run.stream.m_per_px, run.device)
+        wall = state.prior_s + time.perf_counter() - t_start
+        rec = epoch_record(epoch + 1, step, mean_loss, run.opt.param_groups[0]["lr"], res,
+                           time.perf_counter() - t0, wall, len(losses) / max(1e-9, train_s))
+        log.epoch(rec)
+        improved = rec.score(cfg.select) > state.best or (not val and epoch == cfg.epochs - 1)
+        state = RunState(epoch + 1, step, max(state.best, rec.score(cfg.select)), (*state.history, rec), state.prior_s)
+        wall = state.prior_s + time.perf_counter() - t_start
         if improved:
-            best = max(best, score)
-        ckpt = _checkpoint(cfg, net, opt, sched, epoch + 1, step, best, history, stream, wall, info)
-        if improved:
-            _save(ckpt, best_path)
+            save_checkpoint(out / "best.ckpt", cfg, run, state, wall, info)
         if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs:
-            _save(ckpt, last_path)
-        if history:
-            _learning_curve(history, out / "learning_curve.png", cfg.name)
-    bar.close()
+            save_checkpoint(out / "last.ckpt", cfg, run, state, wall, info)
+        _learning_curve(state.history, out / "learning_curve.png", cfg.name)
+    log.close()
 
-    wall = prior_s + time.perf_counter() - t_start
-    if tb is not None:
-        tb.close()
-    if not main:
-        return TrainResult(out, None, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size)
+    wall = state.prior_s + time.perf_counter() - t_start
+    final_val = dict(state.history[-1].val) if state.history else {}
+    if not info.is_main:
+        return TrainResult(out, None, cfg.epochs, state.step, state.best, final_val, wall, info.rank,
+                           info.world_size)
+    return export_run(cfg, out, run, state, wall, info)
+
+
+# ---------------------------------------------------------------------------------- export
+def export_run(cfg: TrainConfig, out: Path, run: Setup, state: RunState, wall: float,
+               info: distributed.DistInfo) -> TrainResult:
+    """``model.pt`` from best.ckpt (``export: best``, when there is one) or the last weights, with the
+    run's provenance; ``result.json``."""
+    best_path = out / "best.ckpt"
     weights = "best" if cfg.export == "best" and best_path.is_file() else "last"
-    src = load_checkpoint(best_path) if weights == "best" else _checkpoint(
-        cfg, net, opt, sched, cfg.epochs, step, best, history, stream, wall, info)
+    src = load_checkpoint(best_path) if weights == "best" else checkpoint_dict(
+        cfg, run, dataclasses.replace(state, epoch=cfg.epochs), wall, info)
+    final_val = dict(state.history[-1].val) if state.history else {}
+    chosen = best_record(state.history, cfg.select)
+    best_f1 = None if chosen is None else _json(chosen.val_avg_f1)
+    best_intra = None if chosen is None else _json(chosen.val_intra_recall)
     prov = dict(src["provenance"])
-    best_val = _best_val(history, cfg.select)
-    prov.update({"weights": weights, "weights_epoch": int(src["epoch"]), "total_steps": step,
+    prov.update({"weights": weights, "weights_epoch": int(src["epoch"]), "total_steps": state.step,
                  "total_epochs": cfg.epochs, "wall_time_s": round(wall, 2), "final_val": final_val,
-                 "select": cfg.select,
-                 "best_val_avg_f1": None if best_val is None else best_val.get("avg_f1"),
-                 "best_val_intra_recall": None if best_val is None else (best_val.get("intra_weed") or {}).get("recall"),
-                 "best_val_score": None if math.isinf(best) else best})
+                 "select": cfg.select, "best_val_avg_f1": best_f1, "best_val_intra_recall": best_intra,
+                 "best_val_score": None if math.isinf(state.best) else state.best})
     export_net = SequentialFCN(from_dict(NetworkConfig, src["network"]))
     export_net.load_state_dict(src["model"], strict=True)
     meta = ModelMetadata(network=export_net.cfg, input_width=cfg.input.width, input_height=cfg.input.height,
-                         ground_resolution_m=float(stream.m_per_px), training=prov)
+                         ground_resolution_m=float(run.stream.m_per_px), training=prov)
     model_path = export_model(export_net, meta, out / "model.pt")
-    result = TrainResult(out, model_path, cfg.epochs, step, best, final_val, wall, info.rank, info.world_size,
-                         cfg.select, prov["best_val_avg_f1"], prov["best_val_intra_recall"])
-    summary = {"model": str(model_path), "epochs": cfg.epochs, "steps": step, "wall_s": round(wall, 2),
-               "best_val_avg_f1": prov["best_val_avg_f1"], "final_val": final_val,
-               "parameters": count_parameters(net), "world_size": info.world_size, "device": info.device}
+    summary = {"model": str(model_path), "epochs": cfg.epochs, "steps": state.step, "wall_s": round(wall, 2),
+               "best_val_avg_f1": best_f1, "final_val": final_val, "parameters": count_parameters(run.net),
+               "world_size": info.world_size, "device": info.device}
     (out / "result.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return result
+    return TrainResult(out, model_path, cfg.epochs, state.step, state.best, final_val, wall, info.rank,
+                       info.world_size, cfg.select, best_f1, best_intra)
+
+
+# ---------------------------------------------------------------------------------- helpers
+def git_commit() -> str | None:
+    """``git rev-parse HEAD`` of the source tree, or None outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
 
 
 def _upgrade_csv(path: Path) -> None:
@@ -497,45 +586,6 @@ def _upgrade_csv(path: Path) -> None:
             w.writerow([d.get(k, "") for k in CSV_FIELDS])
 
 
-def _best_val(history: list[dict[str, Any]], select: str) -> dict[str, Any] | None:
-    """The validation dict of the best epoch under ``select`` (the first of equals, as best.ckpt)."""
-    best, out = -math.inf, None
-    for row in history:
-        score = selection_score(row.get("val") or {}, select)
-        if score > best:
-            best, out = score, row.get("val") or {}
-    return out
-
-
-def _checkpoint(cfg: TrainConfig, net: SequentialFCN, opt: torch.optim.Optimizer, sched: Any, epoch: int,
-                step: int, best: float, history: list[dict[str, Any]], stream: TrainStream, wall: float,
-                info: distributed.DistInfo) -> dict[str, Any]:
-    """The checkpoint dict; 'model', 'network', 'provenance' and 'input' are what ``cropweed export`` reads."""
-    provenance = {
-        "data": dataclasses.asdict(cfg.data), "config": cfg.to_dict(), "name": cfg.name,
-        "epochs": epoch, "steps": step, "wall_time_s": round(wall, 2),
-        "final_val": history[-1]["val"] if history else {}, "git_commit": git_commit(),
-        "package_version": __version__, "torch_version": torch.__version__, "world_size": info.world_size,
-        "device": info.device, "synthetic": cfg.data.source == "sim",
-    }
-    return {
-        "model": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-        "network": dataclasses.asdict(cfg.network),
-        "provenance": provenance,
-        "input": {"width": cfg.input.width, "height": cfg.input.height,
-                  "ground_resolution_m": float(stream.m_per_px)},
-        "optimizer": opt.state_dict(),
-        "scheduler": sched.state_dict(),
-        "epoch": epoch,
-        "step": step,
-        "best_val_f1": best,
-        "history": history,
-        "wall_s": wall,
-        "rng": {"torch": torch.get_rng_state()},
-        "config": cfg.to_dict(),
-    }
-
-
 def _duration(s: float) -> str:
     if not math.isfinite(s):
         return "?"
@@ -543,17 +593,13 @@ def _duration(s: float) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
-def _learning_curve(history: list[dict[str, Any]], path: Path, name: str) -> None:
+def _learning_curve(history: Sequence[EpochRecord], path: Path, name: str) -> None:
     """Validation avg F1 against steps and against wall time (PNG); skipped without matplotlib."""
     from ..eval.report import plot_learning_curves
     try:
-        plot_learning_curves({name: history}, path, f"{name}: validation (object-wise)")
+        plot_learning_curves({name: [r.to_dict() for r in history]}, path, f"{name}: validation (object-wise)")
     except InputError:  # matplotlib not installed: the CSV and checkpoint still hold the curve
         return
-
-
-def _fmt(v: float) -> str:
-    return "" if math.isnan(v) else f"{v:.4f}"
 
 
 def pct(v: float | None) -> str:

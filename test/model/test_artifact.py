@@ -36,18 +36,6 @@ def artifact(tmp_path: Path) -> tuple[Path, SequentialFCN]:
     return export_model(net, _meta(), tmp_path / "m.pt"), net
 
 
-def test_strip_module_round_trip(tmp_path: Path) -> None:
-    """The strip sequential module scripts, and its artifact names it and computes as the eager net."""
-    cfg = dataclasses.replace(CFG, seq_module="strip", seq_gap=3)
-    torch.manual_seed(0)
-    net = SequentialFCN(cfg)
-    module, meta = load_artifact(export_model(net, _meta(cfg), tmp_path / "strip.pt"))
-    assert meta.network.seq_module == "strip" and meta.network.seq_gap == 3
-    seq = torch.rand(2, 5, 4, 48, 64) * 255
-    with torch.no_grad():
-        torch.testing.assert_close(module(seq), DeployModule(net.eval())(seq))
-
-
 def test_scripted_equals_eager(artifact: tuple[Path, SequentialFCN]) -> None:
     path, net = artifact
     module, meta = load_artifact(path)
@@ -222,3 +210,19 @@ def test_export_from_an_artifact_keeps_weights_and_metadata(tmp_path: Path, caps
         np.testing.assert_allclose(b.step(image, []).probs, a.step(image, []).probs, atol=1e-5)
     assert main(["export", "--artifact", str(src), "--out", str(out), "--width", "32"]) != 0
     assert "--artifact" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("key, neutral, other", [("seq_module", "conv3d", "strip"), ("dropout", 0.0, 0.33),
+                                                 ("layer_order", "paper", "conv_bn_relu"),
+                                                 ("seq_periods", [7.0, 19.0, 49], [5.0, 19.0, 49])])
+def test_metadata_of_an_earlier_version_loads_unless_it_used_a_retired_option(
+        artifact: tuple[Path, SequentialFCN], key: str, neutral: object, other: object) -> None:
+    """The shipped artifacts name options since retired, at their neutral values: those load; an
+    artifact that used another value needs the version that had the option."""
+    path, _ = artifact
+    data = json.loads(read_metadata(path).to_json())
+    data["network"][key] = neutral
+    assert ModelMetadata.from_json(json.dumps(data)) == read_metadata(path)
+    data["network"][key] = other
+    with pytest.raises(ConfigError, match=f"network.{key} = .* no longer has .*research-variants"):
+        ModelMetadata.from_json(json.dumps(data), "old.pt")

@@ -81,9 +81,9 @@ def test_runner_step_ms_times_only_full_history_steps(tmp_path: Path, monkeypatc
     seen: list[int] = []
     real = runner.step
 
-    def step(image, codes, offsets=None):  # type: ignore[no-untyped-def]
+    def step(image, codes):  # type: ignore[no-untyped-def]
         seen.append(len(codes))
-        return real(image, codes, offsets)
+        return real(image, codes)
 
     monkeypatch.setattr(runner, "step", step)
     images = [np.full((48, 64, 4), v, np.uint8) for v in (0, 128)]

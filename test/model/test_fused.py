@@ -32,12 +32,10 @@ def _reference(net: SequentialFCN, x: torch.Tensor, past: torch.Tensor) -> tuple
     return feats[-1], torch.softmax(net.segment(feats, past), 1)
 
 
-@pytest.mark.parametrize("layer_order", ["paper", "conv_bn_relu"])
-@pytest.mark.parametrize("sequential", [True, "strip", False])
+@pytest.mark.parametrize("sequential", [True, False])
 @pytest.mark.parametrize("size", [(64, 32), (48, 80), (16, 16)])
-def test_fused_matches_eager(layer_order: str, sequential: bool | str, size: tuple[int, int]) -> None:
-    cfg = dataclasses.replace(SMALL, layer_order=layer_order, sequential=bool(sequential),  # type: ignore[arg-type]
-                              seq_module="strip" if sequential == "strip" else "conv3d", seq_gap=2)
+def test_fused_matches_eager(sequential: bool, size: tuple[int, int]) -> None:
+    cfg = dataclasses.replace(SMALL, sequential=sequential)
     net = _trained_like(cfg)
     fused = fuse_network(net)
     w, h = size
@@ -65,7 +63,7 @@ def test_border_fix_bands_equal_full_add(monkeypatch: pytest.MonkeyPatch, full_a
 
 
 @pytest.mark.parametrize("change", [{"in_channels": 3}, {"in_channels": 1, "seq_len": 3},
-                                    {"growth": 6, "first_filters": 24}, {"dropout": 0.0}])
+                                    {"growth": 6, "first_filters": 24}])
 def test_fused_follows_the_architecture(change: dict[str, object]) -> None:
     cfg = dataclasses.replace(SMALL, **change)  # type: ignore[arg-type]
     net = _trained_like(cfg, seed=5)

@@ -118,17 +118,3 @@ def test_invalid_settings(kwargs: dict, match: str) -> None:
     args = {"seq_len": 3, **kwargs}
     with pytest.raises(InputError, match=match):
         HistoryBuffer(args.pop("seq_len"), MOUNT, **args)
-
-
-def test_offsets_of_the_kept_keyframes_in_frame_lengths() -> None:
-    """Where the kept keyframes lie behind the current frame along its image axis (what a strip
-    model is given): driving image-up 1.5 footprints per keyframe, a frame half-way to the next."""
-    buf = HistoryBuffer(5, MOUNT)
-    for i in range(6):
-        assert buf.offer(_pose(i * 1.5 * ALONG), _code(i), CAMERA)
-    offsets = buf.offsets(_pose(5.5 * 1.5 * ALONG), CAMERA, 4)
-    assert offsets == pytest.approx([5.25, 3.75, 2.25, 0.75])  # oldest first
-    assert buf.offsets(_pose(0.0), CAMERA, 0) == []
-    assert buf.offsets(None, CAMERA, 4) is None
-    # turned by 90 degrees: the same travel no longer lies along the image axis
-    assert buf.offsets(_pose(5.5 * 1.5 * ALONG, yaw=math.pi / 2), CAMERA, 1)[0] == pytest.approx(0.0, abs=1e-9)

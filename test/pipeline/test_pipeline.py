@@ -59,34 +59,29 @@ def test_cached_equals_full_recomputation(tiny_runner: ModelRunner, step_frac: f
 
 
 @pytest.mark.parametrize("step_frac", [1.25, 0.5])
-def test_strip_model_gets_the_history_where_odometry_puts_it(step_frac: float) -> None:
-    """A strip model in the pipeline: each result equals a full recomputation over the keyframes
-    it saw, laid out at their odometry offsets from the current frame (non-keyframes included)."""
+def test_sequential_model_gets_the_keyframes_history(step_frac: float) -> None:
+    """A sequential model in the pipeline: each result equals a full recomputation over the keyframes
+    it saw (non-keyframes included)."""
     from pipeline_helpers import tiny_meta
 
     from cropweed_ros.model.artifact import DeployModule
     from cropweed_ros.model.network import NetworkConfig, SequentialFCN
     torch.manual_seed(0)
-    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3,
-                        seq_module="strip", seq_gap=1)
+    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
     runner = ModelRunner(DeployModule(SequentialFCN(cfg)).eval(), tiny_meta(cfg))
     pipe = Pipeline(runner, PipelineConfig(mount=MOUNT))
-    keyframes: list[tuple[np.ndarray, float]] = []
+    keyframes: list[np.ndarray] = []
     for i in range(7):
         pose = _pose(i, ALONG * step_frac)
         frame = make_frame(i, i * 0.1, pose)
         res = pipe.process(frame)
         img = _small(frame.image)
-        past = keyframes[-2:]
-        offs = [(pose.x - x) / ALONG for _, x in past]
-        imgs = [im for im, _ in past]
-        if past:  # padding repeats the oldest frame at its place
-            imgs, offs = [imgs[0]] * (2 - len(imgs)) + imgs, [offs[0]] * (2 - len(offs)) + offs
-        else:
-            imgs, offs = [img, img], [0.0, 0.0]
-        torch.testing.assert_close(res.probs, runner.full([*imgs, img], offs), rtol=1e-4, atol=1e-5)
+        imgs = keyframes[-2:]
+        # padding repeats the oldest frame, or the current one without history
+        imgs = [imgs[0]] * (2 - len(imgs)) + imgs if imgs else [img, img]
+        torch.testing.assert_close(res.probs, runner.full([*imgs, img]), rtol=1e-4, atol=1e-5)
         if res.keyframe:
-            keyframes.append((img, pose.x))
+            keyframes.append(img)
     assert len(keyframes) == (7 if step_frac > 1 else 4)
 
 
@@ -95,8 +90,7 @@ class _FixedRunner(ModelRunner):
 
     probs: np.ndarray
 
-    def step(self, image: np.ndarray, past_codes: Sequence[torch.Tensor],
-             past_offsets: Sequence[float] | None = None) -> StepResult:
+    def step(self, image: np.ndarray, past_codes: Sequence[torch.Tensor]) -> StepResult:
         return StepResult(self.probs, torch.zeros(1, 2, 12, 16))
 
 

@@ -36,9 +36,9 @@ class GatedRunner(ModelRunner):
 
     gate: threading.Event
 
-    def step(self, image, past_codes, past_offsets=None):  # type: ignore[no-untyped-def]
+    def step(self, image, past_codes):  # type: ignore[no-untyped-def]
         assert self.gate.wait(10.0)
-        return super().step(image, past_codes, past_offsets)
+        return super().step(image, past_codes)
 
 
 class Harness:

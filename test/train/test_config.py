@@ -40,7 +40,7 @@ def test_yaml_round_trip_and_baseline_switch(tmp_path: Path) -> None:
     ("data: {source: dataset}", "data.path is required"),
     ("data: {preset: mars}", "unknown simulator preset 'mars'"),
     ("optim: {class_weights: [1, 10]}", "class_weights has 2 values"),
-    ("optim: {milestones: [25, 10]}", "milestones must be increasing"),
+    ("optim: {warmup_steps: -1}", "warmup_steps >= 0"),
     ("device: tpu", "device must be"),
     ("epochs: 0", "must be >= 1"),
     ("data: {seed: 3, val_seed: 3}", "val_seed must differ"),
@@ -59,8 +59,8 @@ def test_overrides() -> None:
         config_with_overrides(TrainConfig(), {"optim.nope": 1})
 
 
-def _lrs(cfg: TrainConfig, steps: int, total: int | None = None) -> list[float]:
-    opt, sched = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))], total)
+def _lrs(cfg: TrainConfig, steps: int, total: int) -> list[float]:
+    opt, sched = make_optimizer(cfg.optim, [torch.nn.Parameter(torch.zeros(1))], total)
     out = []
     for _ in range(steps):
         out.append(opt.param_groups[0]["lr"])
@@ -71,7 +71,7 @@ def _lrs(cfg: TrainConfig, steps: int, total: int | None = None) -> list[float]:
 
 def test_default_schedule_is_adam_with_warmup_and_cosine_in_steps() -> None:
     cfg = TrainConfig()
-    opt, _ = make_optimizer(cfg, [torch.nn.Parameter(torch.zeros(1))], 100)
+    opt, _ = make_optimizer(cfg.optim, [torch.nn.Parameter(torch.zeros(1))], 100)
     assert isinstance(opt, torch.optim.Adam)
     lrs = _lrs(cfg, 1000, 1000)
     w = cfg.optim.warmup_steps
@@ -80,33 +80,11 @@ def test_default_schedule_is_adam_with_warmup_and_cosine_in_steps() -> None:
     assert lrs[-1] == pytest.approx(1e-3 * cfg.optim.min_lr_ratio, rel=0.05)
 
 
-def test_step_schedule_milestones_are_steps() -> None:
-    cfg = config_with_overrides(TrainConfig(), {"optim.schedule": "step", "optim.warmup_steps": 0,
-                                                "optim.milestones": [600, 1500]})
-    lrs = _lrs(cfg, 1600)
-    assert lrs[599] == pytest.approx(1e-3) and lrs[600] == pytest.approx(1e-4)
-    assert lrs[1499] == pytest.approx(1e-4) and lrs[1500] == pytest.approx(1e-5)
-
-
-def test_rmsprop_starts_its_square_average_at_one_like_tensorflow() -> None:
-    """torch's RMSprop starts at 0: step 1 moves a weight by ~lr/sqrt(1-alpha) for any gradient."""
-    cfg = config_with_overrides(TrainConfig(), {"optim.optimizer": "rmsprop", "optim.lr": 0.01,
-                                                "optim.warmup_steps": 0})
-    p = torch.nn.Parameter(torch.zeros(1))
-    opt, _ = make_optimizer(cfg, [p])
-    assert isinstance(opt, torch.optim.RMSprop)
-    p.grad = torch.full((1,), 1e-4)
-    opt.step()
-    assert abs(float(p.detach())) < 1e-5  # 0.01 * 1e-4 / sqrt(0.9): tiny, as the gradient
-    with pytest.raises(ConfigError, match="optim.optimizer: 'sgd' is not one of"):
-        config_with_overrides(TrainConfig(), {"optim.optimizer": "sgd"})
-
-
-def test_class_weights_and_dropout_defaults() -> None:
+def test_class_weights_default() -> None:
     cfg = TrainConfig()
-    loss = make_loss(cfg)
+    loss = make_loss(cfg.optim)
+    assert isinstance(loss, torch.nn.CrossEntropyLoss)
     assert loss.weight is not None and loss.weight.tolist() == [1.0, 10.0, 10.0]
-    assert cfg.network.dropout == 0.0  # the paper's 1/3 after every conv did not learn here
     # a crop pixel misclassified costs 10x a soil pixel misclassified
     logits = torch.tensor([[[[5.0]], [[0.0]], [[0.0]]]])
     soil = torch.nn.functional.cross_entropy(logits, torch.tensor([[[0]]]), weight=loss.weight, reduction="sum")
@@ -127,3 +105,17 @@ def test_class_weights_and_dropout_defaults() -> None:
 ])
 def test_shipped_configs_equal_the_experiment_recipes(name: str, experiment: str, variant: str) -> None:
     assert load_train_config(CONFIG_DIR / f"{name}.yaml") == recipe(experiment, variant)
+
+
+def test_retired_keys_at_their_neutral_values_are_dropped(tmp_path: Path) -> None:
+    """A config written by an earlier version names options since retired: at the value that did
+    what this version does they are dropped, any other value is refused with the tag to use."""
+    p = tmp_path / "old.yaml"
+    p.write_text("network:\n  seq_module: conv3d\n  dropout: 0.0\n  seq_periods: [7.0, 19.0, 49]\n"
+                 "optim:\n  optimizer: adam\n  alpha: 0.9\n  milestones: []\n  lr: 0.002\n")
+    assert load_train_config(p) == config_with_overrides(TrainConfig(), {"optim.lr": 0.002})
+    for text in ("network:\n  seq_module: strip\n", "optim:\n  optimizer: rmsprop\n",
+                 "optim:\n  milestones: [600]\n", "network:\n  layer_order: conv_bn_relu\n"):
+        p.write_text(text)
+        with pytest.raises(ConfigError, match="no longer has .*research-variants"):
+            load_train_config(p)

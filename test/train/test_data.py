@@ -18,15 +18,9 @@ def test_batches_have_the_training_shapes(tiny_config: Callable[..., TrainConfig
     stream = TrainStream(cfg)
     batches = list(stream.epoch(0))
     assert len(batches) == 2
-    x, y, offsets, past_labels, lattice = batches[0]
-    assert past_labels is None  # only with optim.strip_aux_weight
-    assert lattice is None  # only with optim.lattice_aux_weight
+    x, y = batches[0]
     assert x.shape == (2, 5, 4, 48, 64) and x.dtype == torch.float32
     assert y.shape == (2, 48, 64) and y.dtype == torch.int64
-    # simulated drives have odometry: where the 4 earlier keyframes lie behind the last one, in frame
-    # lengths, oldest first; non-overlapping, so each at least one frame behind the next
-    assert offsets is not None and offsets.shape == (2, 4) and offsets.dtype == torch.float32
-    assert bool((offsets[:, -1] >= 1.0).all()) and bool((offsets[:, :-1] - offsets[:, 1:] >= 1.0).all())
     assert 0 <= float(x.min()) and float(x.max()) <= 255 and set(y.unique().tolist()) <= {0, 1, 2}
     assert stream.m_per_px == pytest.approx(0.008, rel=0.01)  # 64x48 -> 8 mm/px
 
@@ -164,24 +158,3 @@ def test_prefetch_passes_items_and_errors() -> None:
         next(it)
 
 
-def test_lattice_maps_flow_through_augment_and_batch() -> None:
-    """``lattice=True`` samples carry the simulator's map; the flips move it with the picture
-    (a vertical flip reverses the phase), and the batch stacks it."""
-    import numpy as np
-
-    from cropweed_ros.train.config import AugmentConfig
-    from cropweed_ros.train.data import ARRANGEMENT_VARIATION, augment, batch_lattice, sim_sequences
-    it = sim_sequences("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 3, 1, (5,), lattice=True)
-    s = next(it)
-    assert s.lattice is not None and s.lattice.shape == (3, 48, 64)
-    plain = next(sim_sequences("arrangement", "bonn2016", 64, 48, ARRANGEMENT_VARIATION, 3, 1, (5,)))
-    assert plain.lattice is None and batch_lattice([plain]) is None
-    rng = np.random.default_rng(0)
-    for _ in range(8):
-        a = augment(s, AugmentConfig(hflip=False, vflip=True), rng)
-        if not np.array_equal(a.labels, s.labels):
-            break
-    assert a.lattice is not None
-    np.testing.assert_array_equal(a.lattice[:2], s.lattice[:2, ::-1])
-    np.testing.assert_array_equal(a.lattice[2], -s.lattice[2, ::-1])
-    assert tuple(batch_lattice([s, a]).shape) == (2, 3, 48, 64)

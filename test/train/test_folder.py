@@ -35,7 +35,7 @@ W, H = 64, 48
 MM_PER_PX = 4.0
 #: the tiny network of conftest.py's tiny_config, RGB-only baseline
 RGB_NET = NetworkConfig(in_channels=3, sequential=False, encoder_layers=(2, 2), decoder_layers=(2, 2),
-                        code_layers=2, growth=4, first_filters=8, seq_filters=8, dropout=0.0)
+                        code_layers=2, growth=4, first_filters=8, seq_filters=8)
 
 
 def field_image(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -5,6 +5,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from cropweed_ros.eval import commands as eval_commands
 from cropweed_ros.model.artifact import read_metadata
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.train.config import TrainConfig
-from cropweed_ros.train.loop import CSV_FIELDS, load_checkpoint, train
+from cropweed_ros.train.loop import CSV_FIELDS, EpochRecord, load_checkpoint, train
 
 
 @pytest.fixture(scope="module")
@@ -190,95 +191,41 @@ def test_past_frames_no_grad_equals_the_full_forward_and_trains(tiny_config: Cal
         tiny_config(past_frames="sometimes")
 
 
-def test_strip_model_with_the_auxiliary_strip_loss_trains_and_exports(tiny_config: Callable[..., TrainConfig],
-                                                                       tmp_path: Path) -> None:
-    """A strip model trains with odometry offsets and the auxiliary strip loss; its logits equal the
-    plain forward's, and the exported model loads; the configs that cannot work are refused."""
-
-    from cropweed_ros.model.inference import ModelRunner
-    from cropweed_ros.model.network import SequentialFCN
-    from cropweed_ros.train.config import AugmentConfig, OptimConfig
-    from cropweed_ros.train.loop import AuxForward, strip_targets
-    net_cfg = dataclasses.replace(tiny_config().network, seq_module="strip", seq_gap=1, strip_aux=True)
-    aug = AugmentConfig(vflip=False)
-    cfg = tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), epochs=1)
-    torch.manual_seed(0)
-    net = SequentialFCN(net_cfg).eval()
-    x = torch.rand(2, 5, 4, 48, 64) * 255
-    offs = torch.tensor([[5.0, 3.9, 2.6, 1.2], [4.8, 3.6, 2.4, 1.2]])
-    logits, aux = AuxForward(net, "strip")(x, offs)
-    torch.testing.assert_close(logits, net(x, offs))
-    assert aux.shape == (2, 3, 12 + 4 * 13, 16)
-    labels = torch.randint(0, 3, (2, 48, 64))
-    target = strip_targets(labels, torch.randint(0, 3, (2, 4, 48, 64)), offs, 1, 4, 3)
-    assert target.shape == (2, 12 + 4 * 13, 16) and bool((target[:, :12] >= 0).all())
-    assert bool((target == -100).any())  # the unseen ground between keyframes is ignored
-    res = train(cfg, tmp_path / "run")
-    assert res.steps == 2 and res.model_path is not None
-    runner = ModelRunner.from_artifact(res.model_path)
-    assert runner.uses_offsets and runner.meta.network.strip_aux
-    with pytest.raises(ConfigError, match="strip_aux"):
-        tiny_config(optim=OptimConfig(strip_aux_weight=0.5))  # a conv3d network has no strip head
-    with pytest.raises(ConfigError, match="vflip"):
-        tiny_config(network=net_cfg)
-    with pytest.raises(ConfigError, match="past_frames"):
-        tiny_config(network=net_cfg, augment=aug, optim=OptimConfig(strip_aux_weight=0.5), past_frames="no_grad")
-
-
-def test_lattice_auxiliary_loss_trains_and_exports(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
-    """A sequential model with the lattice head trains against the simulator's crop lattice; its
-    logits equal the plain forward's, the exported model loads and segments, and the configs that
-    cannot work are refused."""
-
-    from cropweed_ros.model.inference import ModelRunner
-    from cropweed_ros.model.network import SequentialFCN
-    from cropweed_ros.train.config import OptimConfig
-    from cropweed_ros.train.loop import AuxForward, lattice_loss
-    net_cfg = dataclasses.replace(tiny_config().network, lattice_aux=True)
-    torch.manual_seed(0)
-    net = SequentialFCN(net_cfg).eval()
-    x = torch.rand(2, 5, 4, 48, 64) * 255
-    logits, lat = AuxForward(net, "lattice")(x)
-    torch.testing.assert_close(logits, net(x))
-    assert lat.shape == (2, 3, 12, 16)
-    target = torch.zeros(2, 3, 48, 64)
-    target[:, 0, :4, :4] = 1.0  # one cell at code resolution: mean 1.0
-    small = torch.zeros(2, 3, 12, 16)
-    small[:, 0, 0, 0] = 1.0
-    assert float(lattice_loss(small, target)) == pytest.approx(0.0, abs=1e-7)
-    cfg = tiny_config(network=net_cfg, optim=OptimConfig(lattice_aux_weight=1.0), epochs=1)
-    res = train(cfg, tmp_path / "run")
-    assert res.steps == 2 and res.model_path is not None
-    runner = ModelRunner.from_artifact(res.model_path)
-    assert runner.meta.network.lattice_aux
-    with pytest.raises(ConfigError, match="lattice_aux"):
-        tiny_config(optim=OptimConfig(lattice_aux_weight=1.0))  # no lattice head
-    with pytest.raises(ConfigError, match="past_frames"):
-        tiny_config(network=net_cfg, optim=OptimConfig(lattice_aux_weight=1.0), past_frames="no_grad")
-    with pytest.raises(ValueError, match="lattice_aux"):
-        dataclasses.replace(net_cfg, sequential=False)
-
-
 def _val(f1: float | None, intra: float | None) -> dict[str, object]:
     return {"avg_f1": f1, "intra_weed": None if intra is None else {"recall": intra}}
 
 
+def _rec(epoch: int, f1: float | None, intra: float | None) -> EpochRecord:
+    """An epoch of the history as a checkpoint holds it (rows of earlier versions: no wall_s)."""
+    return EpochRecord.from_dict({"epoch": epoch, "step": 10 * epoch, "loss": 0.5, "lr": 1e-3,
+                                  "val": _val(f1, intra), "seconds": 1.0})
+
+
 def test_selection_score_weighs_intra_row_recall_when_asked() -> None:
     from cropweed_ros.train.loop import selection_score
-    assert selection_score(_val(0.9, 0.6), "avg_f1") == pytest.approx(0.9)
-    assert selection_score(_val(0.9, 0.6), "avg_f1_intra") == pytest.approx(0.75)
+    nan = float("nan")
+    assert selection_score(0.9, 0.6, "avg_f1") == pytest.approx(0.9)
+    assert selection_score(0.9, 0.6, "avg_f1_intra") == pytest.approx(0.75)
     # no intra-row weeds in the validation set: avg F1 alone; no score at all: -inf
-    assert selection_score(_val(0.9, None), "avg_f1_intra") == pytest.approx(0.9)
-    assert selection_score(_val(None, 0.5), "avg_f1_intra") == float("-inf")
-    assert selection_score({}, "avg_f1") == float("-inf")
+    assert selection_score(0.9, nan, "avg_f1_intra") == pytest.approx(0.9)
+    assert selection_score(nan, 0.5, "avg_f1_intra") == float("-inf")
+    assert _rec(1, None, None).score("avg_f1") == float("-inf")
+    assert _rec(1, 0.9, 0.6).score("avg_f1_intra") == pytest.approx(0.75)
 
 
 def test_best_epoch_follows_the_selection_criterion() -> None:
-    from cropweed_ros.train.loop import _best_val
-    history = [{"val": _val(0.92, 0.60)}, {"val": _val(0.90, 0.80)}, {"val": _val(0.91, 0.70)}]
-    assert _best_val(history, "avg_f1") == _val(0.92, 0.60)
-    assert _best_val(history, "avg_f1_intra") == _val(0.90, 0.80)
-    assert _best_val([{"val": {}}], "avg_f1") is None
+    from cropweed_ros.train.loop import best_record
+    history = [_rec(1, 0.92, 0.60), _rec(2, 0.90, 0.80), _rec(3, 0.91, 0.70)]
+    assert best_record(history, "avg_f1") == history[0]
+    assert best_record(history, "avg_f1_intra") == history[1]
+    assert best_record([_rec(1, None, None)], "avg_f1") is None
+
+
+def test_epoch_record_round_trips_through_the_checkpoint_history() -> None:
+    rec = _rec(2, 0.9, 0.6)
+    assert rec.val_avg_f1 == 0.9 and rec.val_intra_recall == 0.6 and math.isnan(rec.wall_s)
+    assert EpochRecord.from_dict(rec.to_dict()).csv_row() == rec.csv_row()
+    assert rec.csv_row()[:2] == ["2", "20"] and len(rec.csv_row()) == len(CSV_FIELDS)
 
 
 def test_select_is_validated_and_recorded(tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
@@ -320,9 +267,32 @@ def test_resume_upgrades_a_log_written_before_the_intra_row_column(tiny_config: 
 
 def test_resume_under_another_select_rescores_the_history(tiny_config: Callable[..., TrainConfig],
                                                           tmp_path: Path) -> None:
-    from cropweed_ros.train.loop import selection_score
     train(tiny_config(epochs=1, steps_per_epoch=1), tmp_path)
     train(tiny_config(epochs=2, steps_per_epoch=1, select="avg_f1_intra"), tmp_path, resume=True)
     ckpt = load_checkpoint(tmp_path / "last.ckpt")
-    scores = [selection_score(h["val"], "avg_f1_intra") for h in ckpt["history"]]
+    scores = [EpochRecord.from_dict(h).score("avg_f1_intra") for h in ckpt["history"]]
     assert ckpt["best_val_f1"] == pytest.approx(max(scores))
+
+
+def test_resume_reads_a_checkpoint_of_an_earlier_version(tiny_config: Callable[..., TrainConfig],
+                                                         tmp_path: Path) -> None:
+    """Checkpoints written before options were retired name them (at their neutral values) in
+    'network': they resume, under ``past_frames: no_grad`` too; one that used such an option is
+    refused with the tag to use."""
+    from cropweed_ros.errors import ModelLoadError
+    from cropweed_ros.model.retired import RETIRED
+    train(tiny_config(epochs=1, steps_per_epoch=1), tmp_path)
+    path = tmp_path / "last.ckpt"
+    ckpt = torch.load(path, weights_only=False)
+    ckpt["network"].update(RETIRED["network"])
+    for row in ckpt["history"]:  # rows of the oldest format
+        row.pop("wall_s")
+        row.pop("steps_per_s")
+    torch.save(ckpt, path)
+    res = train(tiny_config(epochs=2, steps_per_epoch=1, past_frames="no_grad"), tmp_path, resume=True)
+    assert res.steps == 2 and [h["epoch"] for h in load_checkpoint(path)["history"]] == [1, 2]
+    ckpt = torch.load(path, weights_only=False)
+    ckpt["network"]["seq_module"] = "strip"
+    torch.save(ckpt, path)
+    with pytest.raises(ModelLoadError, match="seq_module = 'strip' .*research-variants"):
+        train(tiny_config(epochs=3, steps_per_epoch=1), tmp_path, resume=True)
