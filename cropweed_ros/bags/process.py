@@ -229,10 +229,13 @@ def merge_metrics(results: Sequence[MetricResult]) -> MetricResult:
     for r in results[1:]:
         intra = out.intra_weed if r.intra_weed is None else r.intra_weed if out.intra_weed is None \
             else add(out.intra_weed, r.intra_weed)
+        sizes = r.weed_by_size if not out.weed_by_size else out.weed_by_size if not r.weed_by_size else tuple(
+            dataclasses.replace(a, found=a.found + b.found, total=a.total + b.total)
+            for a, b in zip(out.weed_by_size, r.weed_by_size, strict=True))
         out = MetricResult(add(out.crop, r.crop), add(out.weed, r.weed), intra,
                            addm(out.pixel_confusion, r.pixel_confusion),
                            addm(out.object_confusion, r.object_confusion), out.n_images + r.n_images,
-                           out.n_ignored + r.n_ignored, out.min_area_m2)
+                           out.n_ignored + r.n_ignored, out.min_area_m2, sizes)
     return out
 
 
@@ -287,6 +290,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overlay", action="store_true", help="also write <namespace>/overlay (rgb8)")
     parser.add_argument("--no-eval", action="store_true", help="skip the ground-truth evaluation")
     parser.add_argument("--json", type=Path, help="write the per-bag reports (and metrics) as JSON")
+    parser.add_argument("--report", type=Path,
+                        help="also write one self-contained HTML page, DIR/report.html (under torchrun DIR/rankN)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes (several bags)")
     parser.add_argument("--device", default="cpu",
                         help="torch device (cpu, cuda, cuda:N); under torchrun cuda means cuda:LOCAL_RANK")
@@ -397,6 +402,11 @@ def run(args: argparse.Namespace) -> int:
         table["all"] = merge_metrics(list(scored.values()))
     if table:
         print(format_table(table))
+    if getattr(args, "report", None) is not None:
+        from .report import write_process_page
+        page = write_process_page(args.report if world == 1 else args.report / f"rank{rank}", reports,
+                                  args.namespace, str(args.model))
+        print(f"report: {page}")
     if args.json:
         path = args.json if world == 1 else args.json.with_name(f"{args.json.stem}.rank{rank}{args.json.suffix}")
         doc: dict[str, Any] = {"model": str(args.model), "reports": [r.to_dict() for r in reports]}

@@ -1,4 +1,5 @@
-"""Evaluation report folder: metrics JSON, the paper-style table and PNG plots (matplotlib, Agg).
+"""Evaluation report folder: metrics JSON, the paper-style table and PNG plots (matplotlib, Agg),
+and ``report.html``, one self-contained page of the same (:mod:`cropweed_ros.report`).
 
 matplotlib is imported lazily (it is an optional dependency); figures are made with
 ``matplotlib.figure.Figure``, never pyplot, so no global backend or state is touched.
@@ -21,7 +22,17 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = ["Sample", "plot_learning_curves", "plot_class_scores", "plot_confusion_matrix", "save_montage",
-           "write_report", "class_legend", "write_weak_report"]
+           "write_report", "class_legend", "write_weak_report", "write_adapt_page", "WEAK_ROWS"]
+
+#: the weak-truth figures in the pages' tables: (key in WeakTruthResult.to_dict(), label, is a share)
+WEAK_ROWS: tuple[tuple[str, str, bool], ...] = (
+    ("soil_fp_rate", "soil false positives (of soil pixels)", True),
+    ("phantom_weeds_per_frame", "phantom weeds per frame", False),
+    ("row_crop_share", "row plants labelled crop", True),
+    ("off_row_weed_share", "off-row plants labelled weed", True),
+    ("vegetation_recall", "vegetation recall", True),
+    ("frames", "frames", False),
+)
 
 #: (image (H, W, 3|4) uint8 R, G, B[, NIR], predicted labels (H, W), ground-truth labels (H, W))
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -150,16 +161,16 @@ def save_montage(samples: Sequence[Sample], path: str | Path, *, max_width: int 
             ax.imshow(panel)
             ax.set_title(title, fontsize=9)
             ax.set_axis_off()
-    class_legend(fig, loc="lower center", bbox_to_anchor=(0.5, 0.0))  # the mask colours
+    class_legend(fig, present=[m for _, pred, gt in samples for m in (pred, gt)], loc="lower center",
+                 bbox_to_anchor=(0.5, 0.0))  # the mask colours drawn
     fig.subplots_adjust(bottom=0.06 + 0.04 / len(samples))
     return _save(fig, path)
 
 
 def write_report(out_dir: str | Path, results: MetricResult | Mapping[str, MetricResult], *,
-                 samples: Sequence[Sample] = ()) -> dict[str, Path]:
-    """Write metrics.json, table.txt and the plots into ``out_dir``; returns {name: path}.
-
-    ``results`` is one result or several by name (each gets its own confusion matrices).
+                 samples: Sequence[Sample] = (), html: bool = True) -> dict[str, Path]:
+    """Write metrics.json, table.txt, the plots and (``html``) report.html into ``out_dir``; returns
+    {name: path}. ``results`` is one result or several by name (each gets its own confusion matrices).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -181,47 +192,132 @@ def write_report(out_dir: str | Path, results: MetricResult | Mapping[str, Metri
     paths["scores"] = plot_class_scores(named, out / "precision_recall.png")
     if samples:
         paths["montage"] = save_montage(samples, out / "montage.png")
+    if html:
+        paths["html"] = _evaluation_page(named, paths).write(out)
     return paths
 
 
-def class_legend(ax: Any, extra: Sequence[tuple[str, tuple[int, int, int]]] = (), **kwargs: Any) -> None:
-    """A colour legend of the label masks (soil, crop, weed; plus ``extra`` (name, RGB) entries)."""
+def _pct(v: float) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{100.0 * v:.1f} %"
+
+
+def _evaluation_page(named: Mapping[str, MetricResult], paths: Mapping[str, Path]) -> Any:
+    """The page of :func:`write_report`: the table of the paper's figures and the plots it wrote."""
+    from ..report import Report, Table
+    page = Report(f"cropweed evaluate: {', '.join(named)}", "object-wise metric (paper Sec. IV-A), labelled data")
+    rows = tuple((name, _pct(r.avg_f1), _pct(r.crop.recall), _pct(r.weed.recall), _pct(r.crop.precision),
+                  _pct(r.weed.precision), str(r.n_images)) for name, r in named.items())
+    page.table(Table("Metrics", ("model", "avg. F1", "crop recall", "weed recall", "crop precision",
+                                 "weed precision", "images"), rows))
+    for key, heading in (("montage", "Samples: image | prediction | ground truth"),
+                         ("scores", "Object-wise precision / recall / F1")):
+        if key in paths:
+            page.png_file(heading, paths[key])
+    for key, path in paths.items():
+        if key.startswith(("confusion", "object_confusion")):
+            page.png_file(path.stem.replace("_", " "), path)
+    return page
+
+
+def class_legend(ax: Any, extra: Sequence[tuple[str, tuple[int, int, int]]] = (), *,
+                 present: Sequence[np.ndarray] | None = None, **kwargs: Any) -> None:
+    """A colour legend of the label masks (soil, crop, weed; plus ``extra`` (name, RGB) entries);
+    with ``present`` (the label masks drawn), only the classes they contain."""
     from matplotlib.patches import Patch
 
     from ..types import CLASS_COLOURS
-    entries = [*zip(CLASS_NAMES, CLASS_COLOURS, strict=True), *extra]
+    shown = set(range(len(CLASS_NAMES))) if present is None else \
+        {int(v) for m in present for v in np.unique(m)}
+    entries = [(n, c) for i, (n, c) in enumerate(zip(CLASS_NAMES, CLASS_COLOURS, strict=True)) if i in shown]
+    entries += list(extra)
     handles = [Patch(facecolor=(c[0] / 255.0, c[1] / 255.0, c[2] / 255.0), edgecolor="grey", label=n) for n, c in entries]
     ax.legend(handles=handles, **{"loc": "upper center", "ncol": len(handles), "fontsize": 8, **kwargs})
 
 
 def write_weak_report(out_dir: str | Path, name: str, result: Any,
-                      samples: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] = ()) -> dict[str, Path]:
-    """metrics.json, summary.txt and montage.png (image | NDVI vegetation | prediction, with a
-    legend) of a weak-truth evaluation (:class:`~cropweed_ros.eval.weaktruth.WeakTruthResult`);
-    ``samples`` are (image, weak vegetation mask, predicted labels)."""
+                      samples: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]] = (), *,
+                      html: bool = True) -> dict[str, Path]:
+    """metrics.json, summary.txt, montage.png (image | NDVI vegetation | prediction, with a
+    legend) and (``html``) report.html of a weak-truth evaluation
+    (:class:`~cropweed_ros.eval.weaktruth.WeakTruthResult`); ``samples`` are (image, weak
+    vegetation mask, predicted labels)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"metrics": out / "metrics.json", "summary": out / "summary.txt"}
     paths["metrics"].write_text(json.dumps({name: result.to_dict()}, indent=2) + "\n")
     paths["summary"].write_text(f"{name}\n" + "\n".join(result.lines()) + "\n")
     if samples:
-        fig = _figure(figsize=(10.0, 2.6 * len(samples) + 0.6))
-        axes = fig.subplots(len(samples), 3, squeeze=False)
-        thr = result.config.ndvi_threshold
-        for row, (image, veg, pred) in zip(axes, samples, strict=True):
-            panels = (_fit(np.ascontiguousarray(image[..., :3]), 400, False),
-                      _fit(np.where(veg[..., None], np.uint8(255), np.uint8(0)).repeat(3, 2), 400, True),
-                      _fit(colour_mask(pred), 400, True))
-            titles = ("image (real)", f"weak truth: NDVI > {thr:g} (white)", f"{name}: prediction")
-            for ax, panel, title in zip(row, panels, titles, strict=True):
-                ax.imshow(panel)
-                ax.set_title(title, fontsize=9)
-                ax.set_axis_off()
-        class_legend(fig, [("vegetation (weak truth)", (255, 255, 255))], loc="lower center",
-                     bbox_to_anchor=(0.5, 0.0))
-        fig.suptitle(f"{name} on real frames, WEAK TRUTH", fontsize=10)
-        paths["montage"] = _save(fig, out / "montage.png")
+        paths["montage"] = _save(_weak_montage(name, result, samples), out / "montage.png")
+    if html:
+        from ..report import Report, Table
+        page = Report(f"cropweed evaluate: {name}, WEAK TRUTH", result.lines()[0])
+        d = result.to_dict()
+        page.table(Table("Weak-truth figures", ("figure", "value"),
+                         tuple((label, _weak_value(d[key], share)) for key, label, share in WEAK_ROWS),
+                         note="weak truth: vegetation from NDVI, crops from the row; never mixed with "
+                              "labelled results"))
+        if "montage" in paths:
+            page.png_file("Samples: image | weak truth | prediction", paths["montage"])
+        paths["html"] = page.write(out)
     return paths
+
+
+def _weak_value(v: Any, share: bool) -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "n/a"
+    return f"{100.0 * v:.1f} %" if share else (f"{v:.2f}" if isinstance(v, float) else str(v))
+
+
+def write_adapt_page(out_dir: str | Path, summary: Mapping[str, Any],
+                     pictured: Mapping[str, tuple[Any, Sequence[Sample]]] | None = None) -> Path:
+    """``out_dir/report.html`` of ``cropweed adapt``: the weak-truth figures before and after adapting,
+    per drive and part (all frames, held out), and the adapted model's samples per drive.
+    ``summary`` is adapt's report (``weak_truth``: drive -> part -> frames/before/after);
+    ``pictured``: drive -> (weak-truth result, samples) of the adapted model."""
+    from ..report import Report, Table
+    name = Path(str(summary.get("model", "adapted"))).stem
+    page = Report(f"cropweed adapt: {name}, WEAK TRUTH before / after",
+                  f"from {summary.get('from_model', '?')}; weak truth: vegetation from NDVI, crops from the row")
+    for drive, parts in (summary.get("weak_truth") or {}).items():
+        for part, rec in parts.items():
+            before, after = rec["before"], rec["after"]
+            rows = tuple((label, _weak_value(before.get(key), share), _weak_value(after.get(key), share))
+                         for key, label, share in WEAK_ROWS)
+            what = "all frames" if part == "all" else "held-out frames (not adapted on)"
+            page.table(Table(f"{Path(drive).name or drive}: {what} {rec.get('frames', '')}",
+                             ("figure", "before", "after"), rows))
+    for drive, (res, samples) in (pictured or {}).items():
+        if samples:
+            page.figure(f"{Path(drive).name or drive}: the adapted model",
+                        _weak_montage(f"{name} (adapted)", res, samples))
+    ad = summary.get("adaptation") or {}
+    if ad:
+        page.table(Table("Adaptation", ("setting", "value"),
+                         tuple((k, str(ad[k])) for k in ("steps", "lr", "seconds", "final_loss") if k in ad)))
+    return page.write(out_dir)
+
+
+def _weak_montage(name: str, result: Any, samples: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]
+                  ) -> Figure:
+    """Rows of image | NDVI vegetation | prediction, with the legend of the mask colours."""
+    fig = _figure(figsize=(10.0, 2.6 * len(samples) + 0.6))
+    axes = fig.subplots(len(samples), 3, squeeze=False)
+    thr = result.config.ndvi_threshold
+    for row, (image, veg, pred) in zip(axes, samples, strict=True):
+        panels = (_fit(np.ascontiguousarray(image[..., :3]), 400, False),
+                  _fit(np.where(veg[..., None], np.uint8(255), np.uint8(0)).repeat(3, 2), 400, True),
+                  _fit(colour_mask(pred), 400, True))
+        titles = ("image (real)", f"weak truth: NDVI > {thr:g} (white)", f"{name}: prediction")
+        for ax, panel, title in zip(row, panels, titles, strict=True):
+            ax.imshow(panel)
+            ax.set_title(title, fontsize=9)
+            ax.set_axis_off()
+    extra: list[tuple[str, tuple[int, int, int]]] = \
+        [("vegetation (weak truth)", (255, 255, 255))] if any(v.any() for _, v, _ in samples) else []
+    class_legend(fig, extra, present=[pred for _, _, pred in samples], loc="lower center",
+                 bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle(f"{name} on real frames, WEAK TRUTH", fontsize=10)
+    return fig
 
 
 def _slug(name: str) -> str:

@@ -112,6 +112,16 @@ class Report:
     def picture(self, heading: str, rgb: np.ndarray, caption: str = "") -> Report:
         return self._img(heading, png_data_uri(rgb), caption)
 
+    def png_file(self, heading: str, path: str | Path, caption: str = "") -> Report:
+        """A PNG file already written (a plot of the report folder), embedded."""
+        try:
+            data = Path(path).read_bytes()
+        except OSError as err:
+            raise CropweedError(f"{path}: cannot read the picture for the report: {err}") from err
+        if not data.startswith(b"\x89PNG"):
+            raise InputError(f"{path}: not a PNG file")
+        return self._img(heading, "data:image/png;base64," + base64.b64encode(data).decode("ascii"), caption)
+
     def figure(self, heading: str, fig: Figure, caption: str = "") -> Report:
         return self._img(heading, figure_data_uri(fig), caption)
 

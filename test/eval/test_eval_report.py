@@ -71,3 +71,40 @@ def test_learning_curves_draw_intra_row_recall_where_validation_has_it(tmp_path:
     out = plot_learning_curves({"seq": rows_a, "base": rows_b}, tmp_path / "c.png")
     assert out.is_file() and out.stat().st_size > 0
     assert seen[0][:3] == ["seq: avg F1", "seq: intra-row weed recall", "base: avg F1"]
+
+
+def test_write_report_writes_one_self_contained_page(tmp_path: Path) -> None:
+    import re
+    image, pred, gt = _sample()
+    m = ObjectMetric()
+    m.update(pred, gt, 1e-3)
+    paths = write_report(tmp_path / "rep", {"our": m.result()}, samples=[(image, pred, gt)])
+    page = paths["html"].read_text()
+    assert paths["html"] == tmp_path / "rep" / "report.html"
+    assert "<th>avg. F1</th>" in page and "<td>our</td>" in page
+    srcs = re.findall(r'src="([^"]+)"', page)
+    assert len(srcs) == 4 and all(s.startswith("data:image/png;base64,") for s in srcs)  # montage, scores, 2 confusions
+    assert "html" not in write_report(tmp_path / "plain", m.result(), html=False)
+
+
+def test_montage_legend_lists_only_the_classes_drawn(tmp_path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from cropweed_ros.eval.report import class_legend
+    fig = Figure()
+    soil_and_crop = np.zeros((4, 4), np.uint8)
+    soil_and_crop[0, 0] = 1
+    class_legend(fig, present=[soil_and_crop])
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["soil", "crop"]
+
+
+def test_adapt_page_shows_before_and_after(tmp_path: Path) -> None:
+    before = {"soil_fp_rate": 0.05, "phantom_weeds_per_frame": 2.0, "row_crop_share": 0.5,
+              "off_row_weed_share": float("nan"), "vegetation_recall": 0.9, "frames": 6}
+    after = {**before, "soil_fp_rate": 0.001, "phantom_weeds_per_frame": 0.0}
+    summary = {"model": "held_out.pt", "from_model": "base.pt", "adaptation": {"steps": 10, "lr": 1e-4},
+               "weak_truth": {"drive": {"all": {"frames": "0..5", "before": before, "after": after}}}}
+    from cropweed_ros.eval.report import write_adapt_page
+    page = write_adapt_page(tmp_path / "rep", summary).read_text()
+    assert "before / after" in page and "<td>soil false positives (of soil pixels)</td>" in page
+    assert "<td class=\"num\">5.0 %</td><td class=\"num\">0.1 %</td>" in page and "<td>n/a</td>" in page
