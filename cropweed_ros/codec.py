@@ -2,9 +2,10 @@
 
 ROS-free: messages are built as the rosbags Jazzy typestore's classes and turned into CDR bytes
 with :func:`serialize`; the node publishes those bytes (``Publisher.publish(bytes)``), ``cropweed
-process`` writes them to bags, so both front ends emit the same bytes. Parsing is duck-typed on the
-standard field names, so it reads a rosbags message (from a bag) and an rclpy message (from a
-subscription) by the same rules. Stamps are integer nanoseconds end to end (:func:`stamp_ns`).
+process`` writes them to bags, so both front ends emit the same bytes (the five outputs of a frame:
+:mod:`cropweed_ros.outputs`; rclpy message objects, where one is needed: ``ros.convert.to_rclpy``).
+Parsing is duck-typed on the standard field names, so it reads a rosbags message (from a bag) and
+an rclpy message (from a subscription) by the same rules. Stamps are integer nanoseconds end to end (:func:`stamp_ns`).
 
 Every parse failure raises :class:`CodecError`, an :class:`~cropweed_ros.errors.InputError` with
 an :class:`InputIssue` naming the kind (the node's diagnostics key and ``cropweed process``'s skip
@@ -25,14 +26,13 @@ from .errors import InputError
 from .types import CameraModel, Pose2D, WeedTarget
 
 __all__ = [
-    "TYPESTORE", "InputIssue", "CodecError", "FOUR_CHANNEL_ENCODINGS", "COLOUR_ENCODINGS", "MONO_ENCODINGS",
-    "CHANNELS_OF", "NS", "fmt_ns", "stamp_ns", "sec_to_ns", "parse_image", "parse_rgbn", "parse_pair",
-    "parse_mono", "parse_camera_info", "parse_odometry", "header", "image_msg", "rgbn_msg", "mono_msg",
-    "camera_info_msg", "odometry_msg", "pose_array_msg", "marker_array_msg", "targets_msg",
-    "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport",
-    "serialize", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY",
-    "MARKER_ARRAY", "POINT_CLOUD2", "DIAGNOSTIC_ARRAY", "WEED_COLOUR", "NEAR_CROP_COLOUR", "TARGET_FIELDS",
-    "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "RGB_TOPIC", "NIR_TOPIC", "RGB_CAMERA_INFO_TOPIC", "ODOM_TOPIC",
+    "TYPESTORE", "InputIssue", "CodecError", "FOUR_CHANNEL_ENCODINGS", "NS", "fmt_ns", "stamp_ns", "sec_to_ns",
+    "parse_image", "parse_rgbn", "parse_pair", "parse_mono", "parse_camera_info", "parse_odometry", "header",
+    "image_msg", "rgbn_msg", "mono_msg", "camera_info_msg", "odometry_msg", "pose_array_msg", "marker_array_msg",
+    "targets_msg", "parse_targets", "diagnostic_array_msg", "parse_diagnostic_array", "DiagnosticReport",
+    "serialize", "IMAGE", "CAMERA_INFO", "ODOMETRY", "POSE_ARRAY", "MARKER_ARRAY", "POINT_CLOUD2",
+    "DIAGNOSTIC_ARRAY", "TARGET_FIELDS", "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "RGB_TOPIC", "NIR_TOPIC",
+    "RGB_CAMERA_INFO_TOPIC", "ODOM_TOPIC",
 ]
 
 #: the package's default topic names: node parameters, bag topics and the frame admission share them

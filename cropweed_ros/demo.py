@@ -80,7 +80,6 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
     from sensor_msgs.msg import PointCloud2
 
     from . import codec
-    from .ros import convert
     from .ros.launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
     from .ros.replay import BagReplayer, spin_for
 
@@ -106,7 +105,7 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
                     targets[t.id] = (t.x, t.y)
 
         def on_diag(msg: Any) -> None:
-            for rep in convert.reports_from_diagnostic_array(msg):
+            for rep in codec.parse_diagnostic_array(msg):
                 if rep.name.endswith("segmentation"):
                     with lock:
                         diags.append(dict(rep.values))
@@ -120,7 +119,7 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
         t0 = time.perf_counter()
         stats = replayer.run()
         seconds = time.perf_counter() - t0
-        masks = {k: convert.labels_from_image(m) for k, m in replayer.masks.items()}
+        masks = {k: codec.parse_mono(m) for k, m in replayer.masks.items()}
         spin_for(node, ctx, 1.5)  # one more /diagnostics period, for the summary
         node.destroy_node()
     finally:

@@ -150,7 +150,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    from cropweed_ros.ros import convert
+    from cropweed_ros import codec
     from cropweed_ros.ros.launcher import NodeProcess, resolve_executable
     from cropweed_ros.ros.replay import DEFAULT_MASK_TOPIC, BagReplayer, header_stamp_ns, spin_for
 
@@ -183,7 +183,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
 
         def on_diag(msg: Any) -> None:
             now = time.monotonic()
-            for rep in convert.reports_from_diagnostic_array(msg):
+            for rep in codec.parse_diagnostic_array(msg):
                 if rep.name.endswith("segmentation"):
                     with lock:
                         diags.append((now, dict(rep.values)))

@@ -1,8 +1,7 @@
 """ROS 2 bag files (MCAP or sqlite3) written and read with rosbags and the Jazzy typestore.
 
-The per-message converters here are the one place where sensor_msgs/Image, CameraInfo and
-nav_msgs/Odometry messages are built from and parsed into the project's types for bag files.
-No rclpy: rosbags serialises CDR itself, and the bytes deserialise with rclpy as well.
+Every message is built and parsed by :mod:`cropweed_ros.codec`, as in the node. No rclpy: rosbags
+serialises CDR itself, and the bytes deserialise with rclpy as well.
 """
 from __future__ import annotations
 
@@ -21,38 +20,13 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from .. import codec
 from ..codec import CodecError
 from ..errors import BagError
-from ..types import CameraModel, Frame, Pose2D
+from ..types import Frame, Pose2D
 
-__all__ = [
-    "BagTopics",
-    "bag_topic_names",
-    "BagSummary",
-    "TYPESTORE",
-    "IMAGE_ENCODINGS",
-    "stamp_to_msg",
-    "msg_to_stamp",
-    "image_to_msg",
-    "msg_to_image",
-    "camera_info_to_msg",
-    "msg_to_camera_model",
-    "pose_to_odometry_msg",
-    "odometry_msg_to_pose",
-    "write_bag",
-    "read_frames",
-    "read_odometry",
-    "read_odometry_checked",
-    "read_events",
-    "BagFrame",
-]
+__all__ = ["BagTopics", "bag_topic_names", "BagSummary", "TYPESTORE", "write_bag", "read_frames", "read_odometry",
+           "read_odometry_checked", "read_events", "BagFrame"]
 
 #: the ROS 2 Jazzy message definitions (the codec's)
 TYPESTORE = codec.TYPESTORE
-IMAGE = "sensor_msgs/msg/Image"
-CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
-ODOMETRY = "nav_msgs/msg/Odometry"
-#: encodings msg_to_image accepts, with their channel count
-IMAGE_ENCODINGS: dict[str, int] = {"rgba8": 4, "bgra8": 4, "8UC4": 4, "rgb8": 3, "bgr8": 3,
-                                   "mono8": 1, "8UC1": 1}
 
 
 @dataclass(frozen=True)
@@ -83,87 +57,6 @@ class BagSummary:
     end: float
 
 
-# ------------------------------------------------------------------------------------ converters
-# Thin float-seconds wrappers of :mod:`cropweed_ros.codec` (the one codec), raising BagError.
-def _bag_error(err: CodecError) -> BagError:
-    return BagError(str(err))
-
-
-def stamp_to_msg(stamp: float) -> Any:
-    """UNIX seconds -> builtin_interfaces/Time."""
-    return codec.header(codec.sec_to_ns(stamp), "").stamp
-
-
-def msg_to_stamp(msg: Any) -> float:
-    """builtin_interfaces/Time -> UNIX seconds."""
-    return msg.sec + msg.nanosec * 1e-9
-
-
-def image_to_msg(image: np.ndarray, stamp: float, frame_id: str, encoding: str | None = None) -> Any:
-    """(H, W, 4) R,G,B,NIR -> rgba8 (or bgra8); (H, W, 3) RGB -> rgb8 (or bgr8); (H, W) -> mono8."""
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise BagError(f"image at {stamp:.9f}: expected uint8, got {img.dtype}")
-    channels = 1 if img.ndim == 2 else img.shape[2]
-    enc = encoding or {4: "rgba8", 3: "rgb8", 1: "mono8"}.get(channels, "")
-    if IMAGE_ENCODINGS.get(enc) != channels:
-        raise BagError(f"image at {stamp:.9f}: cannot write {channels} channel(s) as {enc!r}")
-    ns = codec.sec_to_ns(stamp)
-    if channels == 4:
-        return codec.rgbn_msg(img, ns, frame_id, enc)
-    if enc == "bgr8":
-        img = img[..., ::-1]
-    return codec.image_msg(img, enc, ns, frame_id)
-
-
-def msg_to_image(msg: Any, topic: str = "") -> np.ndarray:
-    """sensor_msgs/Image -> (H, W, 4) R,G,B,NIR, (H, W, 3) RGB or (H, W) mono, uint8 (codec rules).
-
-    ``8UC4`` is read as R, G, B, NIR. Raises BagError naming topic and stamp otherwise.
-    """
-    enc = str(msg.encoding)
-    where = topic or str(msg.header.frame_id)
-    try:
-        if enc in codec.FOUR_CHANNEL_ENCODINGS:
-            return codec.parse_rgbn(msg, where)
-        if enc in codec.COLOUR_ENCODINGS:
-            arr = codec.parse_image(msg, codec.COLOUR_ENCODINGS, where)
-            return np.ascontiguousarray(arr[:, :, list(codec.COLOUR_ENCODINGS[enc])])
-        return codec.parse_mono(msg, where) if enc in codec.MONO_ENCODINGS else \
-            codec.parse_image(msg, IMAGE_ENCODINGS, where)  # raises: unsupported encoding
-    except CodecError as err:
-        raise _bag_error(err) from err
-
-
-def camera_info_to_msg(camera: CameraModel, stamp: float, frame_id: str) -> Any:
-    """CameraModel -> sensor_msgs/CameraInfo (plumb_bob, no distortion)."""
-    return codec.camera_info_msg(camera, codec.sec_to_ns(stamp), frame_id)
-
-
-def msg_to_camera_model(msg: Any) -> CameraModel:
-    """sensor_msgs/CameraInfo -> CameraModel (from K; distortion is ignored).
-
-    Reads ROS 2 (``k``) and ROS 1 (``K``) definitions alike.
-    """
-    try:
-        return codec.parse_camera_info(msg)
-    except CodecError as err:
-        raise _bag_error(err) from err
-
-
-def pose_to_odometry_msg(pose: Pose2D, frame_id: str = "odom", child_frame_id: str = "base_link") -> Any:
-    """Pose2D (pose in odom, twist in base_link) -> nav_msgs/Odometry."""
-    return codec.odometry_msg(pose, frame_id, child_frame_id)
-
-
-def odometry_msg_to_pose(msg: Any) -> Pose2D:
-    """nav_msgs/Odometry -> Pose2D (yaw from the quaternion)."""
-    try:
-        return codec.parse_odometry(msg)
-    except CodecError as err:
-        raise _bag_error(err) from err
-
-
 # ------------------------------------------------------------------------------------------ write
 def write_bag(path: str | Path, frames: Iterable[Frame], odometry: Iterable[Pose2D], *,
               storage: Literal["mcap", "sqlite3"] = "mcap", separate_channels: bool = False,
@@ -186,10 +79,10 @@ def write_bag(path: str | Path, frames: Iterable[Frame], odometry: Iterable[Pose
     except Exception as err:  # rosbags raises its own WriterError, OSError, ...
         raise BagError(f"{path}: cannot create bag: {err}") from err
 
-    def put(topic: str, msgtype: str, msg: Any, stamp: float) -> None:
+    def put(topic: str, msg: Any, stamp: float) -> None:
         if topic not in conns:
-            conns[topic] = writer.add_connection(topic, msgtype, typestore=TYPESTORE)
-        writer.write(conns[topic], int(round(stamp * 1e9)), TYPESTORE.serialize_cdr(msg, msgtype))
+            conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=TYPESTORE)
+        writer.write(conns[topic], int(round(stamp * 1e9)), codec.serialize(msg))
         counts[topic] = counts.get(topic, 0) + 1
         span[0], span[1] = min(span[0], stamp), max(span[1], stamp)
 
@@ -199,26 +92,24 @@ def write_bag(path: str | Path, frames: Iterable[Frame], odometry: Iterable[Pose
     try:
         for frame in frames:
             while pending is not None and pending.stamp <= frame.stamp:
-                put(topics.odometry, ODOMETRY, pose_to_odometry_msg(pending, topics.odom_frame,
-                                                                    topics.base_frame), pending.stamp)
+                put(topics.odometry, codec.odometry_msg(pending, topics.odom_frame, topics.base_frame), pending.stamp)
                 n_odom += 1
                 pending = next(odom_iter, None)
             t, fid = frame.stamp, frame.frame_id
-            img = frame.image
+            ns, img = codec.sec_to_ns(t), frame.image
             if img.shape[2] == 4:
-                put(topics.image, IMAGE, image_to_msg(img, t, fid, "rgba8"), t)
-                put(topics.camera_info, CAMERA_INFO, camera_info_to_msg(frame.camera, t, fid), t)
+                put(topics.image, codec.rgbn_msg(img, ns, fid), t)
+                put(topics.camera_info, codec.camera_info_msg(frame.camera, ns, fid), t)
             if separate_channels or img.shape[2] == 3:
-                put(topics.rgb, IMAGE, image_to_msg(np.ascontiguousarray(img[..., :3]), t, fid, "rgb8"), t)
-                put(topics.rgb_camera_info, CAMERA_INFO, camera_info_to_msg(frame.camera, t, fid), t)
+                put(topics.rgb, codec.image_msg(img[..., :3], "rgb8", ns, fid), t)
+                put(topics.rgb_camera_info, codec.camera_info_msg(frame.camera, ns, fid), t)
             if separate_channels and img.shape[2] == 4:
-                put(topics.nir, IMAGE, image_to_msg(np.ascontiguousarray(img[..., 3]), t, fid, "mono8"), t)
+                put(topics.nir, codec.mono_msg(np.ascontiguousarray(img[..., 3]), ns, fid), t)
             if frame.labels is not None:
-                put(topics.labels, IMAGE, image_to_msg(frame.labels.astype(np.uint8), t, fid, "mono8"), t)
+                put(topics.labels, codec.mono_msg(frame.labels.astype(np.uint8), ns, fid), t)
             n_frames += 1
         while pending is not None:
-            put(topics.odometry, ODOMETRY, pose_to_odometry_msg(pending, topics.odom_frame,
-                                                                topics.base_frame), pending.stamp)
+            put(topics.odometry, codec.odometry_msg(pending, topics.odom_frame, topics.base_frame), pending.stamp)
             n_odom += 1
             pending = next(odom_iter, None)
     finally:

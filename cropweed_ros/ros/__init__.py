@@ -1,6 +1,6 @@
 """ros layer: the only place rclpy and ROS message packages are imported.
 
-``convert`` (messages <-> the package's types), ``node`` (the ``segmenter`` node), ``replay``
+``convert`` (codec messages as rclpy messages), ``node`` (the ``segmenter`` node), ``replay``
 (``cropweed replay``), and the ROS-free helpers ``params``, ``pairing``, ``stats``, ``launcher``.
 Nothing is imported here, so ``params`` and ``launcher`` work without rclpy.
 """

@@ -1,6 +1,6 @@
 """The ``segmenter`` node: a thin rclpy adapter around :class:`~cropweed_ros.pipeline.Pipeline`.
 
-Callbacks only convert and check messages (:mod:`.convert`) and hand frames to one worker thread,
+Callbacks only read and check messages (:mod:`cropweed_ros.cdr`, :mod:`cropweed_ros.codec`) and hand frames to one worker thread,
 which owns the pipeline (it is not thread-safe), feeds it the odometry received so far and
 publishes the results with the input image's header. Policies: ``latest`` (live; one pending
 frame, a newer frame replaces it and the replaced one is counted as dropped) and ``lockstep``
@@ -46,7 +46,6 @@ from ..pipeline import FrameResult, Pipeline
 from ..pipeline.feeder import Admitted, Event, FrameFeeder, Rejected
 from ..pipeline.lockstep import odometry_ready
 from ..types import Pose2D
-from . import convert
 from .entry import run_node
 from .pairing import LatestMailbox, Mailbox, QueueMailbox
 from .parameters import coerce, declare_dataclass
@@ -348,7 +347,7 @@ class SegmenterNode(Node):
 
     # --- diagnostics --------------------------------------------------------------------------------
 
-    def diagnostics_report(self) -> convert.DiagnosticReport:
+    def diagnostics_report(self) -> codec.DiagnosticReport:
         snap = self.stats.snapshot(new_period=True)
         values: list[tuple[str, str]] = [
             ("frames received", str(snap.received)),
@@ -373,8 +372,8 @@ class SegmenterNode(Node):
         values += [(f"pipeline.{k}", str(v)) for k, v in dict(self._pipe_counters).items()]
         level, message = health(snap, HealthConfig(window_s=self.params.diagnostics_window,
                                                    min_rate_hz=self.params.min_rate, lockstep=self._lockstep))
-        return convert.DiagnosticReport(f"{self.get_name()}: segmentation", level, message,
-                                        self.get_fully_qualified_name(), tuple(values))
+        return codec.DiagnosticReport(f"{self.get_name()}: segmentation", level, message,
+                                      self.get_fully_qualified_name(), tuple(values))
 
     def publish_diagnostics(self) -> None:
         self.pub_diag.publish(codec.serialize(codec.diagnostic_array_msg([self.diagnostics_report()],

@@ -43,7 +43,6 @@ from ..actuator.params import STAMPER_SPECS, StamperParams, check_stamper_params
 from ..actuator.scheduler import Scheduler, SchedulerConfig, Target, Trigger
 from ..errors import BagError, ConfigError, CropweedError, InputError
 from ..types import CameraMount
-from . import convert
 from .entry import run_node
 from .launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
 from .parameters import coerce, declare_dataclass
@@ -62,7 +61,7 @@ def targets_from_data(msg: Any, odom_frame: str, topic: str = "targets") -> tupl
     here whatever ``skip_near_crop`` says; data in another frame than ``odom_frame`` raises
     ConversionError."""
     if str(msg.header.frame_id) != odom_frame:
-        raise convert.ConversionError(codec.InputIssue.ENCODING, f"{topic}: targets are in frame "
+        raise codec.CodecError(codec.InputIssue.ENCODING, f"{topic}: targets are in frame "
                                       f"{msg.header.frame_id!r}, expected {odom_frame!r}", topic)
     stamp = codec.stamp_ns(msg.header.stamp, topic) / codec.NS
     out = [Target(r.id, r.x, r.y, stamp, r.near_crop) for r in codec.parse_targets(msg, topic) if not r.withheld]
@@ -151,21 +150,21 @@ class StamperNode(Node):
                 targets = [t for t in targets if not t.near_crop]
             with self._lock:
                 self.scheduler.update_targets(targets)
-        except convert.ConversionError as err:
+        except codec.CodecError as err:
             self._fail(err.kind, str(err))
         except CropweedError as err:
             self._fail(type(err).__name__, f"{self.params.targets_topic}: {err}")
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            pose = convert.pose_from_odometry(msg, self.params.odom_topic)
+            pose = codec.parse_odometry(msg, self.params.odom_topic)
             with self._lock:
                 resets = self.scheduler.counters.resets
                 triggers = self.scheduler.add_odometry(pose)
                 if self.scheduler.counters.resets != resets:
                     self._fail("odom_reset", f"{self.params.odom_topic}: odometry discontinuity at "
                                              f"{pose.stamp:.3f} s; pending targets forgotten")
-        except convert.ConversionError as err:
+        except codec.CodecError as err:
             self._fail(err.kind, str(err))
             return
         except InputError as err:
@@ -175,7 +174,7 @@ class StamperNode(Node):
             self.pub_trigger.publish(trigger_message(t))
 
     # --- diagnostics --------------------------------------------------------------------------------
-    def diagnostics_report(self) -> convert.DiagnosticReport:
+    def diagnostics_report(self) -> codec.DiagnosticReport:
         with self._lock:
             counts = self.scheduler.counters.as_dict()
             pending = self.scheduler.pending
@@ -189,12 +188,12 @@ class StamperNode(Node):
             level, message = 1, "no odometry received yet"
         else:
             level, message = 0, f"ok, {counts['fired']} stamps"
-        return convert.DiagnosticReport(f"{self.get_name()}: stamp scheduler", level, message,
-                                        self.get_fully_qualified_name(), tuple(values))
+        return codec.DiagnosticReport(f"{self.get_name()}: stamp scheduler", level, message,
+                                      self.get_fully_qualified_name(), tuple(values))
 
     def publish_diagnostics(self) -> None:
-        self.pub_diag.publish(convert.diagnostic_array([self.diagnostics_report()],
-                                                       self.get_clock().now().to_msg()))
+        self.pub_diag.publish(codec.serialize(codec.diagnostic_array_msg([self.diagnostics_report()],
+                                                                         self.get_clock().now().nanoseconds)))
 
 
 def _arg_parser() -> argparse.ArgumentParser:
@@ -259,7 +258,7 @@ def run_nodes_on_bag(bag: Path, model: Path, cfg: SchedulerConfig, workdir: Path
                 triggers.append(trigger_from_message(msg))
 
         def on_diag(msg: DiagnosticArray) -> None:
-            for r in convert.reports_from_diagnostic_array(msg):
+            for r in codec.parse_diagnostic_array(msg):
                 mine = counts if r.name.startswith(f"{NODE_NAME}:") else \
                     seg_counts if r.name.startswith("segmenter:") else None
                 if mine is not None:

@@ -15,7 +15,7 @@ from cropweed_ros.bags.process import (
     merge_metrics,
     process_bag,
 )
-from cropweed_ros.bags.rosbag_io import TYPESTORE, msg_to_image, write_bag
+from cropweed_ros.bags.rosbag_io import TYPESTORE, write_bag
 from cropweed_ros.cli import main
 from cropweed_ros.errors import BagError
 from cropweed_ros.model.inference import ModelRunner
@@ -84,7 +84,7 @@ def test_process_one_bag_equals_the_pipeline(tmp_path: Path, model: Path, capsys
                                   strict=True):
         res = pipe.process(Frame(frame.image, frame.stamp, frame.camera))
         assert mask.encoding == "mono8"
-        np.testing.assert_array_equal(msg_to_image(mask), res.labels)
+        np.testing.assert_array_equal(codec.parse_mono(mask), res.labels)
         assert poses.header.frame_id == "odom"
         assert [(p.position.x, p.position.y) for p in poses.poses] == [(t.x, t.y) for t in res.targets]
         data = codec.parse_targets(msgs["/segmenter/targets"][len(pipe_ids)])

@@ -15,18 +15,9 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
+from cropweed_ros import codec
 from cropweed_ros.bags.process import ProcessOptions, _device, find_bags, process_bag
-from cropweed_ros.bags.rosbag_io import (
-    TYPESTORE,
-    BagTopics,
-    camera_info_to_msg,
-    image_to_msg,
-    msg_to_camera_model,
-    msg_to_image,
-    read_frames,
-    stamp_to_msg,
-    write_bag,
-)
+from cropweed_ros.bags.rosbag_io import TYPESTORE, BagTopics, read_frames, write_bag
 from cropweed_ros.cli import main
 from cropweed_ros.errors import BagError, ConfigError
 from cropweed_ros.pipeline import Pipeline
@@ -80,8 +71,8 @@ def _ros1_bag(ros2: Path, out: Path, rgb_encoding: str = "bgr8") -> Path:
         for conn, ns, raw in reader.messages([c for c in reader.connections if c.topic in keep]):
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == t.rgb and rgb_encoding == "bgr8":
-                rgb = msg_to_image(msg)
-                msg = image_to_msg(rgb, ns * 1e-9, msg.header.frame_id, "bgr8")
+                rgb = codec.parse_image(msg, ["rgb8"])
+                msg = codec.image_msg(rgb[..., ::-1], "bgr8", codec.stamp_ns(msg.header.stamp), msg.header.frame_id)
             seq = seqs[conn.topic] = seqs.get(conn.topic, -1) + 1
             writer.write(conns[conn.topic], ns, ROS1.serialize_ros1(_to_ros1(msg, seq), conn.msgtype))
     return out
@@ -90,7 +81,7 @@ def _ros1_bag(ros2: Path, out: Path, rgb_encoding: str = "bgr8") -> Path:
 def _masks(bag: Path) -> list[np.ndarray]:
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         conns = [c for c in reader.connections if c.topic == LABELS]
-        return [msg_to_image(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(conns)]
+        return [codec.parse_mono(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(conns)]
 
 
 # ----------------------------------------------------------------------------------------- ROS 1
@@ -205,10 +196,9 @@ def test_corrupt_message_names_topic_and_time(tmp_path: Path, model: Path,
     info = writer.add_connection("/camera/rgbn/camera_info", "sensor_msgs/msg/CameraInfo", typestore=TYPESTORE)
     for i, f in enumerate(frames):
         ns = int(round(f.stamp * 1e9))
-        raw = TYPESTORE.serialize_cdr(image_to_msg(f.image, f.stamp, "camera"), msgtype)
+        raw = codec.serialize(codec.rgbn_msg(f.image, ns, "camera"))
         writer.write(conn, ns, raw[:40] if i == 3 else raw)
-        writer.write(info, ns, TYPESTORE.serialize_cdr(camera_info_to_msg(f.camera, f.stamp, "camera"),
-                                                       "sensor_msgs/msg/CameraInfo"))
+        writer.write(info, ns, codec.serialize(codec.camera_info_msg(f.camera, ns, "camera")))
     writer.close()
     where = rf"{topic} @ {frames[3].stamp:.9f}".replace(".", r"\.")
     with pytest.raises(BagError, match=rf"broken: {where}: cannot deserialise .*corrupt message"):
@@ -230,18 +220,18 @@ def test_corrupt_message_names_topic_and_time(tmp_path: Path, model: Path,
     _no_output(tmp_path, out)
 
 
-def test_ros1_camera_info_without_k_is_a_bag_error() -> None:
+def test_ros1_camera_info_without_k_is_rejected() -> None:
     msg = ROS1.types["sensor_msgs/msg/CameraInfo"]
-    hdr = ROS1.types["std_msgs/msg/Header"](seq=0, stamp=stamp_to_msg(1.5), frame_id="c")
+    hdr = ROS1.types["std_msgs/msg/Header"](seq=0, stamp=codec.header(codec.sec_to_ns(1.5), "").stamp, frame_id="c")
     roi = ROS1.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                           do_rectify=False)
     good = msg(header=hdr, height=96, width=128, distortion_model="plumb_bob", D=np.zeros(5),
                K=np.array([100.0, 0, 63.5, 0, 101.0, 47.5, 0, 0, 1]), R=np.eye(3).ravel(), P=np.zeros(12),
                binning_x=0, binning_y=0, roi=roi)
-    cam = msg_to_camera_model(good)
+    cam = codec.parse_camera_info(good)
     assert (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy) == (128, 96, 100.0, 101.0, 63.5, 47.5)
-    with pytest.raises(BagError, match=r"camera_info @ 1\.500000000: expected a 9-element K, got 0"):
-        msg_to_camera_model(dataclasses.replace(good, K=np.zeros(0)))
+    with pytest.raises(codec.CodecError, match=r"camera_info @ 1\.500000000: expected a 9-element K, got 0"):
+        codec.parse_camera_info(dataclasses.replace(good, K=np.zeros(0)))
 
 
 # ---------------------------------------------------------------------------------- interrupted

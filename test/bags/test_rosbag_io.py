@@ -1,4 +1,5 @@
-"""Bag writing/reading with rosbags: converter round trips, bag round trips, rclpy interop, errors."""
+"""Bag writing/reading with rosbags: bag round trips, rclpy interop, errors (message round trips:
+test/test_codec.py)."""
 from __future__ import annotations
 
 import math
@@ -8,16 +9,10 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from cropweed_ros import codec
 from cropweed_ros.bags.rosbag_io import (
-    IMAGE,
     TYPESTORE,
     BagTopics,
-    camera_info_to_msg,
-    image_to_msg,
-    msg_to_camera_model,
-    msg_to_image,
-    odometry_msg_to_pose,
-    pose_to_odometry_msg,
     read_frames,
     read_odometry,
     write_bag,
@@ -25,13 +20,9 @@ from cropweed_ros.bags.rosbag_io import (
 from cropweed_ros.errors import BagError
 from cropweed_ros.sim.config import preset
 from cropweed_ros.sim.simulator import Simulator
-from cropweed_ros.types import CameraModel, Frame, Pose2D
+from cropweed_ros.types import Frame, Pose2D
 
 STAMP = 1462871945.078065135
-
-
-def _cdr(msg, msgtype: str = IMAGE):
-    return TYPESTORE.deserialize_cdr(TYPESTORE.serialize_cdr(msg, msgtype), msgtype)
 
 
 @pytest.fixture(scope="module")
@@ -44,50 +35,6 @@ def sim() -> Simulator:
 def _drive(sim: Simulator, n: int = 3) -> tuple[list[Frame], list[Pose2D]]:
     frames = list(sim.frames(n))
     return frames, sim.odometry(frames[-1].stamp + 0.2)
-
-
-@pytest.mark.parametrize("channels,encoding", [(4, "rgba8"), (4, "bgra8"), (3, "rgb8"), (3, "bgr8"),
-                                               (1, "mono8")])
-def test_image_round_trip(channels: int, encoding: str) -> None:
-    rng = np.random.default_rng(0)
-    shape = (5, 7) if channels == 1 else (5, 7, channels)
-    img = rng.integers(0, 256, shape, dtype=np.uint8)
-    msg = _cdr(image_to_msg(img, STAMP, "cam", encoding))
-    assert msg.encoding == encoding and msg.step == 7 * channels
-    assert msg.header.stamp.sec == 1462871945 and msg.header.frame_id == "cam"
-    np.testing.assert_array_equal(msg_to_image(msg), img)
-
-
-def test_8uc4_is_rgbn_and_padded_rows() -> None:
-    img = np.arange(2 * 3 * 4, dtype=np.uint8).reshape(2, 3, 4)
-    msg = image_to_msg(img, STAMP, "cam", "rgba8")
-    msg.encoding = "8UC4"
-    np.testing.assert_array_equal(msg_to_image(msg), img)
-    padded = np.zeros((2, 16), np.uint8)
-    padded[:, :12] = img.reshape(2, 12)
-    msg.data, msg.step = padded.reshape(-1), 16
-    np.testing.assert_array_equal(msg_to_image(msg), img)
-
-
-def test_unknown_encoding_names_topic_and_stamp() -> None:
-    msg = image_to_msg(np.zeros((2, 2), np.uint8), STAMP, "cam")
-    msg.encoding = "yuv422"
-    with pytest.raises(BagError, match=r"/cam/x @ 1462871945\.078.*'yuv422'"):
-        msg_to_image(msg, "/cam/x")
-    with pytest.raises(BagError, match="cannot write 3 channel"):
-        image_to_msg(np.zeros((2, 2, 3), np.uint8), STAMP, "cam", "mono8")
-
-
-def test_camera_info_and_odometry_round_trip() -> None:
-    cam = CameraModel(512, 384, 849.4, 854.7, 256.2, 190.8)
-    info = _cdr(camera_info_to_msg(cam, STAMP, "cam"), "sensor_msgs/msg/CameraInfo")
-    assert msg_to_camera_model(info) == cam
-    assert info.distortion_model == "plumb_bob" and len(info.p) == 12
-    pose = Pose2D(STAMP, -302.27, 439.8, -2.3448, 0.266, -0.0027, 0.0004)
-    back = odometry_msg_to_pose(_cdr(pose_to_odometry_msg(pose), "nav_msgs/msg/Odometry"))
-    assert back.stamp == pytest.approx(STAMP, abs=1e-6)
-    for name in ("x", "y", "yaw", "vx", "vy", "wz"):
-        assert getattr(back, name) == pytest.approx(getattr(pose, name), abs=1e-9)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -124,7 +71,7 @@ def test_separate_channels(tmp_path: Path, sim: Simulator) -> None:
     with AnyReader([tmp_path / "bag"], default_typestore=TYPESTORE) as reader:
         encs = {}
         for conn, _, raw in reader.messages():
-            if conn.msgtype == IMAGE:
+            if conn.msgtype == codec.IMAGE:
                 encs[conn.topic] = reader.deserialize(raw, conn.msgtype).encoding
     assert encs == {t.image: "rgba8", t.rgb: "rgb8", t.nir: "mono8", t.labels: "mono8"}
 

@@ -17,13 +17,14 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
+from cropweed_ros import codec  # noqa: E402
 from cropweed_ros.bags.rosbag_io import read_frames, read_odometry, write_bag  # noqa: E402
 from cropweed_ros.errors import ModelLoadError  # noqa: E402
 from cropweed_ros.model import default_model_path  # noqa: E402
 from cropweed_ros.model.inference import ModelRunner  # noqa: E402
 from cropweed_ros.pipeline import Pipeline  # noqa: E402
 from cropweed_ros.pipeline.lockstep import lockstep  # noqa: E402
-from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.convert import to_rclpy  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.params import SegmenterParams  # noqa: E402
 from cropweed_ros.ros.replay import BagReplayer  # noqa: E402
@@ -93,7 +94,7 @@ def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_pat
         assert sorted(replayer.masks) == sorted(offline)
         for stamp, msg in replayer.masks.items():
             assert (msg.encoding, msg.width, msg.height) == ("mono8", 128, 96)
-            np.testing.assert_array_equal(convert.labels_from_image(msg), offline[stamp],
+            np.testing.assert_array_equal(codec.parse_mono(msg), offline[stamp],
                                           err_msg=f"mask at {stamp} ns")
 
         # bad input to the running node: counted, and the next good frame is still served
@@ -102,10 +103,10 @@ def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_pat
         wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
         first = next(iter(read_frames(bag, with_labels=False)))
         t_bad, t_good = first.stamp + 100.0, first.stamp + 101.0
-        bad = convert.image_from_rgbn(first.image, convert.make_header(t_bad, "cam"))
+        bad = to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(t_bad), "cam"))
         bad.encoding = "rgb8"
         pub.publish(bad)
-        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(t_good, "cam")))
+        pub.publish(to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(t_good), "cam")))
         good_ns = int(round(t_good * 1e9))
         wait_for(lambda: good_ns in replayer.masks, timeout=20.0, what="mask of the good frame")
 
@@ -227,21 +228,21 @@ def test_frames_lost_before_the_node_are_counted(sim_bag, tiny_model: Path, ros_
         info = probe.create_publisher(CameraInfo, "/camera/rgbn/camera_info", KEEP_ALL)
         wait_for(lambda: info.get_subscription_count() > 0, what="segmenter camera_info subscription")
         first = next(iter(read_frames(bag, with_labels=False)))
-        info.publish(convert.camera_info_from_model(first.camera, convert.make_header(first.stamp, "cam")))
+        info.publish(to_rclpy(codec.camera_info_msg(first.camera, codec.sec_to_ns(first.stamp), "cam")))
 
         def counted() -> dict[str, str]:
             return last_status(diags)
 
         # one frame first: the node has seen the publisher's first sequence number (frames sent
         # before a subscriber matched are not "lost", and cannot be told apart)
-        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp, "cam")))
+        pub.publish(to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(first.stamp), "cam")))
         wait_for(lambda: counted().get("frames received") == "1", timeout=20.0, what="the first frame")
         sent = 41
         for k in range(1, sent):
-            pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp + 0.1 * k, "cam")))
+            pub.publish(to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(first.stamp + 0.1 * k), "cam")))
         import time
         time.sleep(1.0)
-        pub.publish(convert.image_from_rgbn(first.image, convert.make_header(first.stamp + 10.0, "cam")))
+        pub.publish(to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(first.stamp + 10.0), "cam")))
         sent += 1  # the last one reveals a gap at the end of the burst
 
         wait_for(lambda: int(counted().get("frames received", "0")) + int(counted().get("dropped.lost", "0"))

@@ -18,9 +18,10 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import serialize_message as raw  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
+from cropweed_ros import codec  # noqa: E402
 from cropweed_ros.model.inference import ModelRunner  # noqa: E402
 from cropweed_ros.pipeline import Pipeline  # noqa: E402
-from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.convert import to_rclpy  # noqa: E402
 from cropweed_ros.ros.node import SegmenterNode  # noqa: E402
 from cropweed_ros.ros.params import PARAM_SPECS, SegmenterParams  # noqa: E402
 from cropweed_ros.types import Frame  # noqa: E402
@@ -59,15 +60,15 @@ class Harness:
         wait_for(lambda: self.node.pub_mask.get_subscription_count() > 0, what="probe subscription")
 
     def camera_info(self) -> None:
-        self.node._on_camera_info(raw(convert.camera_info_from_model(CAMERA, convert.make_header(0.0, "cam"))))
+        self.node._on_camera_info(raw(to_rclpy(codec.camera_info_msg(CAMERA, codec.sec_to_ns(0.0), "cam"))))
 
     def image(self, img: np.ndarray, t: float, encoding: str = "rgba8") -> Image:
-        msg = convert.image_from_rgbn(img, convert.make_header(t, "cam"), encoding)
+        msg = to_rclpy(codec.rgbn_msg(img, codec.sec_to_ns(t), "cam", encoding))
         self.node._on_rgbn(raw(msg))
         return msg
 
     def odom(self, t: float) -> None:
-        self.node._on_odom(raw(convert.odometry_from_pose(pose(t))))
+        self.node._on_odom(raw(to_rclpy(codec.odometry_msg(pose(t)))))
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -151,8 +152,8 @@ def test_masks_equal_offline_pipeline(harness_factory, runner) -> None:
         offline.add_odometry(pose(t - 0.03))
         offline.add_odometry(pose(t + 0.03))
         expected = offline.process(Frame(img, t, CAMERA)).labels
-        assert msg.header.frame_id == "cam" and convert.stamp_to_sec(msg.header.stamp) == pytest.approx(t)
-        np.testing.assert_array_equal(convert.labels_from_image(msg), expected, err_msg=f"frame {i}")
+        assert msg.header.frame_id == "cam" and codec.stamp_ns(msg.header.stamp) / codec.NS == pytest.approx(t)
+        np.testing.assert_array_equal(codec.parse_mono(msg), expected, err_msg=f"frame {i}")
     assert h.node.stats.snapshot().dropped == {}
     assert h.node.pipeline.counters.frames_without_pose == 0
 
@@ -178,10 +179,10 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
     if kind != "no_camera_info":
         h.camera_info()
     if kind in ("encoding", "step", "size", "empty"):
-        msg = convert.image_from_rgbn(img, convert.make_header(1.0, "cam"))
+        msg = to_rclpy(codec.rgbn_msg(img, codec.sec_to_ns(1.0), "cam"))
         h.node._on_rgbn(raw(_bad_image(kind, msg)))
     elif kind == "odometry":
-        bad = convert.odometry_from_pose(pose(1.0))
+        bad = to_rclpy(codec.odometry_msg(pose(1.0)))
         bad.pose.pose.position.y = math.inf
         h.node._on_odom(raw(bad))
     elif kind == "no_camera_info":
@@ -189,7 +190,7 @@ def test_bad_input_is_counted_and_next_frame_served(harness_factory, runner, kin
         h.image(img, 1.0)  # kept until the CameraInfo comes
         h.camera_info()
         wait_for(lambda: len(h.masks) == 1, what="the mask of the frame that waited for CameraInfo")
-        assert convert.stamp_to_sec(h.masks[0].header.stamp) == pytest.approx(1.0)
+        assert codec.stamp_ns(h.masks[0].header.stamp) / codec.NS == pytest.approx(1.0)
     elif kind == "stamp_order":
         h.image(img, 1.5)
         wait_for(lambda: len(h.masks) == 1, what="first mask")
@@ -247,7 +248,7 @@ def test_latest_policy_drops_older_pending_frame(harness_factory, tiny_model) ->
     h.image(imgs[2], 1.2)  # replaces 1.1, which is dropped
     gated.gate.set()
     wait_for(lambda: len(h.masks) == 2 and h.node.stats.processed == 2, what="2 masks")
-    assert [convert.stamp_to_sec(m.header.stamp) for m in h.masks] == pytest.approx([1.0, 1.2])
+    assert [codec.stamp_ns(m.header.stamp) / codec.NS for m in h.masks] == pytest.approx([1.0, 1.2])
     snap = h.node.stats.snapshot()
     assert snap.dropped == {"busy": 1} and snap.received == 3 and snap.processed == 2
 
@@ -258,8 +259,8 @@ def test_separate_mode_pairs_by_stamp(harness_factory, runner) -> None:
     img = frames(1)[0]
 
     def pair(t_rgb: float, t_nir: float) -> None:
-        h.node._on_rgb(raw(convert.image_from_array(img[:, :, 2::-1], "bgr8", convert.make_header(t_rgb, "cam"))))
-        h.node._on_nir(raw(convert.image_from_array(img[:, :, 3], "mono8", convert.make_header(t_nir, "cam"))))
+        h.node._on_rgb(raw(to_rclpy(codec.image_msg(img[:, :, 2::-1], "bgr8", codec.sec_to_ns(t_rgb), "cam"))))
+        h.node._on_nir(raw(to_rclpy(codec.image_msg(img[:, :, 3], "mono8", codec.sec_to_ns(t_nir), "cam"))))
 
     pair(1.0, 1.004)
     wait_for(lambda: len(h.masks) == 1, what="paired mask")
@@ -270,7 +271,7 @@ def test_separate_mode_pairs_by_stamp(harness_factory, runner) -> None:
     assert snap.dropped.get("unpaired", 0) == 2
     offline = Pipeline(runner, SegmenterParams().pipeline_config())
     expected = offline.process(Frame(img, 1.0, CAMERA)).labels
-    np.testing.assert_array_equal(convert.labels_from_image(h.masks[0]), expected)
+    np.testing.assert_array_equal(codec.parse_mono(h.masks[0]), expected)
 
 
 def test_overlay_only_while_subscribed(harness_factory, runner) -> None:
@@ -296,9 +297,9 @@ def test_diagnostics_published(harness_factory, runner) -> None:
     h.probe.create_subscription(DiagnosticArray, "/diagnostics", got.append, 10)
     h.camera_info()
     h.image(frames(1)[0], 1.0)
-    wait_for(lambda: any(dict(convert.reports_from_diagnostic_array(m)[0].values)["frames processed"] == "1"
+    wait_for(lambda: any(dict(codec.parse_diagnostic_array(m)[0].values)["frames processed"] == "1"
                          for m in got), what="diagnostics with one processed frame")
-    values = dict(convert.reports_from_diagnostic_array(got[-1])[0].values)
+    values = dict(codec.parse_diagnostic_array(got[-1])[0].values)
     for key in ("rate (Hz)", "model latency (ms)", "end-to-end latency (ms)", "queue wait (ms)", "frames received",
                 "frames dropped", "history fill"):
         assert key in values
@@ -371,7 +372,10 @@ from sensor_msgs.msg import Image
 from cropweed_ros.model.artifact import ModelMetadata, export_model
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
-from cropweed_ros.ros import convert
+from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
+from cropweed_ros import codec
+from cropweed_ros.ros.convert import to_rclpy
 from cropweed_ros.ros.node import SegmenterNode
 from cropweed_ros.types import CameraModel
 from rclpy.serialization import serialize_message as raw
@@ -388,11 +392,11 @@ model = export_model(SequentialFCN(cfg), ModelMetadata(network=cfg, input_width=
 rclpy.init()
 node = SegmenterNode(ModelRunner.from_artifact(model, expect_channels=4))
 cam = CameraModel(128, 96, 212.5, 212.5, 63.5, 47.5)
-node._on_camera_info(raw(convert.camera_info_from_model(cam, convert.make_header(0.0, "cam"))))
+node._on_camera_info(raw(to_rclpy(codec.camera_info_msg(cam, codec.sec_to_ns(0.0), "cam"))))
 img = np.random.default_rng(0).integers(0, 256, (96, 128, 4), dtype=np.uint8)
 
 def good(t, n):
-    node._on_rgbn(raw(convert.image_from_rgbn(img, convert.make_header(t, "cam"))))
+    node._on_rgbn(raw(to_rclpy(codec.rgbn_msg(img, codec.sec_to_ns(t), "cam"))))
     end = time.monotonic() + 30
     while node.stats.processed < n and time.monotonic() < end:
         time.sleep(0.01)
@@ -401,7 +405,7 @@ for k in range(5):
     good(1.0 + k, k + 1)
 gc.collect()
 base = rss()
-msg = Image(header=convert.make_header(10.0, "cam"), height=4000, width=6000, encoding="rgba8", step=24000)
+msg = Image(header=Header(stamp=Time(sec=10), frame_id="cam"), height=4000, width=6000, encoding="rgba8", step=24000)
 msg.data = bytes(6000 * 4000 * 4)
 data = raw(msg)  # what a raw subscription hands the callback
 del msg

@@ -16,9 +16,10 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
+from cropweed_ros import codec  # noqa: E402
 from cropweed_ros.bags.rosbag_io import TYPESTORE, write_bag  # noqa: E402
 from cropweed_ros.errors import BagError  # noqa: E402
-from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.convert import to_rclpy  # noqa: E402
 from cropweed_ros.ros.replay import BagReplayer, header_stamp_ns, message_class, ros2_bag  # noqa: E402
 from cropweed_ros.types import Frame  # noqa: E402
 
@@ -90,16 +91,17 @@ class EchoSegmenter:
         self.node.create_subscription(Image, "/camera/rgbn/image_raw", self._on_image, KEEP_ALL)
         from nav_msgs.msg import Odometry
         self.node.create_subscription(Odometry, "/odom", lambda m: self.odom.append(
-            convert.stamp_to_sec(m.header.stamp)), KEEP_ALL)
+            codec.stamp_ns(m.header.stamp) / codec.NS), KEEP_ALL)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
     def _on_image(self, msg: Image) -> None:
-        self.seen.append(convert.stamp_to_sec(msg.header.stamp))
+        self.seen.append(codec.stamp_ns(msg.header.stamp) / codec.NS)
         # lockstep: the odometry past this image must already be here or on its way
-        self.pub.publish(convert.image_from_labels(np.zeros((2, 2), np.uint8), msg.header))
+        self.pub.publish(to_rclpy(codec.mono_msg(np.zeros((2, 2), np.uint8), codec.stamp_ns(msg.header.stamp),
+                                                 msg.header.frame_id)))
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -172,7 +174,7 @@ def test_rate_replay_delivers_with_keep_all_subscriber(tmp_path: Path, rclpy_con
         sub_node.destroy_node()
         th.join(5.0)
     assert stats.published == 3 * 2 + 30 and stats.seconds >= (1.0 / 20.0)
-    np.testing.assert_array_equal(convert.rgbn_from_image(got[1]), frames(3)[1])
+    np.testing.assert_array_equal(codec.parse_rgbn(got[1]), frames(3)[1])
 
 
 def test_cli_registered() -> None:

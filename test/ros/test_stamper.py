@@ -3,6 +3,7 @@ targets (true weed positions of a simulated drive) published as the segmenter's 
 odometry; every targeted weed is stamped exactly once and no crop is hit."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import sys
@@ -22,11 +23,12 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
+from cropweed_ros import codec  # noqa: E402
 from cropweed_ros.actuator.fieldscore import drive_for, oracle_batches, run_schedule, score_drive  # noqa: E402
 from cropweed_ros.actuator.scheduler import Scheduler, SchedulerConfig, Trigger  # noqa: E402
 from cropweed_ros.errors import BagError  # noqa: E402
 from cropweed_ros.pipeline import WeedTarget  # noqa: E402
-from cropweed_ros.ros import convert  # noqa: E402
+from cropweed_ros.ros.convert import to_rclpy  # noqa: E402
 from cropweed_ros.ros.launcher import resolve_executable  # noqa: E402
 from cropweed_ros.ros.stamper import (  # noqa: E402
     stamper_params_for,
@@ -53,18 +55,17 @@ def _weed_targets(batch) -> list[WeedTarget]:
 def test_target_data_and_trigger_conversion() -> None:
     targets = [WeedTarget(3, 1.0, -0.2, 2e-4, 0.9, False, 5.0, 2, 10.0, 20.0),
                WeedTarget(4, 1.5, 0.1, 2e-4, 0.8, True, 5.0, 1, 30.0, 20.0)]
-    msg = convert.targets_data_from_targets(targets, convert.make_header(5.0, "odom"))  # nothing withheld
+    msg = to_rclpy(codec.targets_msg(targets, codec.sec_to_ns(5.0), "odom"))  # nothing withheld
     parsed, near = targets_from_data(msg, "odom")
     assert [(t.id, t.x, t.y, t.near_crop) for t in parsed] == [(3, 1.0, -0.2, False), (4, 1.5, 0.1, True)]
     assert near == 1 and parsed[0].stamp == pytest.approx(5.0)
-    held = convert.targets_data_from_targets(targets[:1], convert.make_header(5.0, "odom"), withheld=targets[1:])
+    both = [targets[0], dataclasses.replace(targets[1], withheld=True)]
+    held = to_rclpy(codec.targets_msg(both, codec.sec_to_ns(5.0), "odom"))
     assert [t.id for t in targets_from_data(held, "odom")[0]] == [3]  # a withheld target is never scheduled
-    from cropweed_ros import codec
-    records = codec.parse_targets(convert.targets_data_from_targets(targets[:1], convert.make_header(5.0, "odom"),
-                                                                    withheld=targets[1:]))
+    records = codec.parse_targets(held)
     assert [(r.id, r.near_crop, r.withheld) for r in records] == [(3, False, False), (4, True, True)]
-    with pytest.raises(convert.ConversionError, match="frame 'map', expected 'odom'"):
-        targets_from_data(convert.targets_data_from_targets(targets, convert.make_header(5.0, "map")), "odom")
+    with pytest.raises(codec.CodecError, match="frame 'map', expected 'odom'"):
+        targets_from_data(to_rclpy(codec.targets_msg(targets, codec.sec_to_ns(5.0), "map")), "odom")
     trig = Trigger(3, 10.0, 10.1, 1.0, -0.2, -0.19, 9.98)
     assert trigger_from_message(trigger_message(trig)) == trig
 
@@ -93,7 +94,7 @@ def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_
         diag: dict[str, str] = {}
 
         def on_diag(msg: DiagnosticArray) -> None:
-            for r in convert.reports_from_diagnostic_array(msg):
+            for r in codec.parse_diagnostic_array(msg):
                 if r.name.startswith("stamper:"):
                     diag.clear()
                     diag.update(dict(r.values))
@@ -119,10 +120,10 @@ def test_stamper_over_dds_stamps_every_weed_once(tiny_model: Path, ros_env, tmp_
         i = 0
         for pose in drive.odometry:
             while i < len(pending) and pending[i].available <= pose.stamp:
-                header = convert.make_header(pending[i].available, "odom")
-                pub_targets.publish(convert.targets_data_from_targets(_weed_targets(pending[i]), header))
+                pub_targets.publish(to_rclpy(codec.targets_msg(_weed_targets(pending[i]),
+                                                               codec.sec_to_ns(pending[i].available), "odom")))
                 i += 1
-            pub_odom.publish(convert.odometry_from_pose(pose))
+            pub_odom.publish(to_rclpy(codec.odometry_msg(pose)))
             time.sleep(0.002)  # keep targets and odometry in order across the two topics
         n_odom = str(len(drive.odometry))
         wait_for(lambda: diag.get("odometry") == n_odom and len(triggers) == int(diag.get("fired", -1)),
