@@ -56,6 +56,20 @@ def rgb_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("model") / "rgb.pt")
 
 
+@pytest.fixture(scope="module")
+def tiny_runner(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """A tiny random 4-channel model (64x48 at 16 mm/px), for many frames fast."""
+    import torch
+
+    from cropweed_ros.model.artifact import ModelMetadata, export_model
+    from cropweed_ros.model.inference import ModelRunner
+    from cropweed_ros.model.network import NetworkConfig, SequentialFCN
+    torch.manual_seed(0)
+    cfg = NetworkConfig(encoder_layers=(2, 2), decoder_layers=(2, 2), code_layers=2, seq_len=3)
+    meta = ModelMetadata(network=cfg, input_width=64, input_height=48, ground_resolution_m=0.016)
+    return ModelRunner.from_artifact(export_model(SequentialFCN(cfg), meta, tmp_path_factory.mktemp("m") / "t.pt"))
+
+
 def _open(runner, path: str | Path, **kw):  # type: ignore[no-untyped-def]
     return open_input(str(path), runner.channels, model_m_per_px=runner.meta.ground_resolution_m, **kw)
 
@@ -94,6 +108,23 @@ def test_segment_bag_through_the_feeder(drive: tuple[list[Frame], list[Pose2D]],
     assert summary.kind == "bag" and summary.frames == N_FRAMES and summary.targets_frame == "odom"
     assert summary.frames_without_pose == 0 and len(data.drive) == N_FRAMES
     assert len(list((tmp_path / "seg" / "masks").glob("*.png"))) == N_FRAMES
+
+
+def test_segment_a_fuzz_bag_counts_every_rejected_message(tiny_runner, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from cropweed_ros.bags.fuzz import BAD_CASES, write_fuzz_bag
+    from cropweed_ros.segment import write_segment_report
+    from cropweed_ros.sim.config import preset
+    from cropweed_ros.sim.simulator import Simulator
+    n = 2 * len(BAD_CASES) + 2
+    sim = Simulator(preset("bonn2016", "realistic").with_overrides(**{"camera.width": 96, "camera.height": 72}),
+                    seed=3)
+    fuzz = write_fuzz_bag(tmp_path / "fuzz", list(sim.frames(n)), sim.odometry(sim.stamp(n - 1) + 0.5), spacing=2)
+    summary, data = segment(_open(tiny_runner, fuzz.path), tiny_runner, tmp_path / "seg", progress=False)
+    assert summary.rejected == fuzz.expected_counts() and summary.frames == len(fuzz.good_stamps)
+    assert "rejected " in "\n".join(summary.lines())
+    assert json.loads((tmp_path / "seg" / "summary.json").read_text())["rejected_messages"] == fuzz.expected_counts()
+    page = write_segment_report(tmp_path / "rep", summary, data).read_text()
+    assert "rejected: duplicate" in page  # the summary table lists each kind
 
 
 def test_segment_single_images_in_the_images_rgb_nir_layout(drive: tuple[list[Frame], list[Pose2D]], runner,  # type: ignore[no-untyped-def]

@@ -14,6 +14,8 @@ __all__ = ["make_overlay", "legend_strip", "drawn_legend", "overlay_with_legend"
 
 _TARGET_COLOUR = (255, 255, 0)  # yellow: a target to treat
 _WITHHELD_COLOUR = (255, 0, 255)  # magenta: near a crop, not treated
+#: the longest legend entry: it sets the legend's text size on narrow pictures
+_LONGEST_ENTRY = "weed target to stamp (tracker id)"
 
 
 def make_overlay(image: np.ndarray, labels: np.ndarray, targets: Sequence[WeedTarget] = (),
@@ -81,11 +83,12 @@ def overlay_with_legend(image: np.ndarray, labels: np.ndarray, targets: Sequence
 
 
 def _strip(entries: Sequence[tuple[str, tuple[int, int, int], str]], width: int) -> np.ndarray:
-    """Legend entries (text, RGB colour, 'box' | 'circle') in lines that fit ``width``; the text
-    shrinks (down to 0.3) until the widest entry fits a line."""
+    """Legend entries (text, RGB colour, 'box' | 'circle') in lines that fit ``width``; on narrow
+    pictures the text shrinks (down to 0.3) by the width alone, so pictures of one size get one
+    text size whatever their entries."""
     font, thick = cv2.FONT_HERSHEY_SIMPLEX, 1
     scale = 0.5
-    widest = max(cv2.getTextSize(text, font, scale, thick)[0][0] for text, _, _ in entries) + 48
+    widest = cv2.getTextSize(_LONGEST_ENTRY, font, scale, thick)[0][0] + 48
     if widest > width:
         scale = max(0.3, scale * width / widest)
     k = scale / 0.5

@@ -77,30 +77,41 @@ def target_map(targets: Sequence[MapTarget], crops: Sequence[tuple[float, float]
 
 def diagnostics_figure(stamps: Sequence[float], total_ms: Sequence[float], model_ms: Sequence[float] = (),
                        rejected: Sequence[tuple[float, str]] = ()) -> Figure:
-    """Per-frame latency (pipeline and model, ms) against time since the first frame (s), and the
-    stamps of rejected input messages by reason."""
+    """Per-frame latency (pipeline and model, ms) against time since the first stamp (s) and, in a
+    panel below when there are any, the rejected input messages by kind at their stamps."""
     if len(total_ms) != len(stamps) or (model_ms and len(model_ms) != len(stamps)):
         raise InputError(f"diagnostics: {len(stamps)} stamps, {len(total_ms)} pipeline and {len(model_ms)} "
                          "model latencies")
     all_t = [*stamps, *(s for s, _ in rejected)]
     t0 = min(all_t) if all_t else 0.0
-    fig = _figure(figsize=(9.0, 3.4))
-    ax = fig.add_subplot()
-    t = np.asarray(stamps, dtype=np.float64) - t0
-    if len(t):
-        ax.plot(t, total_ms, ".-", color="C0", label="pipeline per frame [ms]")
-        if model_ms:
-            ax.plot(t, model_ms, ".--", color="C1", label="model per frame [ms]")
     reasons = sorted({r for _, r in rejected})
-    for k, reason in enumerate(reasons):
-        ts = [s - t0 for s, r in rejected if r == reason]
-        ax.plot(ts, [0.0] * len(ts), "|", markersize=16, markeredgewidth=2, color=f"C{3 + k}",
-                label=f"rejected: {reason} ({len(ts)})")
-    ax.set_xlabel("time since the first frame [s] (message stamps)")
+    fig = _figure(figsize=(9.0, 3.4 + (0.3 * len(reasons) + 0.6 if reasons else 0.0)))
+    if reasons:
+        ax, ax_rej = fig.subplots(2, 1, sharex=True, height_ratios=[3.0, 0.35 * len(reasons) + 0.5])
+    else:
+        ax, ax_rej = fig.add_subplot(), None
+    order = sorted(range(len(stamps)), key=lambda i: stamps[i])  # a restart (time back) stays in place
+    t = np.asarray([stamps[i] for i in order], dtype=np.float64) - t0
+    if len(t):
+        ax.plot(t, [total_ms[i] for i in order], ".-", color="C0", label="pipeline per frame [ms]")
+        if model_ms:
+            ax.plot(t, [model_ms[i] for i in order], ".--", color="C1", label="model per frame [ms]")
     ax.set_ylabel("latency [ms]")
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.set_title("diagnostics over time")
+    bottom = ax
+    if ax_rej is not None:
+        for k, reason in enumerate(reasons):
+            ts = [s - t0 for s, r in rejected if r == reason]
+            ax_rej.plot(ts, [k] * len(ts), "|", markersize=10, markeredgewidth=2, color="C3")
+        ax_rej.set_yticks(range(len(reasons)), [f"{r} ({sum(1 for _, x in rejected if x == r)})" for r in reasons],
+                          fontsize=7)
+        ax_rej.set_ylim(-0.7, len(reasons) - 0.3)
+        ax_rej.set_ylabel("rejected", fontsize=8)
+        ax_rej.grid(alpha=0.3, axis="x")
+        bottom = ax_rej
+    bottom.set_xlabel("time since the first stamp [s] (message stamps)")
     return fig

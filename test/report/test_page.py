@@ -42,9 +42,11 @@ def test_the_map_legend_lists_only_what_is_drawn(targets, crops, drive, expected
 
 
 def test_the_diagnostics_legend_lists_only_what_is_drawn() -> None:
-    assert _legend(diagnostics_figure([0.0, 1.0], [5.0, 6.0])) == ["pipeline per frame [ms]"]
-    assert _legend(diagnostics_figure([0.0], [5.0], [4.0], [(0.5, "duplicate"), (0.7, "duplicate")])) == [
-        "pipeline per frame [ms]", "model per frame [ms]", "rejected: duplicate (2)"]
+    fig = diagnostics_figure([0.0, 1.0], [5.0, 6.0])
+    assert _legend(fig) == ["pipeline per frame [ms]"] and len(fig.axes) == 1   # no rejected panel
+    fig = diagnostics_figure([0.0], [5.0], [4.0], [(0.5, "duplicate"), (0.7, "duplicate"), (0.2, "size")])
+    assert _legend(fig) == ["pipeline per frame [ms]", "model per frame [ms]"]
+    assert [t.get_text() for t in fig.axes[1].get_yticklabels()] == ["duplicate (2)", "size (1)"]
 
 
 def test_errors(tmp_path: Path) -> None:
