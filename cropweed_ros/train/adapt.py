@@ -369,13 +369,15 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     summary = {"model": str(out), "from_model": str(model), "truth": "weak truth", "adaptation": adaptation,
                "weak_truth": table, "wall_s": round(time.perf_counter() - t0, 1)}
     if report is not None:
-        from ..eval.report import write_weak_report
+        from ..eval.report import write_adapt_page, write_weak_report
         rep = Path(report)
         rep.mkdir(parents=True, exist_ok=True)
         (rep / "adapt.json").write_text(json.dumps(summary, indent=2) + "\n")
         for key, (res, samples) in pictured.items():
-            write_weak_report(rep / _slug(Path(key).name or "drive"), f"{out.stem} (adapted)", res, samples)
-        log(f"wrote {rep / 'adapt.json'} and pictures in {rep}")
+            write_weak_report(rep / _slug(Path(key).name or "drive"), f"{out.stem} (adapted)", res, samples,
+                              html=False)
+        page = write_adapt_page(rep, summary, pictured)
+        log(f"wrote {rep / 'adapt.json'}, pictures and the before/after page {page}")
     log(f"wrote {out} ({cfg.steps} steps, {train_s:.0f} s)")
     return summary
 
@@ -443,7 +445,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replay", type=int, default=d.replay_sequences,
                    help="simulated sequences of the model's training recipe replayed per step, 0 for none "
                         "(default: %(default)s)")
-    p.add_argument("--report", help="write adapt.json and before/after pictures into this folder")
+    p.add_argument("--report", help="write adapt.json, before/after pictures and report.html (one self-contained "
+                                    "page) into this folder")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -86,6 +86,8 @@ def test_adapt_writes_a_model_with_provenance_and_a_report(tiny_model: Path, tmp
     doc = json.loads((tmp_path / "rep" / "adapt.json").read_text())
     assert doc["truth"] == "weak truth"
     assert (tmp_path / "rep" / "sample_bonirob" / "montage.png").is_file()
+    page = (tmp_path / "rep" / "report.html").read_text()                   # the one before/after page
+    assert "WEAK TRUTH before / after" in page and "held-out frames (not adapted on) 3..5" in page
     with pytest.raises(ConfigError, match="exists already"):
         adapt(tiny_model, ["sample:bonirob"], out, cfg, progress=False, log=lambda _m: None)
 
