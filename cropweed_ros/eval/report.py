@@ -289,7 +289,7 @@ def write_adapt_page(out_dir: str | Path, summary: Mapping[str, Any],
     for drive, (res, samples) in (pictured or {}).items():
         if samples:
             page.figure(f"{Path(drive).name or drive}: the adapted model",
-                        _weak_montage(f"{name} (adapted)", res, samples))
+                        _weak_montage(name, res, samples))
     ad = summary.get("adaptation") or {}
     if ad:
         page.table(Table("Adaptation", ("setting", "value"),
