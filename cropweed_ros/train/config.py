@@ -208,18 +208,29 @@ class AugmentConfig:
     """Augmentations that keep the row geometry; flips act identically on all frames of a sequence.
 
     ``brightness`` (grey levels) and ``contrast`` (relative) are the half-widths of uniform
-    jitters drawn once per sequence.
+    jitters drawn once per sequence. ``crop`` ([width, height], null = off) trains on a random
+    window of that size, at the same place in every frame of a sequence and at the input's
+    ground resolution: the fully convolutional network then learns at full resolution for a
+    fraction of a full frame's cost (validation stays on full frames). ``crops_per_sequence``
+    windows are cut from each rendered sequence (simulated data costs as much to render as a
+    cropped step to train).
     """
 
     hflip: bool = True
     vflip: bool = True
     brightness: float = 15.0
     contrast: float = 0.15
+    crop: tuple[int, int] | None = None
+    crops_per_sequence: int = 1
 
     def __post_init__(self) -> None:
         if self.brightness < 0 or not 0.0 <= self.contrast < 1.0:
             raise ConfigError(f"augment: need brightness >= 0, 0 <= contrast < 1; got "
                               f"{self.brightness}, {self.contrast}")
+        if self.crop is not None and min(self.crop) <= 0:
+            raise ConfigError(f"augment.crop: need a positive [width, height], got {list(self.crop)}")
+        if self.crops_per_sequence < 1:
+            raise ConfigError(f"augment.crops_per_sequence must be >= 1, got {self.crops_per_sequence}")
 
 
 @dataclass(frozen=True)
@@ -261,6 +272,11 @@ class TrainConfig:
         if self.input.width % stride or self.input.height % stride:
             raise ConfigError(f"input size {self.input.width}x{self.input.height} must be a multiple of "
                               f"the network stride {stride}")
+        crop = self.augment.crop
+        if crop is not None and (crop[0] % stride or crop[1] % stride or crop[0] > self.input.width
+                                 or crop[1] > self.input.height):
+            raise ConfigError(f"augment.crop {crop[0]}x{crop[1]} must be a multiple of the network stride "
+                              f"{stride} and fit in the input {self.input.width}x{self.input.height}")
         if len(self.optim.class_weights) != self.network.num_classes:
             raise ConfigError(f"optim.class_weights has {len(self.optim.class_weights)} values for "
                               f"{self.network.num_classes} classes")

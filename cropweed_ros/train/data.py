@@ -326,8 +326,17 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
 
 # ------------------------------------------------------------------------------- augmentation
 def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
-    """Flips (same for every frame and the labels) and a per-sequence brightness/contrast jitter."""
+    """A random window (``crop``), flips (same for every frame and the labels) and a per-sequence
+    brightness/contrast jitter."""
     images, labels, intra = sample.images, sample.labels, sample.intra_row
+    if cfg.crop is not None:
+        cw, ch = cfg.crop
+        h, w = labels.shape
+        if cw > w or ch > h:
+            raise InputError(f"augment.crop {cw}x{ch} is larger than the training images ({w}x{h})")
+        x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
+        images, labels = images[:, y0:y0 + ch, x0:x0 + cw], labels[y0:y0 + ch, x0:x0 + cw]
+        intra = None if intra is None else intra[y0:y0 + ch, x0:x0 + cw]
     if cfg.hflip and rng.random() < 0.5:
         images, labels = images[:, :, ::-1], labels[:, ::-1]
         intra = None if intra is None else intra[:, ::-1]
@@ -445,9 +454,15 @@ class TrainStream:
         else:
             source = self._sim_source((d.seed, self.rank, epoch))
 
+        def repeated() -> Iterator[SeqSample]:  # each sequence cut into several windows
+            for sample in source:
+                for _ in range(cfg.augment.crops_per_sequence if cfg.augment.crop is not None else 1):
+                    yield sample
+
         def batches() -> Iterator[Batch]:
+            samples_in = repeated()
             for _ in range(self.steps_per_epoch):
-                samples = [augment(next(source), cfg.augment, rng) for _ in range(cfg.batch_size)]
+                samples = [augment(next(samples_in), cfg.augment, rng) for _ in range(cfg.batch_size)]
                 yield Batch(*to_batch(samples, mark_intra_row=cfg.optim.intra_row_weight != 1.0))
         return prefetch(batches(), d.prefetch)
 

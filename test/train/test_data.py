@@ -74,6 +74,38 @@ def test_flips_act_identically_on_every_frame_and_the_labels() -> None:
     assert len(seen) == 4
 
 
+def test_crop_cuts_the_same_window_from_every_frame_and_the_labels() -> None:
+    h, w = 12, 16
+    yy, xx = np.mgrid[0:h, 0:w]
+    images = np.stack([np.dstack([yy, xx, yy * 0 + t, xx * 0]) for t in range(3)]).astype(np.uint8)
+    labels = ((yy * w + xx) % 3).astype(np.uint8)
+    cfg = AugmentConfig(hflip=False, vflip=False, brightness=0.0, contrast=0.0, crop=(8, 4))
+    corners = set()
+    for seed in range(12):
+        out = augment(SeqSample(images, labels, labels == 2), cfg, np.random.default_rng(seed))
+        assert out.images.shape == (3, 4, 8, 4) and out.labels.shape == (4, 8)
+        y0, x0 = int(out.images[0, 0, 0, 0]), int(out.images[0, 0, 0, 1])
+        assert np.array_equal(out.images[:, :, :, :2], images[:, y0:y0 + 4, x0:x0 + 8, :2])
+        assert np.array_equal(out.labels, labels[y0:y0 + 4, x0:x0 + 8])
+        assert out.intra_row is not None and np.array_equal(out.intra_row, out.labels == 2)
+        corners.add((y0, x0))
+    assert len(corners) > 3
+    with pytest.raises(Exception, match="larger than the training images"):
+        augment(SeqSample(images, labels), dataclasses.replace(cfg, crop=(32, 4)), np.random.default_rng(0))
+
+
+def test_crop_config_trains_on_windows_and_is_checked(tiny_config: Callable[..., TrainConfig]) -> None:
+    cfg = tiny_config(steps_per_epoch=2, augment=AugmentConfig(crop=(32, 16), crops_per_sequence=2))
+    x, y = next(iter(TrainStream(cfg).epoch(0)))
+    assert x.shape == (2, 5, 4, 16, 32) and y.shape == (2, 16, 32)
+    with pytest.raises(ConfigError, match="multiple of the network stride"):
+        tiny_config(augment=AugmentConfig(crop=(30, 16)))
+    with pytest.raises(ConfigError, match="fit in the input"):
+        tiny_config(augment=AugmentConfig(crop=(128, 16)))
+    with pytest.raises(ConfigError, match="crops_per_sequence"):
+        AugmentConfig(crops_per_sequence=0)
+
+
 def test_colour_jitter_keeps_uint8_and_labels() -> None:
     sample = SeqSample(np.full((2, 4, 4, 4), 100, np.uint8), np.zeros((4, 4), np.uint8))
     out = augment(sample, AugmentConfig(False, False, 20.0, 0.2), np.random.default_rng(1))
