@@ -117,7 +117,7 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
                      f"({1000 * res_m:.2f} mm/px); give --mm-per-px if they are not")
     try:
         from .data.bonirob import DEFAULT_CAMERA_HEIGHT
-        ds = LabelledDataset(path, ground_resolution_m=res_m, require_labels=False,
+        ds = LabelledDataset(path, ground_resolution_m=res_m, require_labels=False, read_labels=False,
                              camera_height=DEFAULT_CAMERA_HEIGHT if camera_height is None else camera_height)
     except InputError as err:
         raise DatasetError(f"{path}: {err}") from err

@@ -260,14 +260,14 @@ class LabelledDataset:
     (None outside its span, see :func:`.bonirob.poses_at`), or None without odometry; without
     timestamps the folder holds single images (:attr:`single_images`), the stamp is the frame index
     in seconds and there must be no odometry. ``require_labels=False`` allows frames without an
-    annotation (their ``labels`` are None).
+    annotation (their ``labels`` are None); ``read_labels=False`` ignores annotations altogether.
     """
 
     def __init__(self, root: str | Path, *, camera: CameraModel | None = None,
                  ground_resolution_m: float | None = None,
                  mount: CameraMount | None = None, camera_height: float = DEFAULT_CAMERA_HEIGHT,
                  require_labels: bool = True, max_extrapolation: float = 0.0,
-                 colours: Mapping[tuple[int, int, int], int] | None = None) -> None:
+                 colours: Mapping[tuple[int, int, int], int] | None = None, read_labels: bool = True) -> None:
         self.root = root = Path(root)
         self._colours = colours
         if camera is not None and ground_resolution_m is not None:
@@ -284,8 +284,11 @@ class LabelledDataset:
         self.keys: tuple[str, ...] = tuple(sorted(rgb, key=_natural_key))
         self._rgb = tuple(rgb[k] for k in self.keys)
         self._nir = self._match(root, _NIR_DIRS, side["nir"], "NIR image", required=True)
-        self._ann = self._match(root, _ANN_DIRS, side["ann"], "annotation", required=require_labels)
-        if require_labels and all(p is None for p in self._ann):
+        if read_labels:
+            self._ann = self._match(root, _ANN_DIRS, side["ann"], "annotation", required=require_labels)
+        else:  # the images only (to segment them): annotations are neither matched nor read
+            self._ann = (None,) * len(self.keys)
+        if read_labels and require_labels and all(p is None for p in self._ann):
             raise DatasetError(f"{root}: no annotation folder (looked for {', '.join(_ANN_DIRS)}) and no "
                                f"annotations beside the images in {self._img_dir} (e.g. 007_annotation.png)")
 

@@ -169,3 +169,6 @@ def test_images_rgb_beside_images_nir_is_a_flat_layout(tmp_path: Path) -> None:
     assert ds.keys == ("000", "001") and ds.has_nir and ds.single_images
     assert ds[1].image.shape == (12, 16, 4) and int(ds[1].image[0, 0, 3]) == 200
     assert calibration_file(tmp_path) is None
+    (tmp_path / "annotations").mkdir()
+    (tmp_path / "annotations" / "ann_000.png").write_bytes(b"not a png")     # ignored, never read
+    assert LabelledDataset(tmp_path, ground_resolution_m=0.004, read_labels=False)[0].labels is None
