@@ -73,8 +73,8 @@ class SegmentInput:
         return "base_link of each image" if self.single_images else "odom"
 
 
-def _folder_root(path: Path) -> Path:
-    """The folder LabelledDataset reads; DatasetError for an empty folder or one of other images."""
+def _check_images(path: Path) -> None:
+    """DatasetError for a folder without PNG images (empty, or of other image formats)."""
     pngs = [p for p in path.rglob("*") if p.suffix.lower() == ".png" and p.is_file()]
     if not pngs:
         others = sorted(p.name for p in path.rglob("*") if p.suffix.lower() in (".jpg", ".jpeg", ".tif", ".tiff",
@@ -84,7 +84,6 @@ def _folder_root(path: Path) -> Path:
                                "readers take lossless PNGs: convert them, e.g. with OpenCV or ImageMagick")
         raise DatasetError(f"{path}: empty folder: no PNG images (RGB, with NIR beside them for a "
                            "4-channel model)")
-    return path
 
 
 def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: float | None = None,
@@ -108,7 +107,7 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
             raise DatasetError(f"{text}: no such folder or bag (or use {_SAMPLE})")
         if not path.is_dir():
             raise DatasetError(f"{text}: not a folder of images or a bag")
-        _folder_root(path)
+        _check_images(path)
     notes: list[str] = []
     res_m = None if mm_per_px is None else mm_per_px / 1000.0
     if res_m is None and calibration_file(path) is None:
@@ -449,8 +448,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=Path, help="model artifact (default: the shipped model)")
     parser.add_argument("--report", type=Path, help="also write one self-contained HTML page, DIR/report.html")
     parser.add_argument("--mm-per-px", type=float,
-                        help="ground resolution of a folder's images without a calibration file "
-                             "(default: the model's)")
+                        help="ground resolution of a folder's images (mm per pixel), needed without a "
+                             "calibration file (overrides one it has; default without one: the model's)")
     parser.add_argument("--camera-height", type=float, help="camera height above ground [m] (default 0.85)")
     parser.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:N)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
