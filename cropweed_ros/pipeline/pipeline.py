@@ -1,7 +1,8 @@
 """The ROS-free per-frame pipeline that the node and offline processing both run.
 
     Frame -> resize to the model's ground resolution (area, resize_area) -> encode once
-      -> history buffer (S-1 keyframe codes) -> segment -> labels back at camera size (NEAREST)
+      -> history buffer (S-1 keyframe codes) -> segment -> labels at camera size (argmax of
+         bilinearly upsampled probabilities)
       -> weed components -> odom frame -> tracker (stable ids) -> FrameResult
 
 Odometry enters through :meth:`Pipeline.add_odometry` (or as ``Frame.pose``); discontinuities in it,
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, InputError
-from ..imageops import resize_area, resize_nearest
+from ..imageops import labels_from_probs, resize_area
 from ..types import CameraModel, CameraMount, Frame, Pose2D
 from .history import HistoryBuffer
 from .odometry import OdometryBuffer, OdomEvent
@@ -204,7 +205,7 @@ class Pipeline:
 
     def _targets(self, labels: np.ndarray, probs: np.ndarray, frame: Frame, pose: Pose2D) -> list[WeedDetection]:
         """Weed detections from the model-resolution mask (the camera-resolution mask is its
-        nearest-neighbour upscale, so its components are the same, 10-100x cheaper to find:
+        smooth upscale, so its components are nearly the same, 10-100x cheaper to find:
         19 ms -> <1 ms per 1296x966 frame); centroids are given back in camera pixels."""
         cam = frame.camera
         h, w = labels.shape
@@ -256,9 +257,7 @@ class Pipeline:
             step = self.runner.step(image, past)
             model_ms = (time.perf_counter() - t1) * 1e3
         keyframe = self.history.offer(pose, step.code, cam)
-        labels = step.labels
-        if labels.shape != (cam.height, cam.width):
-            labels = resize_nearest(labels, cam.width, cam.height)
+        labels = labels_from_probs(step.probs, cam.width, cam.height)
 
         warnings: list[FrameNote] = []
         targets: tuple[WeedTarget, ...] = ()

@@ -86,3 +86,34 @@ def test_resize_nearest_equals_opencv_nearest() -> None:
     rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)  # channels ride along
     np.testing.assert_array_equal(resize_nearest(rgb, 333, 250),
                                   cv2.resize(rgb, (333, 250), interpolation=cv2.INTER_NEAREST))
+
+
+def test_labels_from_probs_is_the_argmax_of_bilinear_probabilities() -> None:
+    from cropweed_ros.imageops import labels_from_probs
+    gen = torch.Generator().manual_seed(3)
+    probs = torch.softmax(4 * torch.randn(3, 24, 32, generator=gen), 0)
+    assert np.array_equal(labels_from_probs(probs.numpy(), 32, 24), probs.argmax(0).numpy())
+    for w, h in ((128, 96), (1296, 966), (50, 30)):
+        up = torch.nn.functional.interpolate(probs[None], size=(h, w), mode="bilinear", align_corners=False)[0]
+        ref = up.argmax(0).numpy()
+        out = labels_from_probs(probs.numpy(), w, h)
+        assert out.shape == (h, w) and out.dtype == np.uint8
+        # equal except where two classes are within the 1/255 quantisation of each other
+        top2 = torch.topk(up, 2, dim=0).values
+        clear = (top2[0] - top2[1]).numpy() > 2.0 / 255
+        np.testing.assert_array_equal(out[clear], ref[clear])
+        assert (out == ref).mean() > 0.99
+
+
+def test_labels_from_probs_keeps_a_thin_structure_that_nearest_labels_turn_into_blocks() -> None:
+    """A diagonal line of crop one model pixel wide: bilinear probabilities give a line of about
+    the same width at 4x, nearest-neighbour labels give a staircase of 4x4 blocks."""
+    from cropweed_ros.imageops import labels_from_probs, resize_nearest
+    probs = np.zeros((3, 16, 16), np.float32)
+    probs[0] = 1.0
+    for i in range(16):
+        probs[:, i, i] = (0.0, 1.0, 0.0)
+    near = resize_nearest(probs.argmax(0).astype(np.uint8), 64, 64)
+    smooth = labels_from_probs(probs, 64, 64)
+    assert (near == 1).sum() == 16 * 16
+    assert 0.5 * 16 * 16 < (smooth == 1).sum() < 16 * 16
