@@ -9,7 +9,9 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sizes", default="512x384,256x192", help="comma-separated WxH input sizes")
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1 is fastest here)")
+    p.add_argument("--threads", default="1,2",
+                   help="comma-separated torch intra-op thread counts, timed side by side (counts above the "
+                        "machine's CPUs are left out); the first one times --paths and the training step")
     p.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (median)")
     p.add_argument("--baseline", action="store_true", help="also time the single-image baseline")
     p.add_argument("--json", help="write the figures to this JSON file")

@@ -34,6 +34,10 @@ def test_bench_paths_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-un
     assert set(train["s_per_step"]) == {"backprop", "no_grad", "backprop_onednn_dilated"}
     assert all(v > 0 for v in train["s_per_step"].values()) and train["ratio_onednn_dilated_to_backprop"] > 0
     assert {(r["model"], r["path"]) for r in data["results"]} == {("sequential", "eager"), ("sequential", "fused")}
+    counts = [n for n in (1, 2) if n <= (os.cpu_count() or 1)]
+    assert data["thread_counts"] == counts and {r["threads"] for r in data["results"]} == set(counts)
+    assert all(0 < r["of_roofline"] for r in data["results"] + data["paths"])
+    assert set(data["peaks"]) >= {str(n) for n in counts}
     names = [r["path"] for r in data["paths"]]
     expected = [n for n, (_, thr) in PATHS.items() if thr is None or thr <= (os.cpu_count() or 1)]
     assert names == expected
@@ -46,7 +50,8 @@ def test_bench_paths_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-un
             assert r["within"], r
     defaults = [r["path"] for r in data["paths"] if r["default"]]
     assert defaults == [default_path()] == ["fused-fp32"]
-    (roof,) = data["roofline"]
+    roof = data["roofline"][0]
+    assert len(data["roofline"]) == len(counts)
     assert roof["bytes_min"] < roof["bytes_eager"] and roof["macs"] <= roof["lane_macs"]
     assert data["results_network"] == "NetworkConfig()"
     assert "random weights of the reference network (NetworkConfig() defaults" in printed.out
@@ -64,6 +69,20 @@ def test_bench_arch_model_times_the_artifacts_network(tmp_path: Path, capsys) ->
     data = json.loads(out.read_text())
     assert data["results_network"] == str(model)
     assert {r["parameters"] for r in data["results"]} == {count_parameters(SequentialFCN(CFG))}
+
+
+def test_thread_counts_are_parsed_and_capped() -> None:
+    import pytest
+
+    from cropweed_ros.errors import ConfigError
+    from cropweed_ros.model.bench import parse_threads
+    assert parse_threads("1") == [1]
+    assert parse_threads("1,1") == [1]
+    assert parse_threads(f"1,{(os.cpu_count() or 1) + 1}") == [1]
+    with pytest.raises(ConfigError, match="comma-separated integers"):
+        parse_threads("one")
+    with pytest.raises(ConfigError, match=">= 1"):
+        parse_threads("0")
 
 
 def test_roofline_counts_agree_with_macs() -> None:
