@@ -35,8 +35,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError, CropweedError, DatasetError
+from ..imageops import labels_from_probs
 from ..types import CameraMount, Frame, Pose2D
-from .metric import MetricResult, ObjectMetric, format_table
+from .metric import MetricResult, ObjectMetric, format_size_table, format_table
 from .weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
 
 if TYPE_CHECKING:  # torch stays out of `cropweed evaluate --help`
@@ -139,12 +140,17 @@ class Evaluation:
     n_padded: int = 0          # scored with a shorter history (padded)
     n_left_out: int = 0        # labelled keyframes not scored for want of history (pad=False)
     single_images: bool = False
+    #: simulated drives rendered and scored at this size (the model's probabilities upsampled
+    #: bilinearly), or None: scored at the model's input size
+    score_size: tuple[int, int] | None = None
+    score_m_per_px: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"data": self.data, "synthetic": self.synthetic, "n_sequences": self.n_sequences,
                 "n_padded": self.n_padded, "n_left_out": self.n_left_out, "single_images": self.single_images,
                 "input_size": list(self.input_size), "m_per_px": self.m_per_px,
-                "metrics": self.result.to_dict()}
+                "score_size": None if self.score_size is None else list(self.score_size),
+                "score_m_per_px": self.score_m_per_px, "metrics": self.result.to_dict()}
 
     def coverage(self, seq_len: int | None = None) -> str:
         """One line on what was scored: padded and left-out frames, or single images."""
@@ -204,6 +210,15 @@ class _DriveCache:
                 self.frames.popitem(last=False)
         return self.frames[i]
 
+    def full(self, i: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Frame ``i``'s labels and intra-row flags as rendered (not resized)."""
+        f: Frame = self.drive.get(i)
+        if f.labels is None:
+            raise DatasetError(f"{self.drive.name}: frame {i} has no labels")
+        info = f.extras.get(self._key)
+        intra = getattr(info, "intra_row_mask", None) if info is not None else None
+        return f.labels, intra
+
     def code(self, i: int) -> torch.Tensor:
         if i not in self.codes:
             self.codes[i] = self.runner.encode(self.frame(i)[0])[-1]
@@ -214,20 +229,28 @@ class _DriveCache:
 
 def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None = None, pad: bool | None = None,
              max_sequences: int | None = None, n_samples: int = 4, min_area_m2: float | None = None,
-             progress: bool = False) -> Evaluation:
+             progress: bool = False, score_size: tuple[int, int] | None = None) -> Evaluation:
     """Cached inference over keyframe sequences of ``data`` and the object-wise metric.
 
     Targets are the frames ending sequences of ``seq_len`` (default max(5, the model's S))
     non-overlapping keyframes, so a baseline and a sequential model are scored on the same frames.
     ``pad`` (default: True for a dataset folder, False for simulated drives) scores targets with a
     shorter history too; the result counts what was padded or left out (module docstring).
-    ``progress``: a bar of sequences on stderr.
+    ``progress``: a bar of sequences on stderr. ``score_size`` (simulated drives only): render the
+    drives at this size and score there, the input area-resized to the model's ground resolution and
+    its probabilities upsampled bilinearly to the labels (what the node publishes at camera
+    resolution), so that models of different input sizes are scored on the same ground truth.
     """
     from tqdm import tqdm
 
     from ..train.data import drive_sequences
     spec = parse_data_spec(data) if isinstance(data, str) else data
     meta = runner.meta
+    if score_size is not None and spec.kind != "sim":
+        raise ConfigError(f"{spec.label}: --score-size applies to simulated drives (sim:NAME); a dataset is "
+                          "scored at the model's input size")
+    render = score_size or (meta.input_width, meta.input_height)
+    score_res: float | None = None
     length = seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
     metric = ObjectMetric() if min_area_m2 is None else ObjectMetric(min_area_m2)
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -238,7 +261,7 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
     if total is not None and max_sequences is not None:
         total = min(total, max_sequences)
     bar = tqdm(total=total, unit="seq", desc="evaluate", disable=not progress, dynamic_ncols=True)
-    for drive, take, single in _drives(spec, meta.input_width, meta.input_height, length, runner.channels):
+    for drive, take, single in _drives(spec, render[0], render[1], length, runner.channels):
         if single:
             if pad is False:
                 raise ConfigError(f"{spec.label}: single images have no history, so pad=False (--no-pad) "
@@ -273,8 +296,15 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
             history = [cache.code(i) for i in hist_idx]
             feats = runner.encode(image)
             cache.codes[target] = feats[-1]
-            pred = runner.segment(feats, history).argmax(0).astype(np.uint8)
-            metric.update(pred, labels, res, intra_row_mask=intra)
+            probs = runner.segment(feats, history)
+            pred = probs.argmax(0).astype(np.uint8)
+            if score_size is not None:
+                labels, intra = cache.full(target)
+                score_res = drive.camera.ground_resolution(drive.mount.height)
+                pred = labels_from_probs(probs, score_size[0], score_size[1])
+                metric.update(pred, labels, score_res, intra_row_mask=intra)
+            else:
+                metric.update(pred, labels, res, intra_row_mask=intra)
             if len(samples) < n_samples:
                 samples.append((image, pred, labels))
             n_seq += 1
@@ -287,7 +317,8 @@ def evaluate(runner: ModelRunner, data: str | DataSpec, *, seq_len: int | None =
         raise DatasetError(f"{spec.label}: no sequences of {length} non-overlapping labelled frames{hint}")
     return Evaluation(metric.result(), spec.label, spec.kind == "sim", n_seq, (int(size[0]), int(size[1])),
                       float(res), samples, n_padded=n_padded, n_left_out=n_left_out,
-                      single_images=single and spec.kind == "dataset")
+                      single_images=single and spec.kind == "dataset", score_size=score_size,
+                      score_m_per_px=score_res)
 
 
 def weak_frames(spec: DataSpec, mount: CameraMount | None = None
@@ -361,6 +392,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--name", help="row name in the table (default: the model file's stem)")
     p.add_argument("--seq-len", type=int, help="keyframes per evaluation sequence (default max(5, model's S))")
     p.add_argument("--max-sequences", type=int, help="evaluate at most this many sequences")
+    p.add_argument("--score-size", metavar="WxH",
+                   help="simulated drives: render and score at this size, the model's probabilities upsampled "
+                        "bilinearly (compares models of different input sizes on the same ground truth, e.g. "
+                        "512x384 for 1 mm/px); default: the model's input size")
     p.add_argument("--pad", action=argparse.BooleanOptionalAction, default=None,
                    help="score targets with fewer earlier keyframes too, their history padded (default: "
                         "yes for a dataset folder, no for simulated drives); --no-pad leaves them out "
@@ -379,6 +414,16 @@ def _bag_has_labels(path: Path) -> bool:
         return False
 
 
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise ConfigError(f"--score-size: expected WxH (e.g. 512x384), got {text!r}") from err
+    if w <= 0 or h <= 0:
+        raise ConfigError(f"--score-size: expected a positive size, got {text!r}")
+    return w, h
+
+
 def run(args: argparse.Namespace) -> int:
     from ..model.inference import configure_threads
     configure_threads(args.threads)
@@ -392,14 +437,22 @@ def run(args: argparse.Namespace) -> int:
     if spec.weak:
         return _run_weak(args, spec, runner)
     length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
+    score_size = None
+    if getattr(args, "score_size", None):
+        score_size = _parse_size(args.score_size)
     ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences,
-                  progress=not getattr(args, "no_progress", False))
+                  progress=not getattr(args, "no_progress", False), score_size=score_size)
     name = args.name or Path(args.model).stem
     print(f"{'SYNTHETIC data: ' if ev.synthetic else ''}{ev.data}: {ev.n_sequences} sequences at "
           f"{ev.input_size[0]}x{ev.input_size[1]} ({1000 * ev.m_per_px:.2f} mm/px)")
     if not ev.synthetic:
         print(ev.coverage(length))
+    if ev.score_size is not None and ev.score_m_per_px is not None:
+        print(f"scored at {ev.score_size[0]}x{ev.score_size[1]} ({1000 * ev.score_m_per_px:.2f} mm/px), the "
+              "model's probabilities upsampled bilinearly")
     print(format_table({name: ev.result}))
+    if ev.result.weed_by_size:
+        print(format_size_table({name: ev.result}))
     if ev.result.intra_weed is not None:
         r = ev.result.intra_weed.recall
         print(f"intra-row weed recall: {'n/a' if math.isnan(r) else f'{100 * r:.1f} %'}")
