@@ -53,7 +53,7 @@ setup(
     entry_points={
         "console_scripts": [
             "cropweed = cropweed_ros.cli:main",
-            "segmenter = cropweed_ros.ros.node:main",
+            "segmenter = cropweed_ros.ros.entry:segmenter_main",
             "stamper = cropweed_ros.ros.stamper:main",
         ],
     },

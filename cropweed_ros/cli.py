@@ -13,7 +13,14 @@ from collections.abc import Sequence
 from . import __version__
 from .errors import CropweedError
 
-__all__ = ["main", "COMMANDS", "CropweedParser"]
+__all__ = ["main", "COMMANDS", "CropweedParser", "DESCRIPTION"]
+
+#: what `cropweed --help` opens with: what the tool does for its user, in one paragraph
+DESCRIPTION = (
+    "Crop vs weed segmentation of RGB+NIR field images for weeding robots: every pixel labelled soil, "
+    "crop or weed by a sequential FCN that uses the crop row seen in earlier images, and the weeds' "
+    "positions on the ground for a stamping tool. Start with `cropweed demo`; `cropweed COMMAND --help` "
+    "explains each command, and the ROS 2 node is `segmenter` (docs/node.md).")
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -30,7 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "segment": ("cropweed_ros.segment",
                 "label a folder of images, a bag or sample:bonirob: masks, overlays, targets CSV, summary"),
     "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
-    "bag": ("cropweed_ros.bags.commands", "bag utilities (from-bonirob)"),
+    "bag": ("cropweed_ros.bags.commands", "bag utilities: a BoniRob chunk as a ROS 2 bag, a bag's topics and counts"),
     "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),
     "fieldtest": ("cropweed_ros.actuator.commands",
                   "drive the simulator, stamp the weeds the model finds, score against the true field"),
@@ -62,7 +69,7 @@ class CropweedParser(argparse.ArgumentParser):
 
 
 def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
-    parser = CropweedParser(prog="cropweed", description=__doc__.splitlines()[0])
+    parser = CropweedParser(prog="cropweed", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"cropweed_ros {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, helptext) in COMMANDS.items():

@@ -67,3 +67,46 @@ def test_no_abbreviations_in_nested_commands(capsys) -> None:  # type: ignore[no
     with pytest.raises(SystemExit) as exc:  # `--sep` must not be taken as `--separate-channels`
         main(["bag", "from-bonirob", "--sample", "--out", "unused", "--sep"])
     assert exc.value.code == 2 and "unrecognized arguments: --sep" in capsys.readouterr().err
+
+
+def _imported(args: list[str]) -> tuple[subprocess.CompletedProcess[str], set[str]]:
+    res = subprocess.run([sys.executable, "-X", "importtime", "-m", "cropweed_ros.cli", *args],
+                         capture_output=True, text=True, timeout=120)
+    return res, {line.split("|")[-1].strip() for line in res.stderr.splitlines() if line.startswith("import time:")}
+
+
+def test_help_and_info_answer_without_torch() -> None:
+    """`cropweed --help` opens with what the tool does; `cropweed info` reads the metadata from the
+    archive with zipfile: neither imports torch (info took 2.5 s with it, 0.4 s without)."""
+    res, mods = _imported(["--help"])
+    assert res.returncode == 0 and "torch" not in mods
+    assert res.stdout.split("\n\n")[1].startswith("Crop vs weed segmentation")
+    res, mods = _imported(["info"])
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "torch" not in mods
+    assert "sha256:" in res.stdout and "runs/" not in res.stdout and "models/" not in res.stdout.split("\n", 1)[1]
+
+
+def test_bag_actions_have_descriptions() -> None:
+    for action in ("from-bonirob", "info"):
+        res = subprocess.run([sys.executable, "-m", "cropweed_ros.cli", "bag", action, "--help"],
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0 and len(res.stdout.split("\n\n")[1]) > 60, res.stdout
+
+
+def test_parent_models_named_by_hash_not_path(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from cropweed_ros.model.commands_info import model_label, training_summary
+    from cropweed_ros.model.metadata import file_sha256, model_ref
+    f = tmp_path / "m.pt"
+    f.write_bytes(b"abc")
+    ref = model_ref(f)
+    assert ref == {"name": "m.pt", "sha256": file_sha256(f)} and len(ref["sha256"]) == 12
+    assert model_label(ref, {ref["sha256"]: "shipped.pt"}) == f"m.pt (sha256 {ref['sha256']}, shipped as shipped.pt)"
+    assert model_label(ref, {}) == f"m.pt (sha256 {ref['sha256']}, not a shipped model)"
+    # older records: a path; only its name, marked unverified
+    assert model_label("models/a.pt", {"x": "a.pt"}).startswith("a model then named a.pt (no hash recorded")
+    assert model_label("runs/gen/model.pt", {}) == "an unshipped model model.pt (no hash recorded)"
+    lines = training_summary({"config": {"init_from": "runs/x/model.pt"}, "init_from_model": ref,
+                              "adaptation": {"from_model": "/abs/p.pt", "drives": [], "steps": 1}})
+    text = "\n".join(lines)
+    assert ref["sha256"] in text and "runs/" not in text and "/abs" not in text

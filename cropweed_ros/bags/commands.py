@@ -20,7 +20,11 @@ __all__ = ["add_arguments", "run", "bonirob_to_bag"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bag_command", metavar="ACTION", required=True)
-    conv = sub.add_parser("from-bonirob", help="convert a BoniRob raw-data chunk to a bag")
+    conv = sub.add_parser("from-bonirob", help="convert a BoniRob raw-data chunk to a bag",
+                          description="Convert an unpacked Sugar Beets 2016 raw-data chunk (camera/, odometry/) "
+                                      "into a ROS 2 bag with the default topics: the 4-channel image and its "
+                                      "CameraInfo, odometry, and (--separate-channels) the rgb and nir streams; "
+                                      "--sample converts the six frames shipped with the package.")
     conv.add_argument("chunk", nargs="?", type=Path, help="unpacked chunk folder (camera/, odometry/, ...)")
     conv.add_argument("--sample", action="store_true", help="convert the sample shipped with the package")
     conv.add_argument("--out", type=Path, required=True, help="output bag directory (must not exist)")
@@ -29,7 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="also write /camera/jai/rgb/image (rgb8) + /camera/jai/nir/image (mono8)")
     conv.add_argument("--camera-height", type=float, default=0.85, help="camera height [m] (not in the files)")
     conv.add_argument("--no-progress", action="store_true", help="no progress bar")
-    info = sub.add_parser("info", help="topics, counts and time span of a bag")
+    info = sub.add_parser("info", help="topics, counts and time span of a bag",
+                          description="List a bag's topics with their message types and counts, and its time "
+                                      "span. MCAP bags are read from their summary section (no message is "
+                                      "read); other bags by reading them.")
     info.add_argument("bag", type=Path, help="a ROS 2 bag folder (MCAP or sqlite3), an .mcap file or a ROS 1 .bag")
 
 

@@ -1,7 +1,12 @@
-"""``cropweed info MODEL``: print an artifact's metadata."""
+"""``cropweed info MODEL``: print an artifact's metadata (read from the archive without torch).
+
+Models are named by their file name and short sha256 (:func:`~.metadata.file_sha256`), never by
+a path: ``models/X.pt`` may later hold another model, and a run folder is not shipped.
+"""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from . import default_model_path
@@ -15,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .artifact import blob_model_note, read_metadata
+    from .metadata import blob_model_note, file_sha256, read_metadata
     path = args.model or default_model_path()
     meta = read_metadata(path)
     if args.json:
@@ -24,6 +29,7 @@ def run(args: argparse.Namespace) -> int:
     net = meta.network
     kind = f"sequential (S={net.seq_len})" if net.sequential else "baseline (single image)"
     print(f"model:        {path}")
+    print(f"sha256:       {file_sha256(path)} (names this model in the training records of models made from it)")
     print(f"type:         {kind}")
     print(f"input:        {meta.input_width}x{meta.input_height} px, channels {', '.join(meta.channels)}, "
           f"{meta.ground_resolution_m * 1000:.2f} mm/px")
@@ -72,13 +78,46 @@ def training_summary(t: dict[str, Any]) -> list[str]:
              f"              {t.get('total_steps', '?')} steps, weights of step {t.get('steps', '?')}, "
              f"{float(t.get('wall_time_s', 0)) / 60:.0f} min on {t.get('device', '?')}; best validation avg F1 "
              + ("n/a" if val is None else f"{100 * float(val):.1f} %")]
-    if cfg.get("init_from"):
-        lines.append(f"              started from {cfg['init_from']}")
+    parent = t.get("init_from_model") or cfg.get("init_from")
+    if parent:
+        lines.append(f"              started from {model_label(parent)}")
     a = t.get("adaptation")
     if isinstance(a, dict):
         pl = a.get("pseudo_labels") or {}
         crops = sum(int(v.get("crop_plants", 0)) for v in pl.values())
         weeds = sum(int(v.get("weed_plants", 0)) for v in pl.values())
         lines.append(f"adapted:      cropweed adapt, {a.get('steps')} steps on {', '.join(a.get('drives', []))} "
-                     f"(unlabelled; pseudo-labels {crops} crop / {weeds} weed plants) from {a.get('from_model')}")
+                     f"(unlabelled; pseudo-labels {crops} crop / {weeds} weed plants) from "
+                     f"{model_label(a.get('from_model_ref') or a.get('from_model'))}")
     return lines
+
+
+def _shipped_hashes() -> dict[str, str]:
+    """Short sha256 -> name of the models shipped with the package (empty when none is found)."""
+    from . import DEFAULT_MODEL_NAME
+    from .metadata import file_sha256
+    try:
+        folder = default_model_path(DEFAULT_MODEL_NAME).parent
+    except Exception:  # no shipped models: the labels go without "shipped"
+        return {}
+    return {file_sha256(f): f.name for f in sorted(folder.glob("*.pt"))}
+
+
+def model_label(ref: Any, shipped: dict[str, str] | None = None) -> str:
+    """A parent model as a person can check it: ``NAME (sha256 H)``, with ``shipped as X`` when a
+    shipped file has that hash. Older records hold a path only: its file name is shown, marked as
+    unverified, since the file at that path may have been replaced since."""
+    if isinstance(ref, dict) and ref.get("sha256"):
+        h = str(ref["sha256"])
+        ships = (_shipped_hashes() if shipped is None else shipped).get(h[:12])
+        where = f", shipped as {ships}" if ships else ", not a shipped model"
+        return f"{ref.get('name', '?')} (sha256 {h[:12]}{where})"
+    if isinstance(ref, dict):
+        ref = ref.get("name") or "?"
+    if not ref:
+        return "n/a"
+    name = Path(str(ref)).name
+    shipped_names = set((_shipped_hashes() if shipped is None else shipped).values())
+    if Path(str(ref)).parent.name == "models" and name in shipped_names:
+        return f"a model then named {name} (no hash recorded; that name may hold a later model now)"
+    return f"an unshipped model {name} (no hash recorded)"

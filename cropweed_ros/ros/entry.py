@@ -2,9 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -15,7 +18,7 @@ from ..errors import ConfigError, CropweedError
 from ..resources import share_dirs
 from .launcher import use_shipped_dds_profile
 
-__all__ = ["run_node", "resolve_params_files"]
+__all__ = ["run_node", "resolve_params_files", "given_parameters", "precheck_parameters", "segmenter_main"]
 
 #: rcl's options that take a parameters file
 _PARAMS_FLAGS = ("--params-file",)
@@ -52,6 +55,114 @@ def resolve_params_files(argv: Sequence[str], cwd: Path | None = None) -> tuple[
             out[i + 1] = str(found)
             notes.append(f"params file {given} is not in {cwd}; using {found}")
     return out, notes
+
+
+#: parameters every rclpy node declares itself (name -> type of its value)
+_RCLPY_PARAMS: dict[str, type] = {"use_sim_time": bool, "start_type_description_service": bool}
+
+
+def _section_matches(key: str, fqn: str) -> bool:
+    """Whether a params-file section ``key`` (``/**``, ``/**/segmenter``, ``segmenter``) applies to
+    the node ``fqn`` (``/segmenter``), with rcl's wildcards: ``**`` any number of tokens, ``*`` one."""
+    key = "/" + key.strip("/") if key.strip("/") else "/"
+    pattern = "".join("(/[^/]+)*" if tok == "**" else "/[^/]+" if tok == "*" else "/" + re.escape(tok)
+                      for tok in key.strip("/").split("/") if tok)
+    return re.fullmatch(pattern or "/", fqn) is not None
+
+
+def _flatten(prefix: str, values: Mapping[str, Any], out: dict[str, Any]) -> None:
+    for k, v in values.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            _flatten(name + ".", v, out)
+        else:
+            out[name] = v
+
+
+def given_parameters(argv: Sequence[str], node_name: str) -> dict[str, Any] | None:
+    """The parameters that ``argv`` (params files resolved) gives the node ``node_name``: each
+    ``--params-file``'s sections that match the node, then each ``-p name:=value`` (values read as
+    YAML, as rcl reads them); later ones win. None when the node is renamed or moved (``-r
+    __node:=``, ``__ns:=``) or a file cannot be read: the node's own checks then decide."""
+    import yaml
+    values: dict[str, Any] = {}
+    in_ros = False
+    fqn = "/" + node_name
+    args = list(argv)
+    for i, arg in enumerate(args):
+        if arg == "--ros-args":
+            in_ros = True
+            continue
+        if arg == "--":
+            in_ros = False
+            continue
+        if not in_ros or i + 1 >= len(args):
+            continue
+        nxt = args[i + 1]
+        if arg in ("-r", "--remap") and nxt.split(":=")[0].split(":")[-1] in ("__node", "__name", "__ns"):
+            return None
+        if arg in _PARAMS_FLAGS:
+            try:
+                doc = yaml.safe_load(Path(nxt).read_text())
+            except (OSError, yaml.YAMLError):
+                return None
+            if not isinstance(doc, Mapping):
+                return None
+            for key, section in doc.items():
+                if (isinstance(key, str) and _section_matches(key, fqn) and isinstance(section, Mapping)
+                        and isinstance(section.get("ros__parameters"), Mapping)):
+                    _flatten("", section["ros__parameters"], values)
+        elif arg in ("-p", "--param") and ":=" in nxt:
+            name, text = nxt.split(":=", 1)
+            if ":" in name:  # node:name:=value, for one node
+                target, name = name.rsplit(":", 1)
+                if target.lstrip("/") != node_name:
+                    continue
+            try:
+                values[name] = yaml.safe_load(text) if text else text
+            except yaml.YAMLError:
+                values[name] = text
+    return values
+
+
+def precheck_parameters(values: Mapping[str, Any], node_name: str, defaults: object,
+                        validate: Callable[[str, Any], str | None]) -> None:
+    """Reject what the node would reject, before it imports torch and the pipeline (seconds):
+    unknown names (with a did-you-mean), wrong types and values out of range. ``defaults`` is the
+    node's parameter dataclass, ``validate`` its per-parameter check."""
+    from .parameters import FOREIGN_PREFIXES, unknown_message
+    fields = {f.name for f in dataclasses.fields(defaults)}  # type: ignore[arg-type]
+    known = fields | set(_RCLPY_PARAMS)
+    unknown = sorted(n for n in values if n not in known and not n.startswith(FOREIGN_PREFIXES))
+    if unknown:
+        raise ConfigError(unknown_message(unknown, sorted(known), node_name))
+    for name, value in values.items():
+        if name in _RCLPY_PARAMS:
+            if not isinstance(value, _RCLPY_PARAMS[name]):
+                raise ConfigError(f"{name}: expected {_RCLPY_PARAMS[name].__name__}, got {value!r}")
+        elif name in fields and value is not None:
+            reason = validate(name, value)
+            if reason:
+                raise ConfigError(reason)
+
+
+def segmenter_main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``segmenter``: its parameters (and the model file's metadata) are checked
+    first, in well under a second, then the node (torch, the pipeline) is imported and started."""
+    from ..model.metadata import read_metadata
+    from .params import SegmenterParams, validate_value
+    argv = list(sys.argv if args is None else args)
+    try:
+        values = given_parameters(resolve_params_files(argv)[0], "segmenter")
+        if values is not None:
+            precheck_parameters(values, "segmenter", SegmenterParams(), validate_value)
+            if values.get("model_path"):
+                read_metadata(str(values["model_path"]))
+    except CropweedError as err:
+        print(f"segmenter: fatal: {err}", file=sys.stderr)
+        return 1
+    from .node import main
+    return main(argv)
 
 
 def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentParser,
@@ -158,3 +269,7 @@ def _rcl_reason(err: Exception) -> str:
     """rcl's message without the C source locations (``, at /project/src/...``)."""
     text = str(err).strip()
     return text.split(", at /")[0].removeprefix("Failed to parse ROS arguments: ")
+
+
+if __name__ == "__main__":
+    sys.exit(segmenter_main())

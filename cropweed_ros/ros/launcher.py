@@ -2,7 +2,7 @@
 
 ``ros2 run`` looks the package up in the ament index (``AMENT_PREFIX_PATH``) and runs
 ``<prefix>/lib/<package>/<executable>``. Editable (pip) installs are not in the index; then the
-console script on ``PATH`` is used, and as the last resort ``python -m cropweed_ros.ros.node``.
+console script on ``PATH`` is used, and as the last resort ``python -m cropweed_ros.ros.entry`` (the segmenter).
 :class:`Executable` says which of these was used.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ __all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "u
 
 PACKAGE = "cropweed_ros"
 AMENT, PATH, MODULE = "ament index", "console script on PATH", "python -m"
-_MODULES = {"segmenter": "cropweed_ros.ros.node", "stamper": "cropweed_ros.ros.stamper"}
+_MODULES = {"segmenter": "cropweed_ros.ros.entry", "stamper": "cropweed_ros.ros.stamper"}
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -15,10 +15,11 @@ from rclpy.node import Node
 
 from ..errors import ConfigError
 
-__all__ = ["descriptor", "declare_dataclass", "coerce", "check_unknown"]
+__all__ = ["descriptor", "declare_dataclass", "coerce", "check_unknown", "unknown_message", "FOREIGN_PREFIXES"]
 
 #: overrides rclpy itself reads (QoS overriding) rather than the node's own parameters
-_FOREIGN_PREFIXES = ("qos_overrides.",)
+FOREIGN_PREFIXES = ("qos_overrides.",)
+_FOREIGN_PREFIXES = FOREIGN_PREFIXES
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -77,8 +78,14 @@ def check_unknown(node: Node) -> None:
     if not unknown:
         return
     known = sorted(node._parameters) if isinstance(getattr(node, "_parameters", None), Mapping) else []
+    raise ConfigError(unknown_message(unknown, known, node.get_name()))
 
+
+def unknown_message(unknown: Sequence[str], known: Sequence[str], node_name: str) -> str:
+    """``unknown parameter X (did you mean Y?)``; the node's parameters listed when a name has no
+    close match. Shared by the node and the check before it starts (:mod:`.entry`)."""
+    known = sorted(known)
     close = {n: difflib.get_close_matches(n, known, n=1, cutoff=0.75) for n in unknown}
     listed = ", ".join(f"{n} (did you mean {close[n][0]}?)" if close[n] else n for n in unknown)
-    rest = "" if all(close.values()) else f"; {node.get_name()} has: " + ", ".join(known)
-    raise ConfigError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {listed}{rest}")
+    rest = "" if all(close.values()) else f"; {node_name} has: " + ", ".join(known)
+    return f"unknown parameter{'s' if len(unknown) > 1 else ''} {listed}{rest}"

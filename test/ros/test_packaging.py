@@ -19,7 +19,7 @@ from proc import NodeProcess  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
-ENTRY_POINT = "segmenter = cropweed_ros.ros.node:main"
+ENTRY_POINT = "segmenter = cropweed_ros.ros.entry:segmenter_main"
 #: what an ament_python build of this package needs from the source tree
 SOURCES = ("setup.py", "setup.cfg", "package.xml", "resource", "cropweed_ros", "config", "launch", "models")
 
