@@ -23,7 +23,6 @@ drives are rendered long enough for full histories (no padding unless ``--pad``)
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections import OrderedDict
@@ -34,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .. import strictjson
 from ..errors import ConfigError, CropweedError, DatasetError
 from ..imageops import labels_from_probs
 from ..types import CameraMount, Frame, Pose2D
@@ -459,7 +459,7 @@ def run(args: argparse.Namespace) -> int:
     out = {"model": str(args.model), "name": name, **ev.to_dict()}
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    path.write_text(strictjson.dumps(out, indent=2) + "\n")
     if args.report:
         from .report import write_report
         write_report(args.report, {name: ev.result}, samples=ev.samples)
@@ -483,7 +483,7 @@ def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> 
            "truth": "weak truth", "weak_truth": result.to_dict()}
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    path.write_text(strictjson.dumps(out, indent=2) + "\n")
     if args.report:
         from .report import write_weak_report
         write_weak_report(args.report, name, result, samples)

@@ -6,7 +6,6 @@ matplotlib is imported lazily (it is an optional dependency); figures are made w
 """
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -14,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from .. import strictjson
 from ..errors import InputError
 from ..types import CLASS_NAMES, colour_mask
 from .metric import MetricResult, format_table
@@ -179,7 +179,7 @@ def write_report(out_dir: str | Path, results: MetricResult | Mapping[str, Metri
         raise InputError(f"{out}: no results to report")
     paths: dict[str, Path] = {}
     paths["metrics"] = out / "metrics.json"
-    paths["metrics"].write_text(json.dumps({k: r.to_dict() for k, r in named.items()}, indent=2) + "\n")
+    paths["metrics"].write_text(strictjson.dumps({k: r.to_dict() for k, r in named.items()}, indent=2) + "\n")
     paths["table"] = out / "table.txt"
     paths["table"].write_text(format_table(named) + "\n")
     for name, r in named.items():
@@ -244,7 +244,7 @@ def write_weak_report(out_dir: str | Path, name: str, result: Any,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"metrics": out / "metrics.json", "summary": out / "summary.txt"}
-    paths["metrics"].write_text(json.dumps({name: result.to_dict()}, indent=2) + "\n")
+    paths["metrics"].write_text(strictjson.dumps({name: result.to_dict()}, indent=2) + "\n")
     paths["summary"].write_text(f"{name}\n" + "\n".join(result.lines()) + "\n")
     if samples:
         paths["montage"] = _save(_weak_montage(name, result, samples), out / "montage.png")

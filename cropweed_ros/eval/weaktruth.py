@@ -35,7 +35,7 @@ from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric", "PlantMap",
            "ndvi", "vegetation_mask", "plant_map", "weak_frame", "find_rows", "drive_rows", "lattice_spacing",
-           "lattice_classes", "WEAK_TRUTH"]
+           "lattice_classes", "WEAK_TRUTH", "row_side"]
 
 #: the label every weak-truth figure carries
 WEAK_TRUTH = "weak truth"
@@ -314,6 +314,14 @@ def _lateral(points: np.ndarray, heading: float) -> np.ndarray:
     return -math.sin(heading) * points[:, 0] + math.cos(heading) * points[:, 1]
 
 
+def row_side(lateral_m: float) -> str:
+    """A row line's offset from the robot's path in words: base_link's y is left, so +0.236 is
+    ``0.236 m left of the robot's path`` and -0.058 ``0.058 m right of ...``."""
+    if abs(lateral_m) < 0.0005:
+        return "on the robot's path"
+    return f"{abs(lateral_m):.3f} m {'left' if lateral_m > 0 else 'right'} of the robot's path"
+
+
 def _mean_heading(poses: Sequence[Pose2D]) -> float:
     """The drive's heading: the circular mean of the poses' yaw (the row lines are parallel to it)."""
     a = np.array([p.yaw for p in poses])
@@ -333,7 +341,7 @@ class WeakTruthResult:
     row_plants_crop: int
     off_row_plants: int
     off_row_plants_weed: int
-    rows_lateral_m: tuple[float, ...]     # row lines, left of the robot's mean path (base_link)
+    rows_lateral_m: tuple[float, ...]     # row lines from the robot's mean path, + left, - right (base_link y)
     config: WeakTruthConfig = field(default_factory=WeakTruthConfig)
 
     @property
@@ -362,10 +370,10 @@ class WeakTruthResult:
         """A short human summary, every line marked weak truth."""
         def pct(v: float) -> str:
             return "n/a" if math.isnan(v) else f"{100 * v:.1f} %"
-        rows = ", ".join(f"{r:+.3f} m" for r in self.rows_lateral_m) or "none found"
+        rows = ", ".join(row_side(r) for r in self.rows_lateral_m) or "none found"
         return [
             f"WEAK TRUTH (NDVI vegetation, rows from odometry), {self.frames} frames "
-            f"({self.placed_frames} with a pose); row lines at {rows} (left of the robot's path)",
+            f"({self.placed_frames} with a pose); row lines {rows}",
             f"  vegetation recall      {pct(self.vegetation_recall)}",
             f"  soil false positives   {pct(self.soil_fp_rate)} of soil pixels",
             f"  phantom weeds          {self.phantom_weeds} ({self.phantom_weeds_per_frame:.2f} per frame)",

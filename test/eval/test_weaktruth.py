@@ -147,6 +147,35 @@ def test_evaluate_command_on_the_shipped_real_frames(tmp_path: Path, capsys: pyt
     assert w["frames"] == 6 and w["placed_frames"] == 5 and len(w["rows_lateral_m"]) == 1
     assert w["row_plants"] >= 6 and 0.0 <= w["soil_fp_rate"] <= 1.0
     assert (tmp_path / "rep" / "montage.png").is_file() and (tmp_path / "rep" / "summary.txt").is_file()
+    # strict JSON: the six frames have no off-row plants (0/0), written as null, never a bare NaN
+    for path in (out, tmp_path / "rep" / "metrics.json"):
+        json.loads(path.read_text(), parse_constant=_not_json)
+    assert w["off_row_plants"] == 0 and w["off_row_weed_share"] is None
+
+
+def _not_json(name: str) -> None:
+    raise AssertionError(f"{name} in a JSON file")
+
+
+@pytest.mark.parametrize(("lateral", "text"), [(0.236, "row lines 0.236 m left of the robot's path"),
+                                               (-0.058, "row lines 0.058 m right of the robot's path")])
+def test_row_lines_say_which_side(lateral: float, text: str) -> None:
+    """base_link: x forward, y left, so a positive lateral offset is left and a negative one right."""
+    from cropweed_ros.eval.weaktruth import WeakTruthResult
+    r = WeakTruthResult(frames=1, placed_frames=1, vegetation_recall=1.0, soil_fp_rate=0.0, phantom_weeds=0,
+                        row_plants=0, row_plants_crop=0, off_row_plants=0, off_row_plants_weed=0,
+                        rows_lateral_m=(lateral,))
+    assert text in r.lines()[0]
+
+
+def test_strict_json_writes_null_for_nan() -> None:
+    import math
+
+    import numpy as np
+
+    from cropweed_ros import strictjson
+    text = strictjson.dumps({"a": math.nan, "b": [math.inf, 1.5, np.float32("nan"), np.int64(3)], "c": (1, -math.inf)})
+    assert json.loads(text, parse_constant=_not_json) == {"a": None, "b": [None, 1.5, None, 3], "c": [1, None]}
 
 
 def test_crop_lattice_tells_intra_row_weeds_from_crops() -> None:
