@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import InputError
 from ..types import CameraMount, ClassId, Frame, Pose2D
 
-__all__ = ["WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric", "PlantMap",
+__all__ = ["resolution_bound", "WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric", "PlantMap",
            "ndvi", "vegetation_mask", "plant_map", "weak_frame", "find_rows", "drive_rows", "lattice_spacing",
            "lattice_classes", "WEAK_TRUTH", "row_side"]
 
@@ -101,6 +101,22 @@ def vegetation_mask(image: np.ndarray, m_per_px: float, cfg: WeakTruthConfig | N
     keep = np.zeros(n, dtype=bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
     return keep[np.asarray(comp, dtype=np.intp)]
+
+
+
+def resolution_bound(vegetation: np.ndarray, width: int, height: int) -> tuple[float, float]:
+    """What a perfect segmentation at ``width`` x ``height`` could cover of a camera-resolution
+    vegetation mask: the share of its pixels that a majority-downsampled mask covers when brought
+    back nearest-neighbour, and when brought back from the bilinearly upsampled plant fraction
+    (thresholded at 0.5, the analogue of :func:`~cropweed_ros.imageops.labels_from_probs`)."""
+    h, w = vegetation.shape
+    total = int(vegetation.sum())
+    if total == 0:
+        return math.nan, math.nan
+    frac = cv2.resize(vegetation.astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
+    near = cv2.resize((frac > 0.5).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+    smooth = cv2.resize(frac, (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    return float((near & vegetation).sum()) / total, float((smooth & vegetation).sum()) / total
 
 
 @dataclass(frozen=True)

@@ -214,3 +214,23 @@ def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path, capsys: pytest.Captu
                  str(tmp_path / "e.json"), "--no-progress", "--max-sequences", "4"]) == 0
     assert f"note: this bag has ground-truth masks (/ground_truth/label_mask); `cropweed process {bag}" \
         in capsys.readouterr().out
+
+
+def test_resolution_bound_loses_thin_structures_at_coarse_sizes() -> None:
+    from cropweed_ros.eval.weaktruth import resolution_bound
+    veg = np.zeros((96, 128), bool)
+    veg[20:60, 30:32] = True       # a leaf 2 px wide
+    veg[70:90, 80:100] = True      # a plant 20 px wide
+    near, smooth = resolution_bound(veg, 128, 96)
+    assert near == smooth == 1.0   # at its own size nothing is lost
+    near, smooth = resolution_bound(veg, 32, 24)
+    assert near < 0.9 and smooth <= 1.0
+    assert all(np.isnan(v) for v in resolution_bound(np.zeros((8, 8), bool), 4, 4))
+
+
+def test_resolution_bound_script_on_the_shipped_sample(capsys) -> None:  # type: ignore[no-untyped-def]
+    from script_loader import load_script
+    mod = load_script("resolution_bound")
+    assert mod.main(["--sizes", "128x96,512x384"]) == 0
+    out = capsys.readouterr().out
+    assert "6 frames of sample:bonirob" in out and "512x384" in out
