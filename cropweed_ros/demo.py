@@ -13,7 +13,6 @@ It prints what happened and writes pictures a person can open, plus ``summary.js
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import threading
 import time
@@ -24,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from . import strictjson
+from .bags.process import TargetTally
 from .bags.rosbag_io import read_frames, write_bag
 from .errors import CropweedError
 from .eval.metric import MetricResult, ObjectMetric, format_table
@@ -41,7 +42,8 @@ class DriveResult:
 
     front_end: str
     masks: dict[int, np.ndarray]  # image stamp (ns) -> labels
-    targets: dict[int, tuple[float, float]] = field(default_factory=dict)  # id -> odom (x, y)
+    targets: dict[int, tuple[float, float]] = field(default_factory=dict)  # published id -> odom (x, y)
+    tally: TargetTally = field(default_factory=TargetTally)  # distinct ids published / withheld
     seconds: float = 0.0
     details: dict[str, Any] = field(default_factory=dict)
 
@@ -97,12 +99,14 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
         keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         lock = threading.Lock()
         targets: dict[int, tuple[float, float]] = {}
+        tally = TargetTally()
         diags: list[dict[str, str]] = []
 
         def on_targets(msg: Any) -> None:  # the target data (the markers are for RViz)
             with lock:
-                for t in codec.parse_targets(msg):
-                    targets[t.id] = (t.x, t.y)
+                got = codec.parse_targets(msg)
+                tally.add(got)  # withheld ones are counted apart, never as published
+                targets.update({t.id: (t.x, t.y) for t in got if not t.withheld})
 
         def on_diag(msg: Any) -> None:
             for rep in codec.parse_diagnostic_array(msg):
@@ -135,7 +139,8 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
     if diags:
         details["frames processed"] = int(diags[-1].get("frames processed", "0"))
         details["errors"] = int(diags[-1].get("errors", "0"))
-    return DriveResult("node (real DDS)", masks, targets, seconds, details)
+    with lock:
+        return DriveResult("node (real DDS)", masks, dict(targets), tally, seconds, details)
 
 
 def _via_offline(bag: Path, model: Path, out: Path) -> DriveResult:
@@ -146,13 +151,15 @@ def _via_offline(bag: Path, model: Path, out: Path) -> DriveResult:
     pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
     masks: dict[int, np.ndarray] = {}
     targets: dict[int, tuple[float, float]] = {}
+    tally = TargetTally()
     t0 = time.perf_counter()
     for frame, res in lockstep(read_frames(bag, with_labels=False), read_odometry(bag), pipe):
         masks[_ns(frame.stamp)] = res.labels
         targets.update({t.id: (t.x, t.y) for t in res.targets})
+        tally.add_result(res)
     seconds = time.perf_counter() - t0
     c = pipe.counters
-    return DriveResult("offline pipeline", masks, targets, seconds,
+    return DriveResult("offline pipeline", masks, targets, tally, seconds,
                        {"model latency (ms)": round(c.mean_model_ms, 1),
                         "pipeline latency (ms)": round(c.mean_total_ms, 1)})
 
@@ -258,7 +265,8 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     from .model.artifact import read_metadata
-    from .model.inference import ModelRunner
+    from .model.inference import ModelRunner, configure_threads
+    threads = configure_threads(1)  # as process, evaluate and the node: 1 thread is fastest here
     model = args.model or default_model_path()
     meta = read_metadata(model)
     kind = "sequential" if meta.network.sequential else "baseline"
@@ -299,25 +307,26 @@ def run(args: argparse.Namespace) -> int:
           f"({got / result.seconds if result.seconds else 0:.1f} frames/s)")
     for key in ("model latency (ms)", "pipeline latency (ms)", "end-to-end latency (ms)"):
         if key in result.details:
-            print(f"  {key}: {result.details[key]}")
+            print(f"  {key.replace(' (ms)', '')}: {result.details[key]} ms/frame")
     near = sum(d <= 0.03 for d in dists)
-    print(f"  weed targets: {len(result.targets)} published, {near} within 3 cm of a true weed "
+    print(f"  {result.tally.line()}; of the published, {near} within 3 cm of a true weed "
           f"(median distance {np.median(dists) * 100 if dists else math.nan:.1f} cm); "
-          f"{len(weeds)} weeds in view")
+          f"{len(weeds)} true weeds in view")
     print("  object-wise metric on the SYNTHETIC drive (%):")
     print("  " + format_table({"demo drive": metric}).replace("\n", "\n  "))
     print(f"real BoniRob sample: {real['frames']} frames, {real['weed_detections']} weed detections; "
           f"median {real['median_model_ms']} ms/frame in the model, {real['median_pipeline_ms']} ms with "
           f"resizing {real['image_size']} to {real['input_size']}, mask upsampling and targets (offline, "
-          "one thread, median of the 6 frames)")
+          f"{threads} torch thread{'s' if threads > 1 else ''}, median of the 6 frames)")
     print(f"  scored against weak truth (unlabelled frames{', in-sample for this model' if in_sample else ''}):")
     print("  " + "\n  ".join(real.pop("weak_truth_lines")))
     print(f"pictures: {out / 'sim_drive.png'}, {out / 'bonirob_overlay.png'}")
     summary = {"model": str(model), "front_end": result.front_end, "frames": n, "masks": got,
                "seconds": round(result.seconds, 2), "details": result.details,
-               "targets": len(result.targets), "targets_within_3cm": near, "weeds_in_view": len(weeds),
+               "targets_published": len(result.tally.published), "targets_withheld": len(result.tally.withheld),
+               "targets_within_3cm": near, "weeds_in_view": len(weeds),
                "metric_synthetic": metric.to_dict(), "bonirob": real}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    (out / "summary.json").write_text(strictjson.dumps(summary, indent=2, default=str) + "\n")
     if got < n:
         print(f"cropweed demo: only {got} of {n} frames produced a mask; see {out / 'segmenter.log'}")
         return 1

@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import shutil
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,18 +29,19 @@ from typing import Any, Literal
 
 from tqdm import tqdm
 
-from .. import codec
+from .. import codec, strictjson
 from ..atomic import clean_stale, staged_output, staging_dir
 from ..config import from_dict, load_yaml
 from ..errors import BagError, ConfigError, CropweedError
 from ..eval.metric import ClassScores, MetricResult, ObjectMetric, format_table
 from ..outputs import OUTPUT_TOPICS, output_messages
-from ..pipeline import Pipeline, PipelineConfig, lockstep
+from ..pipeline import FrameResult, Pipeline, PipelineConfig, lockstep
 from ..pipeline.feeder import DEFAULT_MAX_IMAGE_PIXELS, Rejected
 from ..types import CameraMount
 from .rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
 
-__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "merge_metrics"]
+__all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "merge_metrics",
+           "TargetTally", "count_line"]
 
 #: how many skipped messages a report lists one by one (all are counted)
 MAX_LISTED_ISSUES = 20
@@ -70,6 +70,34 @@ class ProcessOptions:
     max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
 
 
+def count_line(published: int, withheld: int) -> str:
+    """The one way every summary states the targets (demo, process, a subscriber's count)."""
+    return (f"{published} weed targets (distinct ids) published to stamp, "
+            f"{withheld} withheld near a crop (distinct ids)")
+
+
+@dataclass
+class TargetTally:
+    """The one count of weed targets: distinct tracker ids published to stamp (``withheld`` 0 on
+    ``~/targets``), and separately the distinct ids withheld near a crop in some frame. A weed seen
+    in ten frames counts once; what a subscriber of ``~/targets`` counts by id is the same."""
+
+    published: set[int] = field(default_factory=set)
+    withheld: set[int] = field(default_factory=set)
+
+    def add(self, targets: Iterable[Any]) -> None:
+        """Targets with ``id`` and ``withheld`` (WeedTarget, the codec's parsed records)."""
+        for t in targets:
+            (self.withheld if t.withheld else self.published).add(int(t.id))
+
+    def add_result(self, res: FrameResult) -> None:
+        self.add(res.targets)
+        self.add(res.withheld_targets)
+
+    def line(self) -> str:
+        return count_line(len(self.published), len(self.withheld))
+
+
 @dataclass(frozen=True)
 class BagReport:
     """What processing one bag gave: counts, speed, pipeline counters and the metric (with GT)."""
@@ -79,8 +107,8 @@ class BagReport:
     frames: int
     keyframes: int
     weeds_tracked: int
-    targets_published: int
-    withheld: int
+    targets_published: int  # distinct target ids published to stamp (TargetTally)
+    withheld: int           # distinct target ids withheld near a crop in some frame
     seconds: float
     mean_model_ms: float
     mean_total_ms: float
@@ -99,9 +127,9 @@ class BagReport:
 
     def summary(self) -> str:
         return (f"{self.bag.name}: {self.frames} frames ({self.keyframes} keyframes) in {self.seconds:.1f} s "
-                f"({self.fps:.1f} frames/s, model {self.mean_model_ms:.1f} ms, pipeline "
-                f"{self.mean_total_ms:.1f} ms per frame); {self.weeds_tracked} weeds tracked, "
-                f"{self.targets_published} targets published, {self.withheld} withheld near crops -> {self.out}"
+                f"({self.fps:.1f} frames/s; model {self.mean_model_ms:.1f} ms/frame, pipeline "
+                f"{self.mean_total_ms:.1f} ms/frame); {self.weeds_tracked} weeds tracked (distinct ids), "
+                f"{count_line(self.targets_published, self.withheld)} -> {self.out}"
                 + (f"\n  skipped {self.n_skipped} bad input message(s): "
                    + ", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items()))
                    + "".join(f"\n    {line}" for line in self.issues)
@@ -155,6 +183,7 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
         skip(rej)
     metric = ObjectMetric() if opts.evaluate else None
     scored = 0
+    tally = TargetTally()
     ns = "/" + opts.namespace.strip("/") if opts.namespace.strip("/") else ""
     names = {k: f"{ns}/{v}" for k, v in OUTPUT_TOPICS.items()}
     bar = tqdm(total=_count_images(bag, opts.topics), unit="frame", desc=bag.name[-30:],
@@ -189,6 +218,7 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
             try:
                 for ev, res in lockstep(admitted(), odometry, pipe, BagFrame.frame):
                     frame, t = ev.frame(), ev.stamp_ns  # the input's own stamp, to the nanosecond
+                    tally.add_result(res)
                     for key, msg in output_messages(res, frame.image, t, frame.frame_id, opts.odom_frame,
                                                     overlay=opts.overlay):
                         put(key, msg, t)
@@ -207,8 +237,8 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
     seconds = time.perf_counter() - t0
     c = pipe.counters
     return BagReport(bag=bag, out=out, frames=c.frames, keyframes=c.keyframes,
-                     weeds_tracked=pipe.tracker.total_tracks, targets_published=c.targets_published,
-                     withheld=c.withheld, seconds=seconds, mean_model_ms=c.mean_model_ms,
+                     weeds_tracked=pipe.tracker.total_tracks, targets_published=len(tally.published),
+                     withheld=len(tally.withheld), seconds=seconds, mean_model_ms=c.mean_model_ms,
                      mean_total_ms=c.mean_total_ms, counters=c.as_dict(),
                      metric=metric.result() if metric is not None and scored else None,
                      skipped=skipped, issues=tuple(listed))
@@ -412,5 +442,5 @@ def run(args: argparse.Namespace) -> int:
         doc: dict[str, Any] = {"model": str(args.model), "reports": [r.to_dict() for r in reports]}
         if "all" in table:
             doc["all"] = table["all"].to_dict()
-        path.write_text(json.dumps(doc, indent=2))
+        path.write_text(strictjson.dumps(doc, indent=2) + "\n")
     return 0

@@ -49,8 +49,9 @@ def write_process_page(out_dir: str | Path, reports: Sequence[BagReport], namesp
                   f"{r.mean_total_ms:.1f} ms", str(r.out)) for r in reports)
     page.table(Table("Bags", ("bag", "frames", "keyframes", "weeds tracked", "targets published", "withheld",
                               "skipped messages", "frames/s", "model per frame", "pipeline per frame", "output"),
-                     rows, note="targets published and withheld: summed over the frames (a weed seen in "
-                                "three frames counts three times); weeds tracked: distinct tracker ids"))
+                     rows, note="targets published (to stamp) and withheld (near a crop in some frame): distinct "
+                                "target ids, as a subscriber of ~/targets counts them; weeds tracked: "
+                                "distinct tracker ids"))
     skipped = tuple((r.bag.name, kind, str(n)) for r in reports for kind, n in sorted(r.skipped.items()))
     if skipped:
         page.table(Table("Skipped input messages", ("bag", "kind", "messages"), skipped,

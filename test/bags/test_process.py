@@ -134,7 +134,7 @@ def test_folder_of_bags_in_parallel_and_torchrun_split(tmp_path: Path, model: Pa
     # each bag's line names where its output is now, not the staging folder it was written in
     summaries = [ln for ln in table.splitlines() if " -> " in ln]
     assert sorted(ln.rsplit(" -> ", 1)[1] for ln in summaries) == [str(out / "b0"), str(out / "b1")], summaries
-    assert all("targets published" in ln for ln in summaries)
+    assert all("weed targets (distinct ids) published to stamp" in ln and "ms/frame" in ln for ln in summaries)
     monkeypatch.setenv("RANK", "1")
     monkeypatch.setenv("WORLD_SIZE", "2")
     out2 = tmp_path / "out2"
