@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 import threading
@@ -33,6 +34,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from .. import cdr, codec
@@ -52,7 +54,7 @@ from .parameters import coerce, declare_dataclass
 from .params import PARAM_SPECS, SegmenterParams, check_params, validate_value
 from .stats import HealthConfig, NodeStats, health
 
-__all__ = ["SegmenterNode", "main", "load_runner", "NODE_NAME"]
+__all__ = ["SegmenterNode", "main", "load_runner", "NODE_NAME", "frame_status_json"]
 
 NODE_NAME = "segmenter"
 LOG_THROTTLE_S = 2.0
@@ -129,6 +131,8 @@ class SegmenterNode(Node):
                          for key, name in OUTPUT_TOPICS.items()}
         self.pub_mask, self.pub_overlay = self._outputs["labels"], self._outputs["overlay"]
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=quiet)
+        # one verdict per camera image (docs/node.md): a lockstep replay goes on at once after a rejection
+        self.pub_status = self.create_publisher(String, "~/frame_status", out_qos, event_callbacks=quiet)
         # inputs arrive as CDR bytes (raw=True) read by cdr: no rclpy message objects, pixels not
         # copied. Two-argument callbacks: rclpy then passes the message info (DDS sequence numbers:
         # lost frames)
@@ -203,6 +207,8 @@ class SegmenterNode(Node):
             return reader(raw, topic)
         except CodecError as err:
             self._fail(err.issue.value, str(err))
+            if reader is cdr.read_image:
+                self._frame_status(err.stamp_ns, topic, err.issue.value, str(err))
             return None
 
     def _on_camera_info(self, raw: bytes) -> None:
@@ -259,6 +265,8 @@ class SegmenterNode(Node):
         self.stats.set_received(self.feeder.frames_in)
         for ev in events:
             if isinstance(ev, Rejected):
+                if ev.topic in (self.params.image_topic, self.params.rgb_topic, self.params.nir_topic):
+                    self._frame_status(ev.stamp_ns, ev.topic, ev.issue.value, ev.message)
                 if ev.issue is InputIssue.UNPAIRED:
                     self.stats.on_dropped("unpaired")
                     self._fail("unpaired", ev.message, error=False)
@@ -275,6 +283,8 @@ class SegmenterNode(Node):
             time.sleep(0)
             if dropped is not None:
                 self.stats.on_dropped("busy")
+                self._frame_status(dropped.frame.stamp_ns, dropped.frame.topic, "busy",
+                                   "dropped: a newer frame came while it waited (policy latest)")
 
     # --- worker -------------------------------------------------------------------------------------
 
@@ -288,8 +298,10 @@ class SegmenterNode(Node):
                 self._process(job)
             except CropweedError as err:
                 self._fail(type(err).__name__, f"frame at {job.stamp:.6f} s: {err}")
+                self._frame_status(job.frame.stamp_ns, job.frame.topic, type(err).__name__, str(err))
             except Exception as err:  # the node must survive anything a frame can trigger
                 self._fail("internal", f"frame at {job.stamp:.6f} s: unexpected {type(err).__name__}: {err}")
+                self._frame_status(job.frame.stamp_ns, job.frame.topic, "internal", f"{type(err).__name__}: {err}")
 
     def _feed_odometry(self, stamp: float) -> None:
         with self._odom_cond:
@@ -326,6 +338,7 @@ class SegmenterNode(Node):
         # most models is after the model ran: the odometry after the stamp arrives meanwhile
         result = self.pipeline.process(frame, now, before_pose=lambda: self._feed_odometry(job.stamp))
         self._publish(job, result)
+        self._frame_status(job.frame.stamp_ns, job.frame.topic, "", "", result)
         for w in result.warnings:
             self._fail(w.kind.value, w.message, error=False)
         done_wall = time.monotonic()
@@ -344,6 +357,11 @@ class SegmenterNode(Node):
         for key, msg in output_messages(result, f.image, f.stamp_ns, f.frame_id, self.params.odom_frame,
                                         overlay=overlay):
             self._outputs[key].publish(codec.serialize(msg))
+
+    def _frame_status(self, stamp_ns: int | None, topic: str, reason: str, message: str,
+                      result: FrameResult | None = None) -> None:
+        """``~/frame_status``: the verdict on one camera image, as JSON (docs/node.md)."""
+        self.pub_status.publish(String(data=frame_status_json(stamp_ns, topic, reason, message, result)))
 
     # --- diagnostics --------------------------------------------------------------------------------
 
@@ -386,6 +404,22 @@ class SegmenterNode(Node):
         if self._worker.is_alive():
             self._worker.join(timeout=5.0)
         super().destroy_node()
+
+
+def frame_status_json(stamp_ns: int | None, topic: str, reason: str, message: str,
+                      result: FrameResult | None = None) -> str:
+    """One image's verdict: ``accepted`` (a mask was published) with its target counts, and the
+    reason a frame got no mask (``rejected``: the input issue) or a mask without targets
+    (``stale``, ``no_pose``); ``stamp_ns`` is null when the header could not be read."""
+    doc: dict[str, Any] = {"stamp_ns": stamp_ns, "topic": topic, "accepted": result is not None,
+                           "reason": reason, "message": message, "targets": 0, "withheld": 0}
+    if result is not None:
+        doc.update(targets=len(result.targets), withheld=len(result.withheld_targets))
+        if result.warnings:
+            doc.update(reason=result.warnings[0].kind.value, message=result.warnings[0].message)
+        else:
+            doc.update(reason="ok")
+    return json.dumps(doc)
 
 
 def _arg_parser() -> argparse.ArgumentParser:

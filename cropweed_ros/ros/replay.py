@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import struct
 import sys
@@ -38,6 +39,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
+from std_msgs.msg import String
 from tqdm import tqdm
 
 from .. import codec
@@ -62,11 +64,16 @@ class ReplayStats:
     timeouts: int
     seconds: float
     skipped_topics: tuple[str, ...] = ()
+    rejected: int = 0            # images the node answered with a rejection on ~/frame_status
+    without_targets: int = 0     # masks the node published with no targets (stale, no pose)
 
     def summary(self) -> str:
         s = f"published {self.published} messages in {self.seconds:.2f} s"
         if self.images:
-            s += f"; {self.images} images, {self.masks} masks, {self.timeouts} timeouts"
+            s += (f"; {self.images} images, {self.masks} masks, {self.rejected} rejected by the node, "
+                  f"{self.timeouts} timeouts")
+            if self.without_targets:
+                s += f"; {self.without_targets} masks without targets (stale or no pose)"
         if self.skipped_topics:
             s += f"; skipped (no message class): {', '.join(self.skipped_topics)}"
         return s
@@ -163,6 +170,14 @@ class BagReplayer:
             self._qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._mask_sub = node.create_subscription(Image, mask_topic, self._on_mask, self._qos) \
             if lockstep or keep_masks else None
+        # the node's verdict on each image: a rejected one has no mask to wait for
+        self.status_topic = mask_topic.rsplit("/", 1)[0] + "/frame_status"
+        self._rejected: dict[int, str] = {}   # stamp ns -> reason
+        self._rejected_unknown = 0           # rejections of images whose stamp the node could not read
+        self._no_targets: dict[str, int] = {}  # reason -> masks without targets
+        self._warned = False
+        self._status_sub = node.create_subscription(String, self.status_topic, self._on_status, self._qos) \
+            if lockstep else None
 
     def _on_mask(self, msg: Image) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -170,6 +185,30 @@ class BagReplayer:
             self._mask_stamps.add(stamp)
             if self.keep_masks:
                 self.masks[stamp] = msg
+            self._cond.notify_all()
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            doc = json.loads(msg.data)
+            stamp, accepted, reason = doc.get("stamp_ns"), bool(doc["accepted"]), str(doc.get("reason", ""))
+        except (ValueError, KeyError, TypeError, AttributeError):
+            return  # not a verdict this replay knows how to read
+        if accepted and reason in ("stale", "no_pose") and not doc.get("targets"):
+            self._no_targets[reason] = self._no_targets.get(reason, 0) + 1
+            if not self._warned:
+                self._warned = True
+                hint = ("run the node with -p use_sim_time:=true (this replay publishes the bag time on /clock) "
+                        "or policy:=lockstep" if reason == "stale" else "is /odom in the bag and replayed?")
+                self.node.get_logger().warning(f"the node publishes masks without targets: {doc.get('message')}; "
+                                               f"{hint}")
+            return
+        if accepted:
+            return
+        with self._cond:
+            if isinstance(stamp, int):
+                self._rejected[stamp] = reason
+            else:
+                self._rejected_unknown += 1
             self._cond.notify_all()
 
     def _wait(self, cond: Any, timeout: float) -> bool:
@@ -264,6 +303,7 @@ class BagReplayer:
                                        f"{'' if trigger else list(DEFAULT_TRIGGER_TOPICS)}) in the bag")
                     self._wait_graph(pubs, trigger)
                     pending: int | None = None
+                    unknown_mark = 0
                     start: tuple[int, float] | None = None  # (bag ns, wall time) of the first message
                     n_msgs = sum(c.msgcount for c in conns if c.topic in pubs)
                     bar = tqdm(total=n_msgs, unit="msg", desc="replay", disable=not self.progress,
@@ -271,9 +311,11 @@ class BagReplayer:
                     for conn, bag_ns, raw in reader.messages(connections=[c for c in conns if c.topic in pubs]):
                         if self.lockstep and conn.topic == trigger:
                             if pending is not None:
-                                ok = self._await_mask(pending)
-                                masks, timeouts = masks + ok, timeouts + (not ok)
+                                ok = self._await_mask(pending, unknown_mark)
+                                masks, timeouts = masks + (ok is True), timeouts + (ok is False)
                             pending = header_stamp_ns(raw)
+                            with self._cond:
+                                unknown_mark = self._rejected_unknown
                             images += 1
                         elif not self.lockstep:
                             if start is None:
@@ -289,8 +331,8 @@ class BagReplayer:
                         published += 1
                         bar.update(1)
                     if pending is not None:
-                        ok = self._await_mask(pending)
-                        masks, timeouts = masks + ok, timeouts + (not ok)
+                        ok = self._await_mask(pending, unknown_mark)
+                        masks, timeouts = masks + (ok is True), timeouts + (ok is False)
                     bar.close()
                     for pub in pubs.values():
                         pub.wait_for_all_acked(rclpy.duration.Duration(seconds=min(self.timeout, 5.0)))
@@ -299,10 +341,22 @@ class BagReplayer:
         finally:
             executor.shutdown()
             spinner.join(5.0)
-        return ReplayStats(published, images, masks, timeouts, time.monotonic() - t0, tuple(skipped))
+        with self._cond:
+            rejected = images - masks - timeouts if self.lockstep else 0
+            without = sum(self._no_targets.values())
+        return ReplayStats(published, images, masks, timeouts, time.monotonic() - t0, tuple(skipped),
+                           rejected=rejected, without_targets=without)
 
-    def _await_mask(self, stamp_ns: int) -> bool:
-        ok = self._wait(lambda: stamp_ns in self._mask_stamps, self.timeout)
+    def _await_mask(self, stamp_ns: int, unknown_mark: int = 0) -> bool | None:
+        """True when the mask came, None when the node rejected the image (~/frame_status: no mask
+        will come, so the replay goes on at once), False after ``timeout``."""
+        def answered() -> bool:
+            return (stamp_ns in self._mask_stamps or stamp_ns in self._rejected
+                    or self._rejected_unknown > unknown_mark)
+        ok = self._wait(answered, self.timeout)
+        with self._cond:
+            if ok and stamp_ns not in self._mask_stamps:
+                return None
         if not ok and self._mask_sub is not None and self._mask_sub.get_publisher_count() == 0:
             raise BagError(f"lockstep: the publisher of {self.mask_topic} went away (did the segmenter stop?); "
                            f"no mask for the image at {stamp_ns * 1e-9:.9f} s")

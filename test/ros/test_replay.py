@@ -1,6 +1,7 @@
 """The replay tool: raw CDR publishing, stamp parsing, ROS 1 conversion, lockstep against an echo node."""
 from __future__ import annotations
 
+import json
 import sys
 import threading
 import time
@@ -180,3 +181,49 @@ def test_rate_replay_delivers_with_keep_all_subscriber(tmp_path: Path, rclpy_con
 def test_cli_registered() -> None:
     from cropweed_ros.cli import COMMANDS
     assert COMMANDS["replay"][0] == "cropweed_ros.ros.replay"
+
+
+class VerdictSegmenter(EchoSegmenter):
+    """Answers on ~/frame_status as the segmenter does: image 1 rejected by stamp, image 3 rejected
+    with an unreadable stamp (null), the others a mask that is too old for targets."""
+
+    def __init__(self, ctx: object) -> None:
+        from std_msgs.msg import String
+        self.status = None
+        super().__init__(ctx)
+        self.status = self.node.create_publisher(String, "~/frame_status", KEEP_ALL)
+
+    def _on_image(self, msg: Image) -> None:
+        from std_msgs.msg import String
+
+        from cropweed_ros.ros.node import frame_status_json
+        n = len(self.seen)
+        self.seen.append(codec.stamp_ns(msg.header.stamp) / codec.NS)
+        stamp = codec.stamp_ns(msg.header.stamp)
+        assert self.status is not None
+        if n in (1, 3):
+            self.status.publish(String(data=frame_status_json(stamp if n == 1 else None, "/camera/rgbn/image_raw",
+                                                              "camera_mismatch", "image size != CameraInfo size")))
+            return
+        self.pub.publish(to_rclpy(codec.mono_msg(np.zeros((2, 2), np.uint8), stamp, msg.header.frame_id)))
+        doc = json.loads(frame_status_json(stamp, "/camera/rgbn/image_raw", "", "", None))
+        doc.update(accepted=True, reason="stale", message="frame is 335001266.000 s old (max_latency_s 0.5): "
+                                                          "mask only, no targets")
+        self.status.publish(String(data=json.dumps(doc)))
+
+
+def test_lockstep_goes_on_at_once_after_a_rejection_and_warns_of_masks_without_targets(
+        tmp_path: Path, rclpy_context: object) -> None:
+    bag = _bag(tmp_path)
+    fake = VerdictSegmenter(rclpy_context)
+    try:
+        node = rclpy.create_node("replay", context=rclpy_context)
+        t0 = time.monotonic()
+        stats = BagReplayer(node, bag, lockstep=True, timeout=10.0).run()
+        seconds = time.monotonic() - t0
+        node.destroy_node()
+    finally:
+        fake.close()
+    assert (stats.images, stats.masks, stats.rejected, stats.timeouts) == (5, 3, 2, 0)
+    assert stats.without_targets == 3 and "3 masks without targets" in stats.summary()
+    assert seconds < 8.0  # two rejected images waited 10 s each before the verdict
