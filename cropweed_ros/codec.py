@@ -82,6 +82,7 @@ class InputIssue(str, enum.Enum):
     NO_CAMERA_INFO = "no_camera_info"    # an image before any CameraInfo (replaced by a newer one)
     CAMERA_MISMATCH = "camera_mismatch"  # the image's size is not the CameraInfo's
     STAMP_ORDER = "stamp_order"          # a stamp before the previous frame's (less than a restart)
+    STAMP_JUMP = "stamp_jump"            # a stamp far beyond both the previous image's and the odometry's
     DUPLICATE = "duplicate"              # the previous frame's stamp again
     UNPAIRED = "unpaired"                # an rgb or nir image that found no partner in time
     ODOMETRY = "odometry"                # non-finite values or a zero quaternion

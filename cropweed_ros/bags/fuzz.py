@@ -10,11 +10,13 @@ Bad cases: an unknown encoding; a step shorter than a row; data too long and too
 image; 6000 x 4000 declared (more than the default max image pixels; the data is not sent); an
 image of another size than the CameraInfo; a stamp just before the previous frame's; the previous
 frame's stamp again; a CameraInfo with a zero K; odometry with NaN, with inf and with a zero
-quaternion; and a frame 500 s in the past (a restart: admitted, history reset).
+quaternion; a frame 1000 s in the future (a wild clock: rejected, the frames after it keep their
+odometry and their targets); and a frame 500 s in the past (a restart: admitted, history reset).
 """
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +39,8 @@ BAD_CASES: tuple[tuple[str, InputIssue | None], ...] = (
     ("short_data", InputIssue.SIZE), ("zero_size", InputIssue.EMPTY), ("huge", InputIssue.TOO_LARGE),
     ("other_size", InputIssue.CAMERA_MISMATCH), ("stamp_back", InputIssue.STAMP_ORDER),
     ("duplicate", InputIssue.DUPLICATE), ("zero_k", InputIssue.CAMERA_INFO), ("odom_nan", InputIssue.ODOMETRY),
-    ("odom_inf", InputIssue.ODOMETRY), ("odom_zero_quaternion", InputIssue.ODOMETRY), ("restart", None),
+    ("odom_inf", InputIssue.ODOMETRY), ("odom_zero_quaternion", InputIssue.ODOMETRY),
+    ("future", InputIssue.STAMP_JUMP), ("restart", None),
 )
 
 
@@ -59,12 +62,14 @@ class FuzzBag:
 
 
 def write_fuzz_bag(path: str | Path, frames: list[Frame], odometry: list[Pose2D], *,
-                   topics: BagTopics = BagTopics(), spacing: int = 6) -> FuzzBag:
-    """Write ``frames`` (in time order, one camera) and ``odometry`` with a bad case after every
-    ``spacing``-th frame; needs ``len(frames) > spacing * len(BAD_CASES)``."""
+                   topics: BagTopics = BagTopics(), spacing: int = 6,
+                   cases: Sequence[tuple[str, InputIssue | None]] = BAD_CASES) -> FuzzBag:
+    """Write ``frames`` (in time order, one camera) and ``odometry`` with a bad case of ``cases``
+    (default: all of them, in order) after every ``spacing``-th frame; needs ``len(frames) > spacing
+    * len(cases)``."""
     path = Path(path)
-    if len(frames) <= spacing * len(BAD_CASES):
-        raise BagError(f"a fuzz bag needs more than {spacing * len(BAD_CASES)} frames, got {len(frames)}")
+    if len(frames) <= spacing * len(cases):
+        raise BagError(f"a fuzz bag needs more than {spacing * len(cases)} frames, got {len(frames)}")
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     conns: dict[str, Any] = {}
@@ -78,7 +83,7 @@ def write_fuzz_bag(path: str | Path, frames: list[Frame], odometry: list[Pose2D]
     stamps = [codec.sec_to_ns(f.stamp) for f in frames]
     bad: list[tuple[str, str, int, InputIssue | None]] = []
     odo = sorted(odometry, key=lambda p: p.stamp)
-    cases = {spacing * (k + 1): case for k, case in enumerate(BAD_CASES)}
+    at = {spacing * (k + 1): case for k, case in enumerate(cases)}
     j = 0
     try:
         for i, (f, ns) in enumerate(zip(frames, stamps, strict=True)):
@@ -87,8 +92,8 @@ def write_fuzz_bag(path: str | Path, frames: list[Frame], odometry: list[Pose2D]
                 j += 1
             put(topics.image, codec.rgbn_msg(f.image, ns, f.frame_id))
             put(topics.camera_info, codec.camera_info_msg(f.camera, ns, f.frame_id))
-            if i in cases and i + 1 < len(frames):
-                name, issue = cases[i]
+            if i in at and i + 1 < len(frames):
+                name, issue = at[i]
                 mid = (ns + stamps[i + 1]) // 2  # strictly between this frame and the next
                 topic, stamp = _bad_case(name, f, ns, mid, put, topics)
                 bad.append((name, topic, stamp, issue))
@@ -141,6 +146,9 @@ def _bad_case(name: str, f: Frame, ns: int, mid: int, put: Any, topics: BagTopic
             p = dataclasses.replace(p, orientation=dataclasses.replace(p.orientation, z=0.0, w=0.0))
         put(topics.odometry, dataclasses.replace(msg, pose=dataclasses.replace(msg.pose, pose=p)))
         return topics.odometry, mid
+    elif name == "future":
+        put(topics.image, codec.rgbn_msg(f.image, mid + 1000 * codec.NS, f.frame_id), mid)
+        return topics.image, mid + 1000 * codec.NS
     elif name == "restart":
         put(topics.image, codec.rgbn_msg(f.image, mid - 500 * codec.NS, f.frame_id), mid)
         return topics.image, mid - 500 * codec.NS

@@ -274,7 +274,9 @@ def read_events(path: str | Path, topics: BagTopics = BagTopics(), *,
             pair_tolerance_s=pair_tolerance_s,
             max_image_pixels=DEFAULT_MAX_IMAGE_PIXELS if max_image_pixels is None else max_image_pixels))
         info_topic = feeder.cfg.info_topic
-        wanted = [*image_topics, info_topic] + ([topics.labels] if with_labels else [])
+        # the odometry goes through the feeder in bag order as in the node (its stamps check the
+        # images' stamps); a bad one is reported by read_odometry_checked, not here
+        wanted = [*image_topics, info_topic, topics.odometry] + ([topics.labels] if with_labels else [])
         labels: dict[int, np.ndarray] = {}
         ready: list[Any] = []  # admitted, waiting for a later message (their labels share the stamp)
 
@@ -292,6 +294,10 @@ def read_events(path: str | Path, topics: BagTopics = BagTopics(), *,
                 yield BagFrame(adm, lab)
 
         for topic, bag_time, msg in _messages(reader, path, wanted, skip_bad=True):
+            if topic == topics.odometry:
+                if not isinstance(msg, Rejected):
+                    feeder.on_odometry(msg)
+                continue
             yield from release(int(round(bag_time * 1e9)))
             if isinstance(msg, Rejected):
                 yield msg

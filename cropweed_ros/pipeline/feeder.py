@@ -12,9 +12,16 @@ rules, in order:
    is ``no_camera_info``) and the image must have its size (``camera_mismatch``);
 4. stamps increase: the previous stamp again is a ``duplicate``, an earlier one ``stamp_order``,
    unless it is more than ``restart_s`` earlier: then the drive restarted (a bag loop) and the frame
-   is admitted with ``restart`` set (the pipeline resets its history on time going back).
+   is admitted with ``restart`` set (the pipeline resets its history on time going back); a stamp
+   more than ``stamp_jump_s`` beyond both the previous image's and the latest odometry's is a
+   ``stamp_jump`` (a wild clock: admitted, it would make every later frame a restart and, offline,
+   move the odometry past the frames that follow). The check needs odometry; a second image that
+   follows the jump is admitted (the camera clock really moved), as is any frame while the odometry
+   lags (its stamps keep their pace).
 
-Odometry is parsed here too (non-finite values, zero quaternion: ``odometry``). The feeder counts
+Odometry is parsed here too (non-finite values, zero quaternion: ``odometry``), and its latest
+stamp kept for rule 4: callers feed it in arrival order, the node as it comes, ``cropweed process``
+in bag order. The feeder counts
 everything it rejects by issue (``counts``). Not thread-safe: callers serialise the calls.
 """
 from __future__ import annotations
@@ -64,6 +71,7 @@ class FeederConfig:
     pair_tolerance_s: float = 0.005
     max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
     restart_s: float = 1.0
+    stamp_jump_s: float = 2.0
 
     @property
     def frame_topic(self) -> str:
@@ -189,7 +197,9 @@ class FrameFeeder:
         self.frames_in = 0  # frames offered: 4-channel images, or completed rgb/nir pairs
         self.camera: CameraModel | None = None
         self._waiting: tuple[int, str, np.ndarray, str] | None = None  # before the first CameraInfo
-        self._last_ns: int | None = None
+        self._last_ns: int | None = None  # the last admitted frame's stamp
+        self._prev_ns: int | None = None  # the last image's stamp, admitted or not (rule 4)
+        self._odom_ns: int | None = None  # the latest odometry's stamp (rule 4)
         self._events: list[Event] = []
         self._pairer: StampPairer[Any, Any] = StampPairer(int(round(cfg.pair_tolerance_s * NS)),
                                                           on_discard=self._unpaired)
@@ -227,10 +237,12 @@ class FrameFeeder:
 
     def on_odometry(self, msg: Any) -> Pose2D | Rejected:
         try:
-            return parse_odometry(msg, self.cfg.odom_topic)
+            pose = parse_odometry(msg, self.cfg.odom_topic)
         except CodecError as err:
             self.counts[err.issue] += 1
             return Rejected.of(err, self.cfg.odom_topic)
+        self._odom_ns = stamp_ns(msg.header.stamp)
+        return pose
 
     def finish(self) -> list[Event]:
         """The input ended: what still waits can no longer be used (unpaired halves, a frame that
@@ -293,7 +305,14 @@ class FrameFeeder:
                                          f"{topic} @ {fmt_ns(ns)}: image is {w}x{h} but CameraInfo says "
                                          f"{cam.width}x{cam.height}; frame skipped"))
         restart = False
-        last = self._last_ns
+        last, prev, self._prev_ns = self._last_ns, self._prev_ns, ns
+        jump = int(round(self.cfg.stamp_jump_s * NS))
+        odom = self._odom_ns
+        if odom is not None and ns - odom > jump and (prev is None or ns - prev > jump):
+            also = "" if prev is None else f" and {(ns - prev) / NS:.3f} s beyond the previous image's"
+            return self._reject(Rejected(InputIssue.STAMP_JUMP, topic, ns,
+                                         f"{topic} @ {fmt_ns(ns)}: stamp is {(ns - odom) / NS:.3f} s beyond the "
+                                         f"latest odometry's{also}; frame skipped"))
         if last is not None and ns <= last:
             if ns == last:
                 return self._reject(Rejected(InputIssue.DUPLICATE, topic, ns, f"{topic} @ {fmt_ns(ns)}: the "

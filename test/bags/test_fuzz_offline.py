@@ -12,6 +12,7 @@ from rosbags.highlevel import AnyReader
 from cropweed_ros import codec
 from cropweed_ros.bags.fuzz import BAD_CASES, write_fuzz_bag
 from cropweed_ros.bags.process import ProcessOptions, process_bag
+from cropweed_ros.codec import InputIssue
 from cropweed_ros.errors import BagError
 from cropweed_ros.model.artifact import ModelMetadata, export_model
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
@@ -33,6 +34,7 @@ def test_fuzz_bag_offline(tmp_path: Path, model: Path, fuzz_drive) -> None:  # t
     report = process_bag(fuzz.path, tmp_path / "out", ProcessOptions(model=model, progress=False))
     assert report.skipped == fuzz.expected_counts()
     assert report.frames == len(fuzz.good_stamps)  # nothing good was lost
+    assert report.counters["frames_without_pose"] == 1  # the restart's frame, 500 s back; no good one
     for case, topic, ns, issue in fuzz.bad:  # each listed with its kind, topic and stamp
         if issue is not None:
             assert any(line.startswith(f"{issue.value}: {topic} @ {codec.fmt_ns(ns)}") for line in report.issues), \
@@ -47,6 +49,28 @@ def test_fuzz_bag_offline(tmp_path: Path, model: Path, fuzz_drive) -> None:  # t
     in_order = sorted(fuzz.good_stamps)
     for topic, stamps in by_topic.items():
         assert sorted(stamps) == in_order, topic
+
+
+def _targets(bag: Path, out: Path, model: Path) -> dict[int, list]:
+    process_bag(bag, out, ProcessOptions(model=model, progress=False))
+    with AnyReader([out], default_typestore=codec.TYPESTORE) as reader:
+        return {codec.stamp_ns(m.header.stamp): codec.parse_targets(m)
+                for m in (reader.deserialize(raw, conn.msgtype) for conn, _, raw in reader.messages()
+                          if conn.topic == "/segmenter/targets")}
+
+
+def test_a_future_stamp_costs_the_frames_after_it_nothing(tmp_path: Path, model: Path,  # type: ignore[no-untyped-def]
+                                                          fuzz_drive) -> None:
+    """One image 1000 s in the future: rejected (stamp_jump); every good frame keeps the targets the
+    clean bag gives it (the odometry is not moved past them, no restart follows)."""
+    frames, odometry = fuzz_drive
+    frames = frames[:30]
+    clean = write_fuzz_bag(tmp_path / "clean", frames, odometry, cases=())
+    fuzz = write_fuzz_bag(tmp_path / "fuzz", frames, odometry, spacing=5, cases=(("future", InputIssue.STAMP_JUMP),))
+    got, want = _targets(fuzz.path, tmp_path / "out", model), _targets(clean.path, tmp_path / "out_clean", model)
+    assert sorted(got) == sorted(want) == list(clean.good_stamps)
+    assert sum(map(len, want.values())) > 0
+    assert got == want
 
 
 def test_fuzz_bag_strict(tmp_path: Path, model: Path, fuzz_drive) -> None:  # type: ignore[no-untyped-def]

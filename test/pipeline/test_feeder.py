@@ -68,6 +68,40 @@ def test_restart_is_admitted_and_flagged() -> None:
     assert isinstance(ev, Admitted) and ev.restart and f.restarts == 1
 
 
+def _odom(ns: int) -> object:
+    return codec.odometry_msg(Pose2D(ns / codec.NS, 0.0, 0.0, 0.0), ns=ns)
+
+
+def test_a_wild_stamp_is_rejected_and_moves_nothing() -> None:
+    f = FrameFeeder()
+    f.on_camera_info(_info())
+    f.on_odometry(_odom(T0))
+    (ev,) = f.on_image(_img(T0))
+    assert isinstance(ev, Admitted)
+    (ev,) = f.on_image(_img(T0 + 1000 * codec.NS))  # 1000 s beyond the odometry and the last frame
+    assert isinstance(ev, Rejected) and ev.issue is InputIssue.STAMP_JUMP, ev
+    assert "1000.000 s beyond the latest odometry's" in ev.message
+    (ev,) = f.on_image(_img(T0 + codec.NS // 10))  # the next good frame: no restart, no stamp_order
+    assert isinstance(ev, Admitted) and not ev.restart and f.restarts == 0
+    assert f.counts == {InputIssue.STAMP_JUMP: 1}
+
+
+def test_stamps_that_keep_their_pace_pass_without_odometry_or_with_lagging_odometry() -> None:
+    f = FrameFeeder()
+    f.on_camera_info(_info())
+    for k in range(3):  # no odometry at all: nothing to check against
+        assert isinstance(f.on_image(_img(T0 + k * 1000 * codec.NS))[0], Admitted)
+    f.on_odometry(_odom(T0 + 2000 * codec.NS))
+    for k in range(1, 12):  # the odometry stops; frames at their pace go on (0.5 s apart)
+        (ev,) = f.on_image(_img(T0 + 2000 * codec.NS + k * codec.NS // 2))
+        assert isinstance(ev, Admitted), ev
+    # a camera clock that really jumped: the first frame is rejected, the one after it follows it
+    (ev,) = f.on_image(_img(T0 + 3000 * codec.NS))
+    assert isinstance(ev, Rejected) and ev.issue is InputIssue.STAMP_JUMP
+    (ev,) = f.on_image(_img(T0 + 3000 * codec.NS + codec.NS // 2))
+    assert isinstance(ev, Admitted) and not ev.restart
+
+
 def test_pairing_within_tolerance_and_unpaired() -> None:
     f = FrameFeeder(FeederConfig(input_mode="separate", pair_tolerance_s=0.005))
     f.on_camera_info(codec.camera_info_msg(CAM, T0, "cam"))

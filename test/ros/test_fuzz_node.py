@@ -77,6 +77,7 @@ def test_fuzz_bag_offline_equals_node(fuzz_drive, tiny_model: Path, ros_env, tmp
                  timeout=20.0, what=f"the node to report {n} processed frames")
         spin.stop()
         errors = {k.removeprefix("errors."): int(v) for k, v in counted().items() if k.startswith("errors.")}
+        without_pose = counted().get("pipeline.frames_without_pose")
         probe.destroy_node()
     finally:
         rc = node.stop()
@@ -91,3 +92,4 @@ def test_fuzz_bag_offline_equals_node(fuzz_drive, tiny_model: Path, ros_env, tmp
     assert targets == off_targets
     # the same rejections, by kind
     assert errors == off_skipped
+    assert without_pose == "1"  # the restart's frame only: the future-stamped one moved no odometry
