@@ -9,7 +9,10 @@ rules, in order:
 2. separate mode: an rgb and a nir image pair when their stamps differ by at most
    ``pair_tolerance_s``; an image that can no longer pair is ``unpaired``;
 3. a CameraInfo must have come (the newest frame waits for the first one; an older waiting frame
-   is ``no_camera_info``) and the image must have its size (``camera_mismatch``);
+   is ``no_camera_info``) and the image must have its size (``camera_mismatch``). Of the last
+   ``camera_infos`` CameraInfos the one with the image's stamp is used, else the newest of the
+   image's size, else the newest: one odd image's CameraInfo (another size) does not reject the
+   next normal frame;
 4. stamps increase: the previous stamp again is a ``duplicate``, an earlier one ``stamp_order``,
    unless it is more than ``restart_s`` earlier: then the drive restarted (a bag loop) and the frame
    is admitted with ``restart`` set (the pipeline resets its history on time going back); a stamp
@@ -72,6 +75,7 @@ class FeederConfig:
     max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
     restart_s: float = 1.0
     stamp_jump_s: float = 2.0
+    camera_infos: int = 8
 
     @property
     def frame_topic(self) -> str:
@@ -195,7 +199,8 @@ class FrameFeeder:
         self.restarts = 0
         self.admitted = 0
         self.frames_in = 0  # frames offered: 4-channel images, or completed rgb/nir pairs
-        self.camera: CameraModel | None = None
+        self.camera: CameraModel | None = None  # the newest CameraInfo's
+        self._infos: deque[tuple[int, CameraModel]] = deque(maxlen=max(cfg.camera_infos, 1))  # (stamp, camera)
         self._waiting: tuple[int, str, np.ndarray, str] | None = None  # before the first CameraInfo
         self._last_ns: int | None = None  # the last admitted frame's stamp
         self._prev_ns: int | None = None  # the last image's stamp, admitted or not (rule 4)
@@ -215,6 +220,7 @@ class FrameFeeder:
             self.camera = parse_camera_info(msg, self.cfg.info_topic)
         except CodecError as err:
             return self._reject(Rejected.of(err, self.cfg.info_topic))
+        self._infos.append((stamp_ns(msg.header.stamp), self.camera))
         waiting, self._waiting = self._waiting, None
         return self._admit(*waiting) if waiting is not None else []
 
@@ -289,8 +295,19 @@ class FrameFeeder:
         self.counts[rej.issue] += 1
         return [rej]
 
+    def _camera_for(self, ns: int, width: int, height: int) -> CameraModel | None:
+        """The CameraInfo of the image at ``ns``: the one with its stamp, else the newest of its size,
+        else the newest (rule 3)."""
+        for s, cam in reversed(self._infos):
+            if s == ns:
+                return cam
+        for _, cam in reversed(self._infos):
+            if (cam.width, cam.height) == (width, height):
+                return cam
+        return self.camera
+
     def _admit(self, ns: int, frame_id: str, image: np.ndarray, topic: str) -> list[Event]:
-        cam = self.camera
+        cam = self._camera_for(ns, image.shape[1], image.shape[0])
         out: list[Event] = []
         if cam is None:
             older, self._waiting = self._waiting, (ns, frame_id, image, topic)

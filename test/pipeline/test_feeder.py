@@ -68,6 +68,25 @@ def test_restart_is_admitted_and_flagged() -> None:
     assert isinstance(ev, Admitted) and ev.restart and f.restarts == 1
 
 
+def test_camera_info_matched_by_stamp_then_by_size() -> None:
+    f = FrameFeeder()
+    f.on_camera_info(_info(T0))
+    assert isinstance(f.on_image(_img(T0))[0], Admitted)
+    big = CameraModel(16, 12, 20.0, 20.0, 7.5, 5.5)
+    f.on_camera_info(codec.camera_info_msg(big, T0 + 10, "cam"))  # one odd image's CameraInfo ...
+    (ev,) = f.on_image(codec.rgbn_msg(np.zeros((12, 16, 4), np.uint8), T0 + 10, "cam"))
+    assert isinstance(ev, Admitted) and ev.camera == big
+    (ev,) = f.on_image(_img(T0 + 20))  # ... does not reject the next normal frame: the newest of its size
+    assert isinstance(ev, Admitted) and ev.camera == CAM, ev
+    other = dataclasses.replace(CAM, fx=11.0)
+    f.on_camera_info(codec.camera_info_msg(other, T0 + 40, "cam"))
+    f.on_camera_info(codec.camera_info_msg(CAM, T0 + 50, "cam"))
+    (ev,) = f.on_image(_img(T0 + 40))  # the image's own stamp first
+    assert isinstance(ev, Admitted) and ev.camera == other
+    (ev,) = f.on_image(codec.rgbn_msg(IMG[:3], T0 + 60, "cam"))  # no CameraInfo of its size
+    assert isinstance(ev, Rejected) and ev.issue is InputIssue.CAMERA_MISMATCH and "CameraInfo says 8x6" in ev.message
+
+
 def _odom(ns: int) -> object:
     return codec.odometry_msg(Pose2D(ns / codec.NS, 0.0, 0.0, 0.0), ns=ns)
 
