@@ -13,14 +13,16 @@ optionally ``007_nir.png``). Files are matched by their stem with a known prefix
 removed, case-insensitively (``rgb_``, ``image_``, ``img_``, ``nir_``, ``ann_``, ``annotation_``,
 ``label(s)_``, ``mask_`` and the same words as ``_suffix``). In the folder that holds the images, a
 file tagged NIR or annotation is one (when there is no NIR / annotation folder) and every other PNG
-is an image; in the other folders the tags are only removed. Without NIR images frames are
-3-channel RGB. Annotations are colour PNGs (black soil, (0,255,0) crop, (255,0,0) weed, RGB) or
-1-channel PNGs of class ids.
+is an image; in the other folders the tags are only removed. Images are PNG or JPEG (``.jpg``,
+``.jpeg``); without NIR images frames are 3-channel RGB. Annotations are colour PNGs (black soil,
+(0,255,0) crop, (255,0,0) weed, RGB) or 1-channel PNGs of class ids (0 soil, 1 crop, 2 weed); other
+ids or colours are read through a class map (``classes=``, :mod:`.classmap`).
 
 Without a timestamps file the folder holds single images (:attr:`LabelledDataset.single_images`):
 each image is a sample of its own, never part of a sequence. The camera comes from the calibration
 file or, without one, from the images' ground resolution (``ground_resolution_m``, m/px, see
-:func:`camera_from_ground_resolution`). A bad file raises DatasetError naming it; nothing is
+:func:`camera_from_ground_resolution`), or else an assumed one (``default_mm_per_px``; then
+:attr:`LabelledDataset.scale_assumed` is True and object sizes are in that assumed scale). A bad file raises DatasetError naming it; nothing is
 skipped silently.
 """
 from __future__ import annotations
@@ -57,10 +59,12 @@ from .bonirob import (
     write_rgbn,
     write_timestamps_txt,
 )
+from .classmap import ClassMap
 
 __all__ = [
     "ANN_DIR",
     "LabelledDataset",
+    "assumed_mm_per_px",
     "calibration_file",
     "camera_from_ground_resolution",
     "colour_from_labels",
@@ -85,7 +89,7 @@ _TAGS = {"rgb": "rgb", "image": "rgb", "img": "rgb", "nir": "nir", "ann": "ann",
 _TAG = "|".join(sorted(_TAGS, key=len, reverse=True))
 _PREFIX = re.compile(rf"^({_TAG})[_-](?=.)", re.IGNORECASE)
 _SUFFIX = re.compile(rf"(?<=.)[_-]({_TAG})$", re.IGNORECASE)
-_IMAGE_EXT = (".png",)
+_IMAGE_EXT = (".png", ".jpg", ".jpeg")
 _ASPECT_TOL = 0.01
 
 
@@ -122,15 +126,24 @@ def colour_from_labels(labels: np.ndarray) -> np.ndarray:
     return colour_mask(labels)
 
 
-def read_annotation(path: str | Path, *, colours: Mapping[tuple[int, int, int], int] | None = None
-                    ) -> np.ndarray:
-    """Annotation PNG (colour, RGB(A), or 1-channel class ids) -> labels (H, W) uint8."""
+def read_annotation(path: str | Path, *, colours: Mapping[tuple[int, int, int], int] | None = None,
+                    classes: ClassMap | None = None) -> np.ndarray:
+    """Annotation PNG (colour, RGB(A), or 1-channel class ids) -> labels (H, W) uint8.
+
+    ``classes`` says what the ids (or colours) of the files mean (default: ours); ``colours``, when
+    given, replaces its colours."""
     img = _read_png(path, cv2.IMREAD_UNCHANGED)
     if img.ndim == 2:
-        bad = np.setdiff1d(np.unique(img), [int(c) for c in ClassId])
-        if bad.size:
-            raise DatasetError(f"{path}: label ids {bad[:5].tolist()} are not soil/crop/weed (0/1/2)")
-        return img
+        if classes is None:
+            bad = np.setdiff1d(np.unique(img), [int(c) for c in ClassId])
+            if bad.size:
+                raise DatasetError(f"{path}: label ids {bad[:5].tolist()} are not soil/crop/weed (0/1/2); "
+                                   "give the mask's classes, e.g. --classes 0:soil,1:weed,2:crop "
+                                   "(data.classes in a training config)")
+            return img
+        return classes.labels_from_index(img, path)
+    if colours is None and classes is not None:
+        colours = classes.colours
     if img.shape[2] == 4:
         img = img[..., :3]
     if img.shape[2] != 3:
@@ -163,6 +176,17 @@ def calibration_file(root: str | Path) -> Path | None:
     """The calibration file :class:`LabelledDataset` reads in ``root`` (None: the folder has none,
     so its images' scale must be given as a ground resolution)."""
     return _first_existing(Path(root), _CAMERA_FILES, is_dir=False)
+
+
+def assumed_mm_per_px(root: str | Path, model_m_per_px: float, model_width: int) -> float | None:
+    """The scale to assume for a folder without a calibration when scoring a model on it: its
+    images are taken to span what the model's input spans (the image width over the model's input
+    width at the model's ground resolution), the scale a model trained on such a folder without a
+    scale assumed. None when the folder has a calibration file."""
+    if calibration_file(root) is not None:
+        return None
+    width = LabelledDataset(root, default_mm_per_px=1.0, read_labels=False).camera.width
+    return 1000.0 * model_m_per_px * model_width / width
 
 
 def holdout_split(sequences: Sequence[tuple[int, ...]], n_val: int, seed: int, *, source: str = "dataset"
@@ -267,9 +291,13 @@ class LabelledDataset:
                  ground_resolution_m: float | None = None,
                  mount: CameraMount | None = None, camera_height: float = DEFAULT_CAMERA_HEIGHT,
                  require_labels: bool = True, max_extrapolation: float = 0.0,
-                 colours: Mapping[tuple[int, int, int], int] | None = None, read_labels: bool = True) -> None:
+                 colours: Mapping[tuple[int, int, int], int] | None = None, read_labels: bool = True,
+                 classes: ClassMap | None = None, default_mm_per_px: float | None = None) -> None:
         self.root = root = Path(root)
         self._colours = colours
+        self._classes = classes
+        #: True when the scale is ``default_mm_per_px`` (no calibration, none given): sizes are assumed
+        self.scale_assumed = False
         if camera is not None and ground_resolution_m is not None:
             raise InputError(f"{root}: give camera= or ground_resolution_m=, not both")
         img_dir = _first_existing(root, _RGB_DIRS, is_dir=True)
@@ -304,12 +332,17 @@ class LabelledDataset:
                 raise DatasetError(f"{root}: {err}") from err
         else:
             cam_path = _first_existing(root, _CAMERA_FILES, is_dir=False)
-            if cam_path is None:
+            if cam_path is None and default_mm_per_px is not None:
+                h, w = _read_png(self._rgb[0], cv2.IMREAD_UNCHANGED).shape[:2]
+                self.camera = camera_from_ground_resolution(w, h, default_mm_per_px / 1000.0, self.mount.height)
+                self._fixed_size = self.scale_assumed = True
+            elif cam_path is None:
                 raise DatasetError(
                     f"{root}: no calibration ({' or '.join(_CAMERA_FILES)}) and no ground resolution: give "
                     "the images' scale in mm/px (--mm-per-px; data.mm_per_px in a training config; "
                     "ground_resolution_m in Python) or add a calibration file")
-            self.camera = parse_camera_info_yaml(cam_path)
+            else:
+                self.camera = parse_camera_info_yaml(cam_path)
 
         stamp_path = _first_existing(root, _STAMP_FILES, is_dir=False)
         odom_path = _first_existing(root, _ODOM_FILES, is_dir=False)
@@ -403,7 +436,7 @@ class LabelledDataset:
         image = read_rgbn(rgb_path, self._nir[i])
         labels = None
         if ann_path is not None:
-            labels = read_annotation(ann_path, colours=self._colours)
+            labels = read_annotation(ann_path, colours=self._colours, classes=self._classes)
             if labels.shape != image.shape[:2]:
                 raise DatasetError(f"{ann_path}: annotation is {labels.shape[1]}x{labels.shape[0]} "
                                    f"but {rgb_path} is {image.shape[1]}x{image.shape[0]}")

@@ -66,6 +66,7 @@ class DataSpec:
     count: int = DEFAULT_SIM_SEQUENCES
     seed: int = DEFAULT_SIM_SEED
     mm_per_px: float | None = None  # dataset: the images' ground resolution (no calibration)
+    classes: str | None = None      # dataset: the masks' class map (data/classmap.py), None: ours
 
     def __post_init__(self) -> None:
         if self.mm_per_px is not None:
@@ -172,7 +173,9 @@ def _drives(spec: DataSpec, width: int, height: int, seq_len: int, channels: int
     from ..train.data import ARRANGEMENT_TEST_SETS, dataset_drive, field_seed, sim_drive
     if spec.kind == "dataset":
         res = None if spec.mm_per_px is None else spec.mm_per_px / 1000.0
-        ds = LabelledDataset(spec.path, ground_resolution_m=res)
+        from ..data.classmap import parse_class_map
+        ds = LabelledDataset(spec.path, ground_resolution_m=res,
+                             classes=None if spec.classes is None else parse_class_map(spec.classes))
         ds.check_channels(channels)
         yield dataset_drive(ds), -1, ds.single_images
         return
@@ -387,6 +390,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mm-per-px", type=float,
                    help="ground resolution of the dataset's images (mm per pixel), for a folder without "
                         "a calibration file (overrides one it has)")
+    p.add_argument("--classes", metavar="MAP",
+                   help="what a dataset folder's mask values mean, e.g. 0:soil,1:weed,2:crop or "
+                        "#000000:soil,#00ff00:crop,#ff0000:weed (default 0 soil, 1 crop, 2 weed)")
     p.add_argument("--json", required=True, help="write the metrics JSON here")
     p.add_argument("--report", help="also write table.txt, metrics.json and PNG plots into this folder")
     p.add_argument("--name", help="row name in the table (default: the model file's stem)")
@@ -430,6 +436,7 @@ def run(args: argparse.Namespace) -> int:
     spec = parse_data_spec(args.data, getattr(args, "mm_per_px", None))
     from ..model.inference import ModelRunner
     runner = ModelRunner.from_artifact(args.model, args.device)
+    spec = _own_folder(spec, runner, getattr(args, "classes", None))
     from ..model.artifact import blob_model_note
     note = blob_model_note(runner.meta)
     if note and not (spec.kind == "sim" and spec.name.startswith("arrangement")):
@@ -467,6 +474,35 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {path}")
     return 0
+
+
+def _own_folder(spec: DataSpec, runner: ModelRunner, classes: str | None) -> DataSpec:
+    """A dataset folder with ``--classes``, and without a calibration or ``--mm-per-px`` at the
+    scale assumed from the model (:func:`~cropweed_ros.data.dataset.assumed_mm_per_px`, warned)."""
+    import dataclasses
+    if spec.kind != "dataset":
+        if classes is not None:
+            raise ConfigError(f"{spec.label}: --classes applies to labelled dataset folders only")
+        return spec
+    if classes is not None:
+        from ..data.classmap import parse_class_map
+        from ..errors import InputError
+        try:
+            parse_class_map(classes)
+        except InputError as err:
+            raise ConfigError(f"--classes: {err}") from err
+        spec = dataclasses.replace(spec, classes=classes)
+    if spec.mm_per_px is None:
+        from ..data.dataset import assumed_mm_per_px
+        meta = runner.meta
+        mm = assumed_mm_per_px(spec.path, meta.ground_resolution_m, meta.input_width)
+        if mm is not None:
+            print(f"cropweed evaluate: warning: {spec.path} has no calibration and no --mm-per-px: ASSUMED "
+                  f"{mm:.3f} mm/px (the images span the model's {meta.input_width} px input at "
+                  f"{1000 * meta.ground_resolution_m:.3f} mm/px); object sizes are in that assumed scale",
+                  file=sys.stderr)
+            spec = dataclasses.replace(spec, mm_per_px=mm)
+    return spec
 
 
 def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> int:

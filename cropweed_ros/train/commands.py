@@ -5,9 +5,9 @@
         --in-channels 3 --out runs/mine
     torchrun --nproc-per-node 4 -m cropweed_ros.train.commands --config CFG.yaml --out RUN
 
-``--data``, ``--mm-per-px``, ``--val-fraction`` and ``--in-channels`` override ``data.source``
-(``dataset``) / ``data.path``, ``data.mm_per_px``, ``data.val_fraction`` and
-``network.in_channels`` of the config: a labelled folder of one's own (single RGB images without a
+``--data``, ``--mm-per-px``, ``--val-fraction``, ``--in-channels`` and ``--classes`` override
+``data.source`` (``dataset``) / ``data.path``, ``data.mm_per_px``, ``data.val_fraction``,
+``network.in_channels`` and ``data.classes`` of the config: a labelled folder of one's own (single RGB images without a
 calibration included, see :class:`~cropweed_ros.data.dataset.LabelledDataset`) trains without
 editing a config.
 """
@@ -39,18 +39,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ground resolution of the dataset's images in mm per pixel (needed without a "
                         "calibration file; overrides one)")
     p.add_argument("--val-fraction", type=float, help="hold out this fraction of the dataset for validation")
+    p.add_argument("--classes", metavar="MAP",
+                   help="what the masks' values mean (data.classes): class indices in any order, e.g. "
+                        "0:soil,1:weed,2:crop, or colours, e.g. #000000:soil,#00ff00:crop,#ff0000:weed")
     p.add_argument("--in-channels", type=int, choices=(1, 3, 4),
                    help="network input channels: 4 R,G,B,NIR; 3 RGB only (a folder without NIR images)")
 
 
 def data_overrides(args: argparse.Namespace) -> dict[str, object]:
-    """Dotted overrides from ``--data``, ``--mm-per-px``, ``--val-fraction`` and ``--in-channels``."""
+    """Dotted overrides from ``--data``, ``--mm-per-px``, ``--val-fraction``, ``--in-channels`` and
+    ``--classes``."""
     overrides: dict[str, object] = {}
     if getattr(args, "data", None):
         overrides["data.source"] = "dataset"
         overrides["data.path"] = args.data
     for opt, key in (("mm_per_px", "data.mm_per_px"), ("val_fraction", "data.val_fraction"),
-                     ("in_channels", "network.in_channels")):
+                     ("in_channels", "network.in_channels"), ("classes", "data.classes")):
         value = getattr(args, opt, None)
         if value is not None:
             overrides[key] = value

@@ -110,7 +110,10 @@ class DataConfig:
     a fixed pool once and reuses it every epoch (like a dataset); without it every step gets fresh
     sequences. ``source: dataset``: a labelled folder at ``path`` (any layout
     :class:`~cropweed_ros.data.dataset.LabelledDataset` reads); ``mm_per_px`` gives the images'
-    ground resolution when the folder has no calibration (it overrides one that it has).
+    ground resolution when the folder has no calibration (it overrides one that it has); without
+    either, 1.0 mm/px is assumed (the run says so: object sizes are then in that assumed scale).
+    ``classes``: what the masks' values mean, e.g. ``0:soil,1:weed,2:crop`` or colours
+    ``#000000:soil,#00ff00:crop,#ff0000:weed`` (:mod:`~cropweed_ros.data.classmap`; default ours).
     Validation holds out a seeded random draw (``val_seed``) of ``val_sequences`` of its
     sequences, or ``val_fraction`` of them when set (at least one, always one left for training);
     ``val_sequences: 0`` turns validation off.
@@ -130,8 +133,18 @@ class DataConfig:
     prefetch: int = 2
     mm_per_px: float | None = None
     val_fraction: float | None = None
+    classes: str | None = None
 
     def __post_init__(self) -> None:
+        if self.classes is not None:
+            from ..data.classmap import parse_class_map
+            from ..errors import InputError
+            if self.source != "dataset":
+                raise ConfigError("data.classes applies to data.source 'dataset' only")
+            try:
+                parse_class_map(self.classes)
+            except InputError as err:
+                raise ConfigError(f"data.classes: {err}") from err
         if self.source == "dataset" and not self.path:
             raise ConfigError("data.path is required when data.source is 'dataset'")
         if self.source == "sim":
@@ -183,7 +196,10 @@ class OptimConfig:
     weight_decay: float = 0.0
     warmup_steps: int = 50
     min_lr_ratio: float = 0.05
-    class_weights: tuple[float, ...] = (1.0, 10.0, 10.0)
+    #: per class; ``auto``: from the training masks' pixel shares, inverse frequency relative to the
+    #: most frequent class, clipped to [1, ``class_weight_max``] (labelled folders only)
+    class_weights: tuple[float, ...] | Literal["auto"] = (1.0, 10.0, 10.0)
+    class_weight_max: float = 10.0
     #: extra loss weight of weed pixels inside the crop row (simulated data flags them), on top of
     #: the weed class weight: the weeds only the arrangement tells apart (1 = plain class weights)
     intra_row_weight: float = 1.0
@@ -197,7 +213,9 @@ class OptimConfig:
                               f"{self.warmup_steps}, {self.min_lr_ratio}")
         if not self.intra_row_weight > 0:
             raise ConfigError(f"optim.intra_row_weight must be > 0, got {self.intra_row_weight}")
-        if any(w < 0 for w in self.class_weights):
+        if not self.class_weight_max >= 1.0:
+            raise ConfigError(f"optim.class_weight_max must be >= 1, got {self.class_weight_max}")
+        if self.class_weights != "auto" and any(w < 0 for w in self.class_weights):
             raise ConfigError(f"optim.class_weights must be >= 0, got {self.class_weights}")
         if self.grad_clip is not None and not self.grad_clip > 0:
             raise ConfigError(f"optim.grad_clip must be > 0 or null, got {self.grad_clip}")
@@ -213,7 +231,12 @@ class AugmentConfig:
     ground resolution: the fully convolutional network then learns at full resolution for a
     fraction of a full frame's cost (validation stays on full frames). ``crops_per_sequence``
     windows are cut from each rendered sequence (simulated data costs as much to render as a
-    cropped step to train).
+    cropped step to train). ``rot90`` also turns windows by a random multiple of 90 degrees (square
+    crops only). ``scale`` ([min, max], null = off) cuts the window at a random zoom drawn
+    log-uniform in that range around the input's ground resolution (resampled to the window size;
+    needs ``crop``). ``hue`` (degrees) and ``saturation`` (relative) are half-widths of per-sequence
+    colour jitters on R, G, B: the network standardises every channel of every image by its own mean
+    and spread, which undoes a global brightness or contrast change but not a change of colour.
     """
 
     hflip: bool = True
@@ -222,8 +245,19 @@ class AugmentConfig:
     contrast: float = 0.15
     crop: tuple[int, int] | None = None
     crops_per_sequence: int = 1
+    rot90: bool = False
+    scale: tuple[float, float] | None = None
+    hue: float = 0.0
+    saturation: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.rot90 and (self.crop is None or self.crop[0] != self.crop[1]):
+            raise ConfigError("augment.rot90 needs a square augment.crop (a turned window must keep its size)")
+        if self.scale is not None and (self.crop is None or not 0 < self.scale[0] <= self.scale[1]):
+            raise ConfigError(f"augment.scale needs augment.crop and 0 < min <= max, got {self.scale}")
+        if not 0.0 <= self.hue <= 90.0 or not 0.0 <= self.saturation < 1.0:
+            raise ConfigError(f"augment: need 0 <= hue <= 90 (degrees), 0 <= saturation < 1; got "
+                              f"{self.hue}, {self.saturation}")
         if self.brightness < 0 or not 0.0 <= self.contrast < 1.0:
             raise ConfigError(f"augment: need brightness >= 0, 0 <= contrast < 1; got "
                               f"{self.brightness}, {self.contrast}")
@@ -277,7 +311,9 @@ class TrainConfig:
                                  or crop[1] > self.input.height):
             raise ConfigError(f"augment.crop {crop[0]}x{crop[1]} must be a multiple of the network stride "
                               f"{stride} and fit in the input {self.input.width}x{self.input.height}")
-        if len(self.optim.class_weights) != self.network.num_classes:
+        if self.optim.class_weights == "auto" and self.data.source != "dataset":
+            raise ConfigError("optim.class_weights: auto needs data.source 'dataset' (weights from its masks)")
+        if self.optim.class_weights != "auto" and len(self.optim.class_weights) != self.network.num_classes:
             raise ConfigError(f"optim.class_weights has {len(self.optim.class_weights)} values for "
                               f"{self.network.num_classes} classes")
         if self.batch_size < 1 or self.epochs < 1 or self.checkpoint_every < 1 or self.threads < 0:

@@ -43,6 +43,11 @@ __all__ = [
     "sim_config_for",
     "sim_drive",
     "dataset_drive",
+    "DatasetSource",
+    "open_dataset",
+    "ASSUMED_MM_PER_PX",
+    "pixel_shares",
+    "inverse_frequency_weights",
     "drive_sequences",
     "resize_frame",
     "augment",
@@ -277,17 +282,45 @@ def resize_frame(image: np.ndarray, labels: np.ndarray | None, width: int, heigh
     return img, lab, ext
 
 
+#: the scale assumed for a labelled folder without a calibration and without ``data.mm_per_px``
+ASSUMED_MM_PER_PX = 1.0
+
+
+class DatasetSource(NamedTuple):
+    """A labelled folder opened for training: its sequences, a loader to SeqSample at the input
+    size, the input's m/px, and the dataset (``scale_assumed`` when no scale was known)."""
+
+    sequences: list[tuple[int, ...]]
+    load: Callable[[tuple[int, ...]], SeqSample]
+    m_per_px: float
+    dataset: LabelledDataset
+
+
 def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_per_px: float | None = None,
                       channels: int | None = None
                       ) -> tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample], float]:
+    """Index sequences of a dataset folder, a loader to SeqSample at the input size, and m/px
+    (:func:`open_dataset` without its class map and assumed scale)."""
+    src = open_dataset(root, seq_len, width, height, mm_per_px=mm_per_px, channels=channels, assume_scale=False)
+    return src.sequences, src.load, src.m_per_px
+
+
+def open_dataset(root: str, seq_len: int, width: int, height: int, *, mm_per_px: float | None = None,
+                 channels: int | None = None, classes: str | None = None, assume_scale: bool = True
+                 ) -> DatasetSource:
     """Index sequences of a dataset folder, a loader to SeqSample at the input size, and m/px.
 
     Single images (no timestamps) give one sample per image and refuse ``seq_len`` > 1 (a
     sequential model has nothing to learn from unrelated images). ``channels``: what the network
-    takes (a clear DatasetError, e.g. "no NIR folder", when the frames differ).
+    takes (a clear DatasetError, e.g. "no NIR folder", when the frames differ). ``classes``: the
+    masks' class map (:func:`~cropweed_ros.data.classmap.parse_class_map`). Without a calibration
+    and ``mm_per_px``, ``assume_scale`` takes :data:`ASSUMED_MM_PER_PX` (``dataset.scale_assumed``).
     """
+    from ..data.classmap import parse_class_map
     from ..data.dataset import LabelledDataset
-    ds = LabelledDataset(root, ground_resolution_m=None if mm_per_px is None else mm_per_px / 1000.0)
+    ds = LabelledDataset(root, ground_resolution_m=None if mm_per_px is None else mm_per_px / 1000.0,
+                         classes=None if classes is None else parse_class_map(classes),
+                         default_mm_per_px=ASSUMED_MM_PER_PX if assume_scale else None)
     if channels is not None:
         ds.check_channels(channels, f"the network (network.in_channels {channels})")
     drive = dataset_drive(ds)
@@ -321,33 +354,87 @@ def dataset_sequences(root: str, seq_len: int, width: int, height: int, *, mm_pe
         return SeqSample(np.stack([im for im, _ in items]), items[-1][1])
 
     res = drive.camera.scaled(width, height).ground_resolution(drive.mount.height)
-    return seqs, load, res
+    return DatasetSource(seqs, load, res, ds)
+
+
+def pixel_shares(labels: Sequence[np.ndarray], num_classes: int) -> np.ndarray:
+    """Share of each class among the pixels of ``labels`` (sums to 1)."""
+    counts = np.zeros(num_classes, dtype=np.float64)
+    for lab in labels:
+        counts += np.bincount(lab.ravel(), minlength=num_classes)[:num_classes]
+    return counts / max(1.0, counts.sum())
+
+
+def inverse_frequency_weights(shares: np.ndarray, max_weight: float) -> tuple[float, ...]:
+    """Class weights: the most frequent class's share over each class's, clipped to [1,
+    ``max_weight``] (a class absent from the data gets ``max_weight``)."""
+    top = float(shares.max())
+    return tuple(float(np.clip(top / s, 1.0, max_weight)) if s > 0 else float(max_weight) for s in shares)
 
 
 # ------------------------------------------------------------------------------- augmentation
+def _resample(images: np.ndarray, labels: np.ndarray, intra: np.ndarray | None, width: int, height: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A window resampled to ``width`` x ``height``: area (shrinking) or bilinear (enlarging) for
+    the images, nearest for labels and flags."""
+    interp = cv2.INTER_AREA if width < labels.shape[1] else cv2.INTER_LINEAR
+    frames = [cv2.resize(np.ascontiguousarray(im), (width, height), interpolation=interp) for im in images]
+    out = np.stack([f if f.ndim == 3 else f[..., None] for f in frames])
+    lab = cv2.resize(np.ascontiguousarray(labels), (width, height), interpolation=cv2.INTER_NEAREST)
+    ext = None if intra is None else cv2.resize(np.ascontiguousarray(intra).astype(np.uint8), (width, height),
+                                                interpolation=cv2.INTER_NEAREST).astype(bool)
+    return out, lab, ext
+
+
+def _colour_jitter(images: np.ndarray, hue: float, saturation: float) -> np.ndarray:
+    """Shift the hue by ``hue`` degrees and scale the saturation by 1 + ``saturation`` (R, G, B only)."""
+    out = images.copy()
+    for i in range(out.shape[0]):
+        hsv = cv2.cvtColor(np.ascontiguousarray(out[i, ..., :3]), cv2.COLOR_RGB2HSV).astype(np.float32)
+        hsv[..., 0] = np.mod(hsv[..., 0] + hue / 2.0, 180.0)  # OpenCV's 8-bit hue is degrees / 2
+        hsv[..., 1] = np.clip(hsv[..., 1] * (1.0 + saturation), 0, 255)
+        out[i, ..., :3] = cv2.cvtColor(hsv.round().astype(np.uint8), cv2.COLOR_HSV2RGB)
+    return out
+
+
 def augment(sample: SeqSample, cfg: AugmentConfig, rng: np.random.Generator) -> SeqSample:
-    """A random window (``crop``), flips (same for every frame and the labels) and a per-sequence
-    brightness/contrast jitter."""
+    """A random window (``crop``, at a random zoom with ``scale``), flips and 90-degree turns (same
+    for every frame and the labels), a per-sequence brightness/contrast and hue/saturation jitter."""
     images, labels, intra = sample.images, sample.labels, sample.intra_row
     if cfg.crop is not None:
         cw, ch = cfg.crop
         h, w = labels.shape
         if cw > w or ch > h:
             raise InputError(f"augment.crop {cw}x{ch} is larger than the training images ({w}x{h})")
-        x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
-        images, labels = images[:, y0:y0 + ch, x0:x0 + cw], labels[y0:y0 + ch, x0:x0 + cw]
-        intra = None if intra is None else intra[y0:y0 + ch, x0:x0 + cw]
+        zoom = 1.0
+        if cfg.scale is not None:
+            lo, hi = max(cfg.scale[0], cw / w, ch / h), max(cfg.scale[1], cw / w, ch / h)
+            zoom = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+        sw, sh = min(w, int(round(cw / zoom))), min(h, int(round(ch / zoom)))
+        x0, y0 = int(rng.integers(0, w - sw + 1)), int(rng.integers(0, h - sh + 1))
+        images, labels = images[:, y0:y0 + sh, x0:x0 + sw], labels[y0:y0 + sh, x0:x0 + sw]
+        intra = None if intra is None else intra[y0:y0 + sh, x0:x0 + sw]
+        if (sw, sh) != (cw, ch):
+            images, labels, intra = _resample(images, labels, intra, cw, ch)
     if cfg.hflip and rng.random() < 0.5:
         images, labels = images[:, :, ::-1], labels[:, ::-1]
         intra = None if intra is None else intra[:, ::-1]
     if cfg.vflip and rng.random() < 0.5:
         images, labels = images[:, ::-1], labels[::-1]
         intra = None if intra is None else intra[::-1]
+    if cfg.rot90:
+        k = int(rng.integers(0, 4))
+        if k:
+            images, labels = np.rot90(images, k, axes=(1, 2)), np.rot90(labels, k)
+            intra = None if intra is None else np.rot90(intra, k)
     if cfg.brightness > 0 or cfg.contrast > 0:
         gain = 1.0 + rng.uniform(-cfg.contrast, cfg.contrast)
         bias = rng.uniform(-cfg.brightness, cfg.brightness)
         mean = images.mean(axis=(1, 2), keepdims=True)
         images = np.clip((images - mean) * gain + mean + bias, 0, 255).astype(np.uint8)
+    if cfg.hue > 0 or cfg.saturation > 0:
+        images = _colour_jitter(np.ascontiguousarray(images), float(rng.uniform(-cfg.hue, cfg.hue)),
+                                float(rng.uniform(-cfg.saturation, cfg.saturation)))
     return SeqSample(np.ascontiguousarray(images), np.ascontiguousarray(labels),
                      None if intra is None else np.ascontiguousarray(intra))
 
@@ -383,15 +470,20 @@ class TrainStream:
         self._pool: list[SeqSample] | None = None
         self._dataset: tuple[list[tuple[int, ...]], Callable[[tuple[int, ...]], SeqSample]] | None = None
         self._vary = None if d.vary.empty else d.vary
+        self.source: DatasetSource | None = None
+        self.train_index: list[tuple[int, ...]] = []
         if d.source == "dataset":
             from ..data.dataset import holdout_split
             assert d.path is not None
-            seqs, load, self.m_per_px = dataset_sequences(d.path, cfg.seq_len, w, h, mm_per_px=d.mm_per_px,
-                                                          channels=cfg.network.in_channels)
+            src = open_dataset(d.path, cfg.seq_len, w, h, mm_per_px=d.mm_per_px, channels=cfg.network.in_channels,
+                               classes=d.classes)
+            seqs, load, self.m_per_px = src.sequences, src.load, src.m_per_px
+            self.source = src
             n_val = d.val_sequences
             if d.val_fraction is not None and n_val > 0:
                 n_val = max(1, round(d.val_fraction * len(seqs)))
             train, self.val_index = holdout_split(seqs, n_val, d.val_seed, source=d.path)
+            self.train_index = train
             self._dataset = (train[rank::world] or train, load)
             self.sequences_per_epoch = len(train)
         else:
@@ -404,6 +496,16 @@ class TrainStream:
         if want is not None and abs(want - self.m_per_px) > 0.05 * self.m_per_px:
             raise InputError(f"input.ground_resolution_m {want} does not match the data's {self.m_per_px:.5f} m/px "
                              f"at {w}x{h}")
+
+    def class_shares(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Pixel shares of the classes in the training and validation masks (a labelled folder;
+        None for simulated data)."""
+        if self.source is None:
+            return None
+        n = self.cfg.network.num_classes
+        load = self.source.load
+        return (pixel_shares([load(s).labels for s in self.train_index], n),
+                pixel_shares([load(s).labels for s in self.val_index], n))
 
     @property
     def steps_per_epoch(self) -> int:

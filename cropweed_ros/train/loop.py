@@ -184,11 +184,16 @@ class IntraRowWeightedCE(nn.Module):
         return (ce * w).sum() / w.sum().clamp_min(1e-12)
 
 
-def make_loss(optim: OptimConfig, device: str | torch.device = "cpu", ignore_index: int = -100) -> nn.Module:
-    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default); with ``intra_row_weight`` != 1
-    the intra-row weed pixels weigh that much more (:class:`IntraRowWeightedCE`). Labels
-    ``ignore_index`` do not count."""
-    w = torch.tensor(optim.class_weights, dtype=torch.float32, device=device)
+def make_loss(optim: OptimConfig, device: str | torch.device = "cpu", ignore_index: int = -100,
+              class_weights: Sequence[float] | None = None) -> nn.Module:
+    """Weighted cross-entropy (soil 1, crop 10, weed 10 by default; ``class_weights`` replaces
+    them, as ``class_weights: auto`` needs); with ``intra_row_weight`` != 1 the intra-row weed pixels
+    weigh that much more (:class:`IntraRowWeightedCE`). Labels ``ignore_index`` do not count."""
+    if class_weights is None:
+        if optim.class_weights == "auto":
+            raise ConfigError("optim.class_weights: auto needs the weights computed from the data")
+        class_weights = optim.class_weights
+    w = torch.tensor(list(class_weights), dtype=torch.float32, device=device)
     if optim.intra_row_weight != 1.0:
         return IntraRowWeightedCE(w, optim.intra_row_weight, ignore_index).to(device)
     return nn.CrossEntropyLoss(weight=w, ignore_index=ignore_index)
@@ -226,6 +231,9 @@ class Setup:
     loss_fn: nn.Module
     device: torch.device
     total_steps: int
+    class_weights: tuple[float, ...] = ()
+    #: pixel shares of the classes (training, validation) of a labelled folder
+    shares: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def set_up(cfg: TrainConfig, out: Path, info: distributed.DistInfo) -> Setup:
@@ -244,7 +252,15 @@ def set_up(cfg: TrainConfig, out: Path, info: distributed.DistInfo) -> Setup:
     model = distributed.wrap(PastNoGrad(net) if cfg.past_frames == "no_grad" else net, info)
     total_steps = cfg.epochs * stream.steps_per_epoch
     opt, sched = make_optimizer(cfg.optim, model.parameters(), total_steps)
-    return Setup(net, model, stream, opt, sched, make_loss(cfg.optim, device), device, total_steps)
+    shares = stream.class_shares() if info.is_main or cfg.optim.class_weights == "auto" else None
+    if cfg.optim.class_weights == "auto":
+        from .data import inverse_frequency_weights
+        assert shares is not None  # a labelled folder (TrainConfig checks)
+        weights = inverse_frequency_weights(shares[0], cfg.optim.class_weight_max)
+    else:
+        weights = tuple(cfg.optim.class_weights)
+    return Setup(net, model, stream, opt, sched, make_loss(cfg.optim, device, class_weights=weights), device,
+                 total_steps, weights, shares)
 
 
 # ------------------------------------------------------------------------------ step and epoch
@@ -392,12 +408,21 @@ def resume_state(cfg: TrainConfig, path: Path, run: Setup) -> RunState:
     return RunState(int(ckpt["epoch"]), int(ckpt["step"]), best, history, float(ckpt.get("wall_s", 0.0)))
 
 
-def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch.Tensor]:
-    """The state dict of a run's checkpoint (.ckpt) or of a model artifact (.pt), checked to be of
-    the same ``network``."""
+#: network fields ``init_from`` maps (:mod:`.transfer`) instead of requiring them equal
+MAPPED_FIELDS = ("in_channels", "num_classes")
+
+
+def initial_weights(path: str | Path, network: NetworkConfig, notes: list[str] | None = None
+                    ) -> dict[str, torch.Tensor]:
+    """The state dict of a run's checkpoint (.ckpt) or of a model artifact (.pt) for ``network``:
+    of the same network, or one that differs in input channels or classes only, mapped by channel
+    and class name (:mod:`.transfer`; what was mapped is appended to ``notes``)."""
+    from ..types import CLASS_NAMES
+    from .transfer import map_state_dict
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"init_from: {p}: no such checkpoint or model file")
+    their_classes: tuple[str, ...] = CLASS_NAMES
     if p.suffix == ".ckpt":
         ckpt = load_checkpoint(p)
         theirs, weights = ckpt["network"], ckpt["model"]
@@ -405,16 +430,27 @@ def initial_weights(path: str | Path, network: NetworkConfig) -> dict[str, torch
         from ..model.artifact import load_artifact
         module, meta = load_artifact(p)
         theirs = dataclasses.asdict(meta.network)
+        their_classes = tuple(meta.classes)
         # the artifact also holds export-time buffers (e.g. preprocessing kernels): keep the network's
         keys = set(SequentialFCN(meta.network).state_dict())
         weights = {k.removeprefix("net."): v for k, v in module.state_dict().items()
                    if k.removeprefix("net.") in keys}
     ours = dataclasses.asdict(network)
     theirs = dataclasses.asdict(from_dict(NetworkConfig, theirs))  # fields added since: their defaults
-    diff = sorted(k for k in ours if ours[k] != theirs.get(k))
+    diff = sorted(k for k in ours if ours[k] != theirs.get(k) and k not in MAPPED_FIELDS)
     if diff:
         raise ConfigError(f"init_from: {p}: its network differs from the config's in {', '.join(diff)}")
-    return weights
+    if all(ours[k] == theirs[k] for k in MAPPED_FIELDS) and len(their_classes) == network.num_classes \
+            and their_classes == CLASS_NAMES[:len(their_classes)]:
+        return weights
+    our_classes = CLASS_NAMES if network.num_classes == len(CLASS_NAMES) else tuple(
+        f"class {i}" for i in range(network.num_classes))
+    fresh = SequentialFCN(network).state_dict()
+    mapped, said = map_state_dict(weights, fresh, src_classes=their_classes, dst_classes=our_classes,
+                                  source=f"init_from: {p}")
+    if notes is not None:
+        notes.extend(said)
+    return mapped
 
 
 # ------------------------------------------------------------------------------------ logging
@@ -462,10 +498,82 @@ class RunLog:
                 if not math.isnan(v):
                     self.tb.add_scalar(name, v, rec.step)
 
+    def lines(self, lines: Sequence[str]) -> None:
+        """Print lines above the progress bar (rank 0)."""
+        for line in lines:
+            if self.cfg.progress:
+                self.bar.write(line)
+            else:
+                print(line, flush=True)
+
     def close(self) -> None:
         self.bar.close()
         if self.tb is not None:
             self.tb.close()
+
+
+def probe_step_seconds(cfg: TrainConfig, run: Setup, steps: int = 2) -> float:
+    """Seconds of one training step (forward and backward on a copy of the network, the first
+    step not counted): for the ETA printed before training. The run's own weights, optimiser and
+    random state are untouched."""
+    import copy
+    it = run.stream.epoch(0)
+    try:
+        batch = next(iter(it))
+    finally:
+        close = getattr(it, "close", None)
+        if close is not None:
+            close()
+    rng = torch.get_rng_state()
+    net = copy.deepcopy(run.net)
+    model: nn.Module = PastNoGrad(net) if cfg.past_frames == "no_grad" else net
+    model.train()
+    times = []
+    for _ in range(steps + 1):
+        t0 = time.perf_counter()
+        batch_loss(model, batch, run.loss_fn, run.device).backward()
+        net.zero_grad(set_to_none=True)
+        times.append(time.perf_counter() - t0)
+    torch.set_rng_state(rng)
+    return float(np.median(times[1:]))
+
+
+def expectations(cfg: TrainConfig, run: Setup, n_val: int, notes: Sequence[str], step_s: float) -> list[str]:
+    """What a run on a labelled folder expects, printed before it starts: images, classes found
+    (pixel shares), the scale used, the class weights, init_from's mapping, steps and ETA."""
+    from ..types import CLASS_NAMES
+    src = run.stream.source
+    assert src is not None
+    ds = src.dataset
+    n_train = len(run.stream.train_index)
+    native = ds.camera.ground_resolution(ds.mount.height) * 1000.0
+    lines = [f"data: {ds.root}: {len(ds)} images ({', '.join(ds.channels)}), {n_train} for training, {n_val} "
+             f"for validation (seeded random, data.val_seed {cfg.data.val_seed})"]
+    if run.shares is not None:
+        names = CLASS_NAMES if cfg.network.num_classes == len(CLASS_NAMES) else tuple(
+            str(i) for i in range(cfg.network.num_classes))
+        tr, va = run.shares
+        lines.append("classes (pixel share, training / validation): " + ", ".join(
+            f"{n} {100 * a:.1f} / {100 * b:.1f} %" for n, a, b in zip(names, tr, va, strict=True)))
+    how = "data.mm_per_px" if cfg.data.mm_per_px is not None else "calibration"
+    if ds.scale_assumed:
+        lines.append(f"warning: {ds.root} has no calibration and no data.mm_per_px: ASSUMED "
+                     f"{native:.2f} mm/px; object sizes (the metric's 0.5 cm^2 floor, weed areas) are in that "
+                     "assumed scale (give --mm-per-px for true sizes)")
+        how = "assumed"
+    lines.append(f"scale: {native:.3f} mm/px in the images ({how}), {1000 * run.stream.m_per_px:.3f} mm/px at the "
+                 f"input {cfg.input.width}x{cfg.input.height}")
+    weights = ", ".join(f"{w:.2f}" for w in run.class_weights)
+    lines.append(f"class weights: {weights}" + (" (auto: inverse pixel frequency, clipped to "
+                                                f"[1, {cfg.optim.class_weight_max:g}])"
+                                                if cfg.optim.class_weights == "auto" else ""))
+    for note in notes:
+        lines.append(f"init_from {cfg.init_from}: {note}")
+    eta = run.total_steps * step_s
+    lines.append(f"plan: {cfg.epochs} epochs x {run.stream.steps_per_epoch} steps = {run.total_steps} steps of "
+                 f"{cfg.batch_size}; ~{step_s:.2f} s/step ({1 / max(step_s, 1e-9):.2f} steps/s), ETA "
+                 f"{_duration(eta)} for the steps, plus validation each epoch")
+    return lines
 
 
 # ---------------------------------------------------------------------------------- the loop
@@ -481,11 +589,14 @@ def train(cfg: TrainConfig, out_dir: str | Path, resume: bool = False) -> TrainR
 def _train(cfg: TrainConfig, out: Path, resume: bool, info: distributed.DistInfo) -> TrainResult:
     t_start = time.perf_counter()
     run = set_up(cfg, out, info)
+    notes: list[str] = []
     if cfg.init_from and not resume:
-        run.net.load_state_dict(initial_weights(cfg.init_from, cfg.network), strict=True)
+        run.net.load_state_dict(initial_weights(cfg.init_from, cfg.network, notes), strict=True)
     state = resume_state(cfg, out / "last.ckpt", run) if resume else RunState()
     val = run.stream.validation() if info.is_main and cfg.data.val_sequences > 0 else []
     log = RunLog(cfg, out, resume, info.is_main, run.total_steps, state.step)
+    if info.is_main and run.stream.source is not None:
+        log.lines(expectations(cfg, run, len(val), notes, probe_step_seconds(cfg, run)))
     params = list(run.model.parameters())
 
     for epoch in range(state.epoch, cfg.epochs):

@@ -172,7 +172,7 @@ def test_train_command_on_a_folder(tiny_config: Callable[..., TrainConfig], fold
 
 @pytest.mark.parametrize("args, match", [
     (["--data", "{folder}", "--mm-per-px", "4"], r"no NIR folder .* takes 4 channels \(R, G, B, NIR\)"),
-    (["--data", "{folder}", "--in-channels", "3"], r"no calibration .* no ground resolution: .*--mm-per-px"),
+    (["--data", "{folder}", "--in-channels", "3", "--classes", "0:soil,1:tree"], r"data.classes: .* unknown class"),
     (["--data", "{folder}", "--mm-per-px", "0"], r"data.mm_per_px must be > 0"),
     (["--data", "{folder}", "--mm-per-px", "4", "--val-fraction", "1.5"], r"data.val_fraction must be in \(0, 1\)"),
     (["--mm-per-px", "4"], r"data.mm_per_px and data.val_fraction apply to data.source 'dataset' only"),
