@@ -67,3 +67,5 @@
     diagnostics_window: 10.0
     # WARN in /diagnostics when frames are processed slower than this (Hz); 0 = no check [0, 1000]
     min_rate: 0.0
+    # WARN in /diagnostics when no camera image has arrived for this long (s); 0 = no check [0, 3600]
+    stall_timeout_s: 3.0

@@ -83,6 +83,18 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
     return ModelRunner.from_artifact(path, params.device, expect_channels=4, options=options)
 
 
+def _trim_heap() -> None:
+    """Give freed heap pages back to the OS (glibc ``malloc_trim``; a no-op elsewhere). The DDS and
+    rmw buffers of one oversized image grow the heap by a few times its size, and glibc keeps freed
+    pages below the top of the heap: one 6000x4000 rgba8 image over DDS left the node 400 MB larger
+    for good, 200 MB with the trim (the rest: Fast DDS keeps the reader's payload buffers for reuse)."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _name_os_thread(name: str) -> None:
     """Give the calling thread an OS-level name (Linux prctl PR_SET_NAME; a no-op elsewhere):
     Python 3.11's thread names stay inside Python."""
@@ -244,6 +256,9 @@ class SegmenterNode(Node):
         msg = self._read(cdr.read_image, raw, topic)
         if msg is not None:
             self._take(feed(msg))
+        if len(raw) > 4 * self.params.max_image_pixels + 4096:  # larger than any frame admitted
+            del msg
+            _trim_heap()
 
     def _count_lost(self, topic: str, info: Any) -> None:
         """Frames the middleware dropped before the callback (a full subscription queue at a fast
@@ -389,7 +404,8 @@ class SegmenterNode(Node):
         values += [(f"warnings.{k}", str(v)) for k, v in sorted(snap.warnings.items())]
         values += [(f"pipeline.{k}", str(v)) for k, v in dict(self._pipe_counters).items()]
         level, message = health(snap, HealthConfig(window_s=self.params.diagnostics_window,
-                                                   min_rate_hz=self.params.min_rate, lockstep=self._lockstep))
+                                                   min_rate_hz=self.params.min_rate, lockstep=self._lockstep,
+                                                   stall_timeout_s=self.params.stall_timeout_s))
         return codec.DiagnosticReport(f"{self.get_name()}: segmentation", level, message,
                                       self.get_fully_qualified_name(), tuple(values))
 

@@ -64,6 +64,7 @@ class SegmenterParams:
     diagnostics_period: float = 1.0           # seconds between /diagnostics messages
     diagnostics_window: float = 10.0          # seconds the diagnostics level is judged over
     min_rate: float = 0.0                     # WARN when processing slower than this (Hz); 0 = off
+    stall_timeout_s: float = 3.0              # WARN when no image has come for this long (s); 0 = off
 
     def mount(self) -> CameraMount:
         return CameraMount(self.camera_height, self.camera_x, self.camera_y, self.camera_yaw)
@@ -146,6 +147,8 @@ PARAM_SPECS: dict[str, ParamSpec] = {
                                     0.5, 3600.0),
     "min_rate": ParamSpec("WARN in /diagnostics when frames are processed slower than this (Hz); 0 = no check",
                           0.0, 1000.0, read_only=False),
+    "stall_timeout_s": ParamSpec("WARN in /diagnostics when no camera image has arrived for this long (s); "
+                                 "0 = no check", 0.0, 3600.0, read_only=False),
 }
 
 

@@ -39,6 +39,7 @@ class StatsSnapshot:
     dropped_in_window: int = 0
     stale_in_window: int = 0
     queue_ms: float = 0.0  # receive -> the worker starts on the frame
+    since_input_s: float = 0.0  # since the last image arrived (since start before the first)
 
     @property
     def dropped_total(self) -> int:
@@ -71,6 +72,7 @@ class NodeStats:
         self.window_s = 10.0
         self._marks: deque[tuple[float, int, int, int, int, int]] = deque()  # (t, received, processed, ...)
         self._start = self.now()
+        self._last_input = self._start
 
     def now(self) -> float:
         return float(self._clock())  # type: ignore[operator]
@@ -78,10 +80,13 @@ class NodeStats:
     def on_received(self) -> None:
         with self._lock:
             self.received += 1
+            self._last_input = self.now()
 
     def set_received(self, n: int) -> None:
         """The number of input frames so far (the feeder counts them: rgbn images, rgb/nir pairs)."""
         with self._lock:
+            if int(n) != self.received:
+                self._last_input = self.now()
             self.received = int(n)
 
     def on_dropped(self, reason: str) -> None:
@@ -141,7 +146,7 @@ class NodeStats:
                                  dict(self.warnings), rate, mean(self._model), mean(self._total),
                                  mean(self._latency), mean(self._stamp_latency), self.history_fill,
                                  errs - last_errs, drops - last_drops, now - base[0],
-                                 queue_ms=mean(self._queue), **win)
+                                 queue_ms=mean(self._queue), since_input_s=now - self._last_input, **win)
 
 
 @dataclass(frozen=True)
@@ -153,6 +158,7 @@ class HealthConfig:
     min_rate_hz: float = 0.0       # WARN below this processed rate (0: not checked)
     error_ratio: float = 0.5       # ERROR when more than this share of the window's inputs is bad
     lockstep: bool = False         # in lockstep a drop is an ERROR (nothing may be dropped)
+    stall_timeout_s: float = 0.0   # WARN when no image has come for this long (0: not checked)
 
 
 def health(snap: StatsSnapshot, cfg: HealthConfig) -> tuple[int, str]:
@@ -179,6 +185,8 @@ def health(snap: StatsSnapshot, cfg: HealthConfig) -> tuple[int, str]:
         reasons.append(f"{snap.stale_in_window} frame(s) too old for targets in the last {w}")
     if cfg.min_rate_hz > 0 and snap.window_s >= cfg.window_s and snap.rate_hz < cfg.min_rate_hz:
         reasons.append(f"rate {snap.rate_hz:.1f} Hz below the minimum {cfg.min_rate_hz:g} Hz")
+    if cfg.stall_timeout_s > 0 and snap.since_input_s > cfg.stall_timeout_s:
+        reasons.insert(0, f"no image for {snap.since_input_s:.1f} s (stall_timeout_s {cfg.stall_timeout_s:g})")
     if reasons:
         return WARN, "; ".join(reasons) + f"; {total}"
     return OK, f"ok, {snap.rate_hz:.1f} Hz; {total}"

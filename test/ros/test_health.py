@@ -58,3 +58,19 @@ def test_rate_and_lockstep_drops() -> None:
     s.snapshot(new_period=True)
     assert health(s.snapshot(), HealthConfig())[0] == WARN
     assert health(s.snapshot(), HealthConfig(lockstep=True))[0] == ERROR
+
+
+def test_a_stalled_input_warns_after_stall_timeout() -> None:
+    clock = _Clock()
+    s = NodeStats(clock=clock)
+    cfg = HealthConfig(stall_timeout_s=3.0)
+    _run(s, clock, 12)
+    assert health(s.snapshot(), cfg)[0] == OK
+    clock.t += 1.5  # quiet (2.5 s since the last image), but not for long
+    assert health(s.snapshot(), cfg)[0] == OK
+    clock.t += 1.0
+    level, msg = health(s.snapshot(), cfg)
+    assert level == WARN and msg.startswith("no image for 3.5 s (stall_timeout_s 3)") and "since start 120" in msg
+    assert health(s.snapshot(), HealthConfig())[0] == OK  # 0: not checked
+    s.set_received(s.received + 1)  # an image again
+    assert health(s.snapshot(), cfg)[0] == OK

@@ -305,6 +305,18 @@ def test_diagnostics_published(harness_factory, runner) -> None:
         assert key in values
 
 
+def test_stalled_input_turns_diagnostics_warn(harness_factory, runner) -> None:
+    h = harness_factory(runner, stall_timeout_s=0.5)
+    h.camera_info()
+    h.image(frames(1)[0], 1.0)
+    wait_for(lambda: h.node.stats.processed == 1, what="one processed frame")
+    assert h.node.diagnostics_report().level == 0  # the frame came just now
+    wait_for(lambda: h.node.diagnostics_report().level == 1, timeout=5.0, what="WARN on the stalled input")
+    assert "no image for" in h.node.diagnostics_report().message
+    h.image(frames(2)[1], 2.0)  # input again: OK
+    assert h.node.diagnostics_report().level == 0
+
+
 def test_unknown_parameter_is_a_config_error(tmp_path: Path, rclpy_context, runner) -> None:
     """A misspelt parameter stops the node with its name and the likely one, given with -p or in a
     params file: ignored, it would leave the camera height at its default without a word."""
