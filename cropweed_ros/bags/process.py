@@ -41,7 +41,7 @@ from ..types import CameraMount
 from .rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
 
 __all__ = ["add_arguments", "run", "ProcessOptions", "BagReport", "process_bag", "find_bags", "merge_metrics",
-           "TargetTally", "count_line"]
+           "TargetTally", "count_line", "is_bag", "count_images"]
 
 #: how many skipped messages a report lists one by one (all are counted)
 MAX_LISTED_ISSUES = 20
@@ -145,7 +145,7 @@ class BagReport:
                 "skipped": dict(self.skipped), "issues": list(self.issues)}
 
 
-def _count_images(bag: Path, topics: BagTopics) -> int | None:
+def count_images(bag: Path, topics: BagTopics) -> int | None:
     from rosbags.highlevel import AnyReader
     try:
         with AnyReader([bag], default_typestore=codec.TYPESTORE) as reader:
@@ -186,7 +186,7 @@ def process_bag(bag: str | Path, out: str | Path, opts: ProcessOptions) -> BagRe
     tally = TargetTally()
     ns = "/" + opts.namespace.strip("/") if opts.namespace.strip("/") else ""
     names = {k: f"{ns}/{v}" for k, v in OUTPUT_TOPICS.items()}
-    bar = tqdm(total=_count_images(bag, opts.topics), unit="frame", desc=bag.name[-30:],
+    bar = tqdm(total=count_images(bag, opts.topics), unit="frame", desc=bag.name[-30:],
                disable=not opts.progress, position=opts.position, leave=opts.position == 0, dynamic_ncols=True)
     t0 = time.perf_counter()
     try:
@@ -274,7 +274,7 @@ def merge_metrics(results: Sequence[MetricResult]) -> MetricResult:
 _BAG_FILE_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
-def _is_bag(p: Path) -> bool:
+def is_bag(p: Path) -> bool:
     return (p / "metadata.yaml").is_file() or p.suffix in _BAG_FILE_SUFFIXES and p.is_file()
 
 
@@ -283,10 +283,10 @@ def find_bags(paths: Sequence[str | Path]) -> list[Path]:
     ``.mcap``/``.db3`` files; a folder of bags expands to its (non-hidden) bags, sorted by name."""
     bags: list[Path] = []
     for p in map(Path, paths):
-        if _is_bag(p):
+        if is_bag(p):
             bags.append(p)
         elif p.is_dir():
-            inner = sorted(d for d in p.iterdir() if not d.name.startswith(".") and _is_bag(d))
+            inner = sorted(d for d in p.iterdir() if not d.name.startswith(".") and is_bag(d))
             if not inner:
                 raise BagError(f"{p}: neither a bag (no metadata.yaml) nor a folder of bags "
                                f"(ROS 2 bag directories, {', '.join(_BAG_FILE_SUFFIXES)} files)")

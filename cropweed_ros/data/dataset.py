@@ -63,6 +63,7 @@ from .classmap import ClassMap
 
 __all__ = [
     "ANN_DIR",
+    "ANNOTATION_DIRS",
     "LabelledDataset",
     "assumed_mm_per_px",
     "calibration_file",
@@ -78,7 +79,7 @@ __all__ = [
 ANN_DIR = "camera/jai/annotations"
 _RGB_DIRS = ("camera/jai/rgb", "images/rgb", "rgb", "images")
 _NIR_DIRS = ("camera/jai/nir", "images/nir", "nir")
-_ANN_DIRS = (ANN_DIR, "annotations", "annotation", "labels", "masks")
+ANNOTATION_DIRS = (ANN_DIR, "annotations", "annotation", "labels", "masks")
 _STAMP_FILES = (TIMESTAMPS_TXT, "timestamps.txt")
 _ODOM_FILES = (ODOM_TXT, "odom.txt")
 _CAMERA_FILES = (CAMERA_YAML, "camera_info.yaml")
@@ -313,11 +314,11 @@ class LabelledDataset:
         self._rgb = tuple(rgb[k] for k in self.keys)
         self._nir = self._match(root, _NIR_DIRS, side["nir"], "NIR image", required=True)
         if read_labels:
-            self._ann = self._match(root, _ANN_DIRS, side["ann"], "annotation", required=require_labels)
+            self._ann = self._match(root, ANNOTATION_DIRS, side["ann"], "annotation", required=require_labels)
         else:  # the images only (to segment them): annotations are neither matched nor read
             self._ann = (None,) * len(self.keys)
         if read_labels and require_labels and all(p is None for p in self._ann):
-            raise DatasetError(f"{root}: no annotation folder (looked for {', '.join(_ANN_DIRS)}) and no "
+            raise DatasetError(f"{root}: no annotation folder (looked for {', '.join(ANNOTATION_DIRS)}) and no "
                                f"annotations beside the images in {self._img_dir} (e.g. 007_annotation.png)")
 
         self.mount = mount if mount is not None else self._read_mount(root, camera_height)

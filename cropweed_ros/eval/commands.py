@@ -94,16 +94,16 @@ def parse_data_spec(text: str, mm_per_px: float | None = None) -> DataSpec:
     if text.startswith("sample:"):
         raise ConfigError(f"{text!r}: unknown sample; known: sample:bonirob")
     if not text.startswith("sim:"):
-        from ..bags.process import _is_bag
+        from ..bags.process import is_bag
         p = Path(text)
-        if _is_bag(p):
+        if is_bag(p):
             return DataSpec("bag", path=text)
         if not p.is_dir():
             raise DatasetError(f"{text}: no such dataset folder or bag (or use sim:PRESET[:N[:SEED]], "
                                "sample:bonirob)")
         from ..data.bonirob import RGB_DIR
-        from ..data.dataset import _ANN_DIRS
-        if (p / RGB_DIR).is_dir() and not any((p / d).is_dir() for d in _ANN_DIRS):
+        from ..data.dataset import ANNOTATION_DIRS
+        if (p / RGB_DIR).is_dir() and not any((p / d).is_dir() for d in ANNOTATION_DIRS):
             return DataSpec("bonirob", path=text)  # a raw chunk without annotations: weak truth
         return DataSpec("dataset", path=text, mm_per_px=mm_per_px)
     if mm_per_px is not None:
@@ -333,11 +333,11 @@ def weak_frames(spec: DataSpec, mount: CameraMount | None = None
         chunk = read_bonirob_chunk(spec.path)
         return iter(chunk.frames), mount or chunk.mount, None, len(chunk.frames)
     if spec.kind == "bag":
-        from ..bags.process import _count_images
+        from ..bags.process import count_images
         from ..bags.rosbag_io import BagTopics, read_frames, read_odometry
         bag = Path(spec.path)
         frames = read_frames(bag, BagTopics(), with_labels=False)
-        return frames, mount or CameraMount(), read_odometry(bag), _count_images(bag, BagTopics())
+        return frames, mount or CameraMount(), read_odometry(bag), count_images(bag, BagTopics())
     raise ConfigError(f"{spec.label}: not unlabelled real data (a bag or a BoniRob raw chunk)")
 
 
