@@ -330,7 +330,9 @@ def adapt(model: str | Path, drives: Sequence[str], out: str | Path, cfg: AdaptC
     bar.close()
     net.eval()
     train_s = time.perf_counter() - t0
-    adaptation = {"from_model": str(model), "drives": [str(p) for p in drives], "steps": cfg.steps,
+    from ..model.metadata import model_ref
+    adaptation = {"from_model": Path(model).name, "from_model_ref": model_ref(model),
+                  "drives": [Path(str(p)).name for p in drives], "steps": cfg.steps,
                   "lr": cfg.lr, "seconds": round(train_s, 1), "final_loss": float(np.mean(losses[-20:])) if losses
                   else None, "pseudo_labels": {d.name: d.counts for d in data},
                   "rows_lateral_m": {d.name: list(d.rows_lateral_m) for d in data},

@@ -337,6 +337,14 @@ def _save(obj: dict[str, Any], path: Path) -> None:
     tmp.replace(path)
 
 
+def _model_ref(path: str | None) -> dict[str, str] | None:
+    """The starting model by name and hash (never a path that changes meaning), or None."""
+    if not path or not Path(path).is_file():
+        return None
+    from ..model.metadata import model_ref
+    return model_ref(path)
+
+
 def checkpoint_dict(cfg: TrainConfig, run: Setup, state: RunState, wall: float,
                     info: distributed.DistInfo) -> dict[str, Any]:
     """The checkpoint; 'model', 'network', 'provenance' and 'input' are what ``cropweed export`` reads."""
@@ -347,6 +355,7 @@ def checkpoint_dict(cfg: TrainConfig, run: Setup, state: RunState, wall: float,
         "final_val": history[-1]["val"] if history else {}, "git_commit": git_commit(),
         "package_version": __version__, "torch_version": torch.__version__, "world_size": info.world_size,
         "device": info.device, "synthetic": cfg.data.source == "sim",
+        "init_from_model": _model_ref(cfg.init_from),
     }
     return {
         "model": {k: v.detach().cpu() for k, v in run.net.state_dict().items()},

@@ -75,7 +75,10 @@ def test_adapt_writes_a_model_with_provenance_and_a_report(tiny_model: Path, tmp
                     log=lambda _m: None)
     meta = read_metadata(out)
     a = meta.training["adaptation"]
-    assert a["steps"] == 2 and a["from_model"] == str(tiny_model)
+    assert a["steps"] == 2 and a["from_model"] == tiny_model.name  # a name and a hash, never a path
+    from cropweed_ros.model.metadata import file_sha256
+    assert a["from_model_ref"] == {"name": tiny_model.name, "sha256": file_sha256(tiny_model)}
+    assert a["drives"] == ["sample:bonirob"]
     assert a["pseudo_labels"]["sample:bonirob"]["frames"] == 3   # the held-out frames are not used
     assert a["pseudo_labels"]["sample:bonirob"]["crop_plants"] >= 2
     assert meta.network == read_metadata(tiny_model).network

@@ -164,6 +164,8 @@ def test_init_from_starts_with_the_given_weights(trained: Path, tiny_config: Cal
     res = train(cfg, tmp_path)
     ckpt = load_checkpoint(tmp_path / "last.ckpt")
     assert res.steps == 1 and [h["epoch"] for h in ckpt["history"]] == [1]
+    ref_record = ckpt["provenance"]["init_from_model"]  # by name and hash, never by path
+    assert ref_record["name"] == source and len(ref_record["sha256"]) >= 12 and "/" not in str(ref_record)
 
 
 def test_init_from_errors(trained: Path, tiny_config: Callable[..., TrainConfig], tmp_path: Path) -> None:
