@@ -1,7 +1,7 @@
 """Fast readers for the three input messages as CDR bytes: Image, CameraInfo, Odometry.
 
 The node subscribes with ``raw=True`` and reads the bytes here instead of letting rclpy build the
-message objects (nested Python objects; ``python scripts/bench_executor.py`` puts an odometry
+message objects (nested Python objects; the executor probe at git tag research-variants puts an odometry
 callback in a node like the segmenter at 345-374 us of executor CPU typed, 286-310 us raw).
 The image's pixels stay a read-only view of the received bytes (no copy). What the readers return
 has the standard field names, so :mod:`cropweed_ros.codec` parses it by its usual duck-typed

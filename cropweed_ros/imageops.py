@@ -16,7 +16,7 @@ def resize_area(image: np.ndarray, width: int, height: int) -> np.ndarray:
     OpenCV's INTER_AREA is exact but slow for large non-integer factors (7.6 ms for a real 1296x966
     4-channel BoniRob frame to 128x96 on one AVX2 core). While 4x or more is left in both axes and
     both sides are even, the image is first halved with exact 2x2 means (OpenCV's fast path), then
-    area-resized the rest of the way: 1.9 ms on that frame (``python scripts/bench_resize.py``),
+    area-resized the rest of the way: 1.9 ms on that frame,
     within 2-4 grey values of INTER_AREA (mean 0.2-0.3): the weights of a window's edge pixels
     differ (measured against ``cv2.resize(..., INTER_AREA)``)."""
     h, w = image.shape[:2]

@@ -134,7 +134,7 @@ class SegmenterNode(Node):
         in_qos, out_qos = self._qos()
         # no QoS event handlers on the outputs: rclpy's default pair per publisher (incompatible QoS,
         # incompatible type) puts 12 more waitables into every executor wake-up (40-120 us of CPU per
-        # callback, scripts/bench_executor.py); a subscriber with an incompatible QoS still reports
+        # callback, measured with the executor probe at git tag research-variants); a subscriber with an incompatible QoS still reports
         # it on its side, and the inputs keep theirs
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         types = {"labels": Image, "overlay": Image, "targets": PoseArray, "markers": MarkerArray,

@@ -8,7 +8,7 @@
 * **Plants**: the NDVI-masked plants of the frames (sugar-beet seedlings) as RGB+NIR cut-outs with
   their masks. The renderer pastes one, scaled to the plant's leaf area, turned by its angle and
   coloured either as it was relative to its soil (real beets are hardly greener than the soil in G,
-  darker in R and B, brighter in NIR: ``scripts/check_preprocessing.py``) or to the field's plant
+  darker in R and B, brighter in NIR: measured with the preprocessing probe at git tag research-variants) or to the field's plant
   colour, for a share of crops *and* weeds alike (``RenderConfig.real_plants``): the look of a
   cut-out must not tell the class.
 

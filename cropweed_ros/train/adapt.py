@@ -72,7 +72,7 @@ class AdaptConfig:
     weed_min_distance_m: float = 0.08   # off-row plants at least this far from every row line -> weed
     #: on a row, only plants on the crop lattice (seeding distance, local phase) are crop
     #: pseudo-labels, the others are left out; False: every row plant is a crop pseudo-label.
-    #: Measured on simulated drives (scripts/check_weak_truth.py --plants): crop pseudo-labels 80-83 %
+    #: Measured on simulated drives (the weak-truth probe at git tag research-variants): crop pseudo-labels 80-83 %
     #: right with the lattice, 73-76 % without
     intra_row: bool = True
     #: also label off-lattice row plants weed (intra-row weeds); off by default: on simulated drives
