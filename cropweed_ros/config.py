@@ -12,7 +12,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["from_dict", "load_yaml", "to_dict", "check_value"]
+__all__ = ["from_dict", "load_yaml", "read_yaml_mapping", "to_dict", "check_value"]
 
 T = TypeVar("T")
 
@@ -85,8 +85,8 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
         raise ConfigError(f"{where}: {err}") from err
 
 
-def load_yaml(cls: type[T], path: str | Path) -> T:
-    """Load a YAML file into dataclass ``cls``."""
+def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """The top-level mapping of a YAML config file (an empty file is an empty mapping)."""
     p = Path(path)
     try:
         data = yaml.safe_load(p.read_text()) or {}
@@ -96,7 +96,12 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         raise ConfigError(f"{p}: not valid YAML: {err}") from err
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a mapping at the top level")
-    return from_dict(cls, data, str(p))
+    return data
+
+
+def load_yaml(cls: type[T], path: str | Path) -> T:
+    """Load a YAML file into dataclass ``cls``."""
+    return from_dict(cls, read_yaml_mapping(path), str(path))
 
 
 def to_dict(obj: Any) -> dict[str, Any]:

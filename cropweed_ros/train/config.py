@@ -14,9 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
-from ..config import from_dict, to_dict
+from ..config import from_dict, read_yaml_mapping, to_dict
 from ..errors import ConfigError
 from ..model.netconfig import NetworkConfig
 from ..model.retired import drop_retired_train
@@ -341,16 +339,7 @@ class TrainConfig:
 def load_train_config(path: str | Path) -> TrainConfig:
     """Read a TrainConfig from YAML (retired keys at their neutral values are dropped:
     :mod:`cropweed_ros.model.retired`)."""
-    p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except FileNotFoundError as err:
-        raise ConfigError(f"{p}: no such config file") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{p}: not valid YAML: {err}") from err
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: expected a mapping at the top level")
-    return from_dict(TrainConfig, drop_retired_train(data, str(p)), str(p))
+    return from_dict(TrainConfig, drop_retired_train(read_yaml_mapping(path), str(path)), str(path))
 
 
 def add_tuning_arguments(p: Any, init_from_help: str | None = None) -> None:
