@@ -149,11 +149,11 @@ class SegmenterNode(Node):
         # copied. Two-argument callbacks: rclpy then passes the message info (DDS sequence numbers:
         # lost frames)
         if p.input_mode == "rgbn":
-            self.create_subscription(Image, p.image_topic, lambda m, i: self._on_rgbn(m, i), in_qos, raw=True)
+            self.create_subscription(Image, p.image_topic, lambda m, i: self._on_rgbn(m, i), in_qos, raw=True)  # type: ignore[arg-type,misc]
             self.create_subscription(CameraInfo, p.camera_info_topic, self._on_camera_info, in_qos, raw=True)
         else:
-            self.create_subscription(Image, p.rgb_topic, lambda m, i: self._on_rgb(m, i), in_qos, raw=True)
-            self.create_subscription(Image, p.nir_topic, lambda m, i: self._on_nir(m, i), in_qos, raw=True)
+            self.create_subscription(Image, p.rgb_topic, lambda m, i: self._on_rgb(m, i), in_qos, raw=True)  # type: ignore[arg-type,misc]
+            self.create_subscription(Image, p.nir_topic, lambda m, i: self._on_nir(m, i), in_qos, raw=True)  # type: ignore[arg-type,misc]
             self.create_subscription(CameraInfo, p.rgb_camera_info_topic, self._on_camera_info, in_qos, raw=True)
         odom_qos = in_qos if self._lockstep else QoSProfile(depth=100, reliability=in_qos.reliability)
         self.create_subscription(Odometry, p.odom_topic, self._on_odom, odom_qos, raw=True)
