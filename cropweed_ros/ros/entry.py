@@ -153,7 +153,10 @@ def segmenter_main(args: Sequence[str] | None = None) -> int:
     from .params import SegmenterParams, validate_value
     argv = list(sys.argv if args is None else args)
     try:
-        values = given_parameters(resolve_params_files(argv)[0], "segmenter")
+        resolved, notes = resolve_params_files(argv)
+        for note in notes:
+            print(f"segmenter: {note}", file=sys.stderr)
+        values = given_parameters(resolved, "segmenter")
         if values is not None:
             precheck_parameters(values, "segmenter", SegmenterParams(), validate_value)
             if values.get("model_path"):
@@ -162,7 +165,7 @@ def segmenter_main(args: Sequence[str] | None = None) -> int:
         print(f"segmenter: fatal: {err}", file=sys.stderr)
         return 1
     from .node import main
-    return main(argv)
+    return main(resolved)  # params files made absolute: the node finds them without a second note
 
 
 def run_node(name: str, factory: Callable[[], Node], parser: argparse.ArgumentParser,

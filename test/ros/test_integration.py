@@ -101,8 +101,10 @@ def test_lockstep_replay_through_dds(sim_bag, tiny_model: Path, ros_env, tmp_pat
         spin = Spinner(probe, rclpy_context)
         pub = probe.create_publisher(Image, "/camera/rgbn/image_raw", KEEP_ALL)
         wait_for(lambda: pub.get_subscription_count() > 0, what="segmenter subscription")
-        first = next(iter(read_frames(bag, with_labels=False)))
-        t_bad, t_good = first.stamp + 100.0, first.stamp + 101.0
+        frames = list(read_frames(bag, with_labels=False))
+        first, last = frames[0], frames[-1]
+        # just after the drive: an image far beyond the odometry's time is rejected (stamp_jump)
+        t_bad, t_good = last.stamp + 0.2, last.stamp + 0.4
         bad = to_rclpy(codec.rgbn_msg(first.image, codec.sec_to_ns(t_bad), "cam"))
         bad.encoding = "rgb8"
         pub.publish(bad)
