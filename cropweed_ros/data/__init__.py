@@ -1,4 +1,4 @@
-"""Dataset readers: BoniRob raw chunks, labelled Sugar Beets folders, non-overlapping sequences."""
+"""Dataset readers: BoniRob raw chunks, labelled folders (class maps of their masks), non-overlapping sequences."""
 from __future__ import annotations
 
 from .bonirob import (
@@ -12,12 +12,14 @@ from .bonirob import (
     write_odom_txt,
     write_timestamps_txt,
 )
+from .classmap import ClassMap, parse_class_map
 from .dataset import LabelledDataset, colour_from_labels, labels_from_colour, write_labelled_dataset
 from .samples import bonirob_sample_dir
 from .sequences import build_sequences, select_keyframes
 
 __all__ = [
     "BonirobChunk",
+    "ClassMap",
     "LabelledDataset",
     "bonirob_sample_dir",
     "build_sequences",
@@ -25,6 +27,7 @@ __all__ = [
     "iter_bonirob_frames",
     "labels_from_colour",
     "parse_camera_info_yaml",
+    "parse_class_map",
     "read_bonirob_chunk",
     "read_odom_txt",
     "read_timestamps_txt",
