@@ -230,6 +230,7 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
     weak = WeakTruthMetric(chunk.mount)
     rows, weeds, crops = [], 0, 0
     model_ms, total_ms = [], []
+    drawn: set[bool] = set()  # near_crop of every target circle drawn
     for f in chunk.frames:
         res = pipe.process(f)
         model_ms.append(res.model_ms)
@@ -240,7 +241,9 @@ def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
         nir = np.repeat(f.image[..., 3:4], 3, axis=2)
         rows.append(_tile([f.image[..., :3], nir, make_overlay(f.image, res.labels, res.targets)],
                           [f"RGB real {f.stamp:.0f}", "NIR", "overlay"], 360))
-    _save_rgb(out / "bonirob_overlay.png", np.concatenate([*rows, legend_strip(rows[0].shape[1])], axis=0))
+        drawn.update(t.near_crop for t in res.targets)
+    legend = legend_strip(rows[0].shape[1], targets=False in drawn, withheld=True in drawn)
+    _save_rgb(out / "bonirob_overlay.png", np.concatenate([*rows, legend], axis=0))
     result = weak.result()
     return {"frames": len(chunk.frames), "keyframes": pipe.counters.keyframes,
             "weed_detections": weeds, "crop_pixels": crops,

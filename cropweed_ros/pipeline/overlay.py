@@ -45,16 +45,19 @@ def make_overlay(image: np.ndarray, labels: np.ndarray, targets: Sequence[WeedTa
     return np.ascontiguousarray(out)
 
 
-def legend_strip(width: int, *, targets: bool = True, masks: bool = False) -> np.ndarray:
+def legend_strip(width: int, *, targets: bool = False, withheld: bool = False, masks: bool = False
+                 ) -> np.ndarray:
     """An RGB strip (h, ``width``, 3) uint8 that explains the pictures' colours: the class tints
-    (and, with ``masks``, the plain colour masks) and, with ``targets``, the target circles."""
+    (and, with ``masks``, the plain colour masks) and the target circles the pictures draw:
+    ``targets`` (to stamp) and ``withheld`` (too close to a crop). Name only what is drawn."""
     from ..types import CLASS_COLOURS
     entries: list[tuple[str, tuple[int, int, int], str]] = [
         ("soil" + (" (black in masks)" if masks else " (no tint)"), CLASS_COLOURS[0], "box"),
         ("crop", CLASS_COLOURS[1], "box"), ("weed", CLASS_COLOURS[2], "box")]
     if targets:
-        entries += [("weed target to stamp (tracker id)", _TARGET_COLOUR, "circle"),
-                    ("withheld: too close to a crop", _WITHHELD_COLOUR, "circle")]
+        entries.append(("weed target to stamp (tracker id)", _TARGET_COLOUR, "circle"))
+    if withheld:
+        entries.append(("withheld: too close to a crop", _WITHHELD_COLOUR, "circle"))
     return _strip(entries, width)
 
 

@@ -7,16 +7,20 @@ from cropweed_ros.pipeline.overlay import legend_strip
 from cropweed_ros.types import CLASS_COLOURS
 
 
-def test_legend_shows_every_class_colour_and_the_target_circles() -> None:
-    wide = legend_strip(1200)
+def test_legend_shows_every_class_colour_and_only_the_circles_drawn() -> None:
+    def colours(strip: np.ndarray) -> set[tuple[int, ...]]:
+        return {tuple(int(v) for v in px) for px in strip.reshape(-1, 3)}
+    wide = legend_strip(1200, targets=True, withheld=True)
     assert wide.shape[1] == 1200 and wide.dtype == np.uint8
-    flat = {tuple(int(v) for v in px) for px in wide.reshape(-1, 3)}
+    flat = colours(wide)
     assert all(tuple(c) in flat for c in CLASS_COLOURS)
     assert (255, 255, 0) in flat and (255, 0, 255) in flat      # target and withheld circles
-    narrow = legend_strip(300)
+    narrow = legend_strip(300, targets=True, withheld=True)
     assert narrow.shape[0] > wide.shape[0]                        # wraps onto more lines
-    no_targets = legend_strip(1200, targets=False)
-    assert (255, 255, 0) not in {tuple(int(v) for v in px) for px in no_targets.reshape(-1, 3)}
+    plain = colours(legend_strip(1200))                           # no circle drawn: none named
+    assert (255, 255, 0) not in plain and (255, 0, 255) not in plain
+    held_only = colours(legend_strip(1200, withheld=True))
+    assert (255, 0, 255) in held_only and (255, 255, 0) not in held_only
 
 
 def test_drawn_legend_shows_only_what_the_overlay_draws() -> None:
