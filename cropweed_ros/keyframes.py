@@ -23,7 +23,7 @@ import numpy as np
 from .errors import InputError
 from .types import CameraModel, CameraMount, Pose2D
 
-__all__ = ["Footprint", "KeyframeSelector", "along_offsets", "keep_for", "select_keyframes", "keyframe_histories"]
+__all__ = ["Footprint", "KeyframeSelector", "keep_for", "select_keyframes", "keyframe_histories"]
 
 
 @dataclass(frozen=True)
@@ -66,15 +66,6 @@ class Footprint:
                 if pa.max() <= pb.min() + 1e-9 or pb.max() <= pa.min() + 1e-9:
                     return False
         return True
-
-
-def along_offsets(current: Footprint, past: Sequence[Footprint]) -> list[float]:
-    """How far behind ``current`` each of ``past`` lies along the current image's vertical axis,
-    in the current footprint's lengths: 1.0 is a frame that ends where the current one begins
-    (driving image-up), 1.18 one with 18 % of a frame of unseen ground between them, a negative
-    value a frame ahead. This is where the ``strip`` sequential module lays the past codes out."""
-    c, s = math.cos(current.heading), math.sin(current.heading)
-    return [((current.cx - fp.cx) * c + (current.cy - fp.cy) * s) / current.along for fp in past]
 
 
 def keep_for(seq_len: int) -> int:

@@ -135,28 +135,15 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
                         single_images=ds.single_images, notes=notes)
 
 
-def _count_images(bag: Path, topic: str) -> int | None:
-    """Image messages on ``topic`` (for the progress bar only; None when they cannot be counted)."""
-    from rosbags.highlevel import AnyReader
-
-    from . import codec
-    try:
-        with AnyReader([bag], default_typestore=codec.TYPESTORE) as reader:
-            return sum(c.msgcount for c in reader.connections if c.topic == topic) or None
-    except Exception:  # read_events reports real problems with the bag
-        return None
-
-
 def _open_bag(bag: Path, camera_height: float | None) -> SegmentInput:
-    from .bags.rosbag_io import BagFrame, BagTopics, bag_topic_names, read_events, read_odometry_checked
+    from .bags.process import count_images
+    from .bags.rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
     from .pipeline.feeder import Rejected
     topics = BagTopics()
     odometry, odo_bad = read_odometry_checked(bag, topics)
-    names = bag_topic_names(bag)
-    image_topic = topics.image if topics.image in names else topics.nir
     mount = CameraMount() if camera_height is None else CameraMount(height=camera_height)
     seg = SegmentInput(label=str(bag), kind="bag", frames=iter(()), mount=mount,
-                       odometry=odometry, count=_count_images(bag, image_topic))
+                       odometry=odometry, count=count_images(bag, topics))
 
     def reject(rej: Rejected) -> None:
         seg.rejected.append((math.nan if rej.stamp_ns is None else rej.stamp_ns * 1e-9, rej.issue.value))

@@ -78,10 +78,6 @@ class FeederConfig:
     camera_infos: int = 8
 
     @property
-    def frame_topic(self) -> str:
-        return self.image_topic if self.input_mode == "rgbn" else self.rgb_topic
-
-    @property
     def info_topic(self) -> str:
         return self.camera_info_topic if self.input_mode == "rgbn" else self.rgb_camera_info_topic
 

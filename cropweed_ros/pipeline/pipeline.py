@@ -204,9 +204,10 @@ class Pipeline:
             self.reset("time_backwards")
 
     def _targets(self, labels: np.ndarray, probs: np.ndarray, frame: Frame, pose: Pose2D) -> list[WeedDetection]:
-        """Weed detections from the model-resolution mask (the camera-resolution mask is its
-        smooth upscale, so its components are nearly the same, 10-100x cheaper to find:
-        19 ms -> <1 ms per 1296x966 frame); centroids are given back in camera pixels."""
+        """Weed detections from the model-resolution argmax mask, 10-100x cheaper to search than
+        the camera-resolution one (19 ms -> <1 ms per 1296x966 frame); that one upsamples the
+        probabilities, so its weed edges may differ from the targets' by up to a model pixel.
+        Centroids are given back in camera pixels."""
         cam = frame.camera
         h, w = labels.shape
         if (w, h) == (cam.width, cam.height):
@@ -257,7 +258,9 @@ class Pipeline:
             step = self.runner.step(image, past)
             model_ms = (time.perf_counter() - t1) * 1e3
         keyframe = self.history.offer(pose, step.code, cam)
-        labels = labels_from_probs(step.probs, cam.width, cam.height)
+        model_labels = step.labels  # the argmax at the model's resolution: the targets' mask
+        labels = (model_labels if model_labels.shape == (cam.height, cam.width)
+                  else labels_from_probs(step.probs, cam.width, cam.height))
 
         warnings: list[FrameNote] = []
         targets: tuple[WeedTarget, ...] = ()
@@ -273,7 +276,7 @@ class Pipeline:
                                                           f"{self.cfg.max_latency_s}): mask only, no targets"))
             c.stale_frames += 1
         else:
-            dets = self._targets(step.labels, step.probs, frame, pose)
+            dets = self._targets(model_labels, step.probs, frame, pose)
             tracked = self.tracker.update(dets, frame.stamp)
             withheld = sum(t.near_crop for t in tracked)
             if self.cfg.withhold_near_crop:

@@ -143,30 +143,6 @@ class Simulator:
         return Frame(image=image, stamp=stamp, camera=cam, pose=self.odom.at(stamp), labels=labels,
                      extras={SIM_EXTRAS_KEY: info})
 
-    def lattice_target(self, frame: Frame) -> np.ndarray:
-        """(3, H, W) float32 map of the crop lattice under ``frame`` (a frame of this drive), from
-        the field's ground truth, whether a plant grows there or not: per pixel ``b`` x slot, ``b``
-        x cos(phase), ``b`` x sin(phase), where ``b`` = exp(-e^2 / 2 s^2) of the lateral distance e
-        to the nearest row line (s = ``intra_row_band``), phase = 2 pi (along-row distance from
-        the row's crop slots) / intra-row spacing, slot = exp(-a^2 / 2 (0.1 d)^2) of the along-row
-        distance a to the nearest slot. The target of ``optim.lattice_aux_weight``.
-        """
-        info = sim_info(frame)
-        cam, fld = self.camera, self.field.config
-        v, u = np.mgrid[0:cam.height, 0:cam.width]
-        bx, by = self.mount.pixel_to_base(cam, u.ravel(), v.ravel())
-        x, y = info.true_pose.base_to_odom(bx, by)
-        rows, lateral = self.field.nearest_row(y)
-        phase0 = np.array([self.field.row_phase.get(int(j), 0.0) for j in range(rows.min(), rows.max() + 1)])
-        d = fld.intra_row_spacing
-        along = np.mod(x - phase0[rows - rows.min()], d)   # [0, d): distance past the last slot
-        band = np.exp(-0.5 * (lateral / fld.intra_row_band) ** 2)
-        to_slot = np.minimum(along, d - along)
-        slot = band * np.exp(-0.5 * (to_slot / (0.1 * d)) ** 2)
-        angle = 2 * np.pi * along / d
-        out = np.stack([slot, band * np.cos(angle), band * np.sin(angle)]).astype(np.float32)
-        return out.reshape(3, cam.height, cam.width)
-
     def frames(self, count: int | None = None, start: int = 0) -> Iterator[Frame]:
         """Consecutive camera frames from ``start`` (endless when ``count`` is None)."""
         i = start
@@ -183,10 +159,6 @@ class Simulator:
             if selector.offer(Footprint.of(self.odom.at(self.stamp(i)), self.camera, self.mount)):
                 yield i
             i += 1
-
-    def non_overlapping_indices(self, start: int = 0) -> Iterator[int]:
-        """Keyframe indices for S = 2 (each frame's footprint disjoint from the previous one's)."""
-        return self.keyframe_indices(start, 2)
 
     def sequences(self, length: int, count: int | None = None, start: int = 0
                   ) -> Iterator[tuple[Frame, ...]]:

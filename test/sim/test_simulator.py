@@ -130,28 +130,3 @@ def test_sequences_do_not_overlap(tiny_cfg) -> None:
         next(sim.sequences(0))
 
 
-def test_lattice_target_marks_the_crop_slots(tiny_cfg) -> None:
-    """The lattice map is 1 with phase 0 on a crop slot of a row line, falls to 0 half a spacing
-    along the row (phase pi) and off the row, and the crops sit near its peaks."""
-    sim = Simulator(tiny_cfg("arrangement", **{"field.position_noise": 0.0, "field.missing_rate": 0.0}), seed=2)
-    f = sim.frame(3)
-    m = sim.lattice_target(f)
-    assert m.shape == (3, 96, 128) and m.dtype == np.float32
-    pose, fld = _info(f).true_pose, sim.field
-    d = fld.config.intra_row_spacing
-    checked = 0
-    for j, yj in fld.rows.items():
-        for k in range(-20, 40):
-            for shift, slot, cos in ((0.0, 1.0, 1.0), (d / 2, 0.0, -1.0)):
-                bx, by = pose.odom_to_base(np.array([fld.row_phase[j] + k * d + shift]), np.array([yj]))
-                u, v = sim.mount.base_to_pixel(sim.camera, bx, by)
-                col, row = int(round(float(u[0]))), int(round(float(v[0])))
-                if 2 <= col < 126 and 2 <= row < 94:
-                    assert m[0, row, col] == pytest.approx(slot, abs=0.15)
-                    assert m[1, row, col] == pytest.approx(cos, abs=0.15)
-                    checked += 1
-    assert checked >= 2
-    assert float(np.abs(m).max()) <= 1.0 + 1e-6
-    info = _info(f)
-    crops = [p for p in info.plants if p.cls == ClassId.CROP]
-    assert crops and all(float(m[0][info.instances == p.id].max()) > 0.8 for p in crops)
