@@ -1,12 +1,10 @@
 """Image operations shared by training, evaluation and the pipeline (OpenCV and numpy only)."""
 from __future__ import annotations
 
-from functools import lru_cache
-
 import cv2
 import numpy as np
 
-__all__ = ["resize_area", "resize_nearest", "labels_from_probs"]
+__all__ = ["resize_area", "labels_from_probs"]
 
 
 def resize_area(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -26,30 +24,6 @@ def resize_area(image: np.ndarray, width: int, height: int) -> np.ndarray:
         w, h = w // 2, h // 2
         image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
-
-
-@lru_cache(maxsize=16)
-def _nearest_index(src: int, dst: int) -> np.ndarray:
-    """The source index of each destination pixel, exactly as OpenCV's INTER_NEAREST picks it
-    (``floor(x * (1 / (dst / src)))``, clamped)."""
-    inv = 1.0 / (dst / src)
-    idx = np.minimum(np.floor(np.arange(dst) * inv).astype(np.intp), src - 1)
-    idx.setflags(write=False)
-    return idx
-
-
-def resize_nearest(labels: np.ndarray, width: int, height: int) -> np.ndarray:
-    """``labels`` (H, W[, C]) resized to ``width`` x ``height`` nearest-neighbour, equal to
-    ``cv2.resize(..., INTER_NEAREST)`` pixel for pixel (tested).
-
-    Columns first, then rows, each a gather along one axis (whole rows are copied in the second):
-    a 128x96 mask to the BoniRob's 1296x966 is 3-4.5x faster than OpenCV's general nearest resize
-    on one AVX2 core."""
-    h, w = labels.shape[:2]
-    if (w, h) == (width, height):
-        return labels
-    cols = np.take(labels, _nearest_index(w, width), axis=1)
-    return np.take(cols, _nearest_index(h, height), axis=0)
 
 
 def labels_from_probs(probs: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -51,9 +51,6 @@ class ClassMap:
     def describe_index(self) -> str:
         return ",".join(f"{v}:{CLASS_NAMES[c]}" for v, c in sorted(self.index.items()))
 
-    def describe_colours(self) -> str:
-        return ",".join(f"#{r:02x}{g:02x}{b:02x}:{CLASS_NAMES[c]}" for (r, g, b), c in self.colours.items())
-
 
 def _class_id(name: str, text: str) -> int:
     key = name.strip().lower()

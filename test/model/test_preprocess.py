@@ -71,23 +71,6 @@ def test_resize_area_is_inter_area_up_to_the_window_edges() -> None:
         np.testing.assert_array_equal(resize_area(im, *size), cv2.resize(im, size, interpolation=cv2.INTER_AREA))
 
 
-def test_resize_nearest_equals_opencv_nearest() -> None:
-    from cropweed_ros.imageops import resize_nearest
-    rng = np.random.default_rng(5)
-    lab = rng.integers(0, 3, (96, 128), dtype=np.uint8)
-    assert resize_nearest(lab, 128, 96) is lab
-    sizes = [(1296, 966), (512, 384), (1000, 750), (64, 48), (129, 97), (7, 5)]
-    sizes += [tuple(int(v) for v in rng.integers(1, 1500, 2)) for _ in range(40)]
-    for w, h in sizes:
-        ref = cv2.resize(lab, (w, h), interpolation=cv2.INTER_NEAREST)
-        out = resize_nearest(lab, w, h)
-        assert out.dtype == np.uint8
-        np.testing.assert_array_equal(out, ref, err_msg=f"{w}x{h}")
-    rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)  # channels ride along
-    np.testing.assert_array_equal(resize_nearest(rgb, 333, 250),
-                                  cv2.resize(rgb, (333, 250), interpolation=cv2.INTER_NEAREST))
-
-
 def test_labels_from_probs_is_the_argmax_of_bilinear_probabilities() -> None:
     from cropweed_ros.imageops import labels_from_probs
     gen = torch.Generator().manual_seed(3)
@@ -108,12 +91,12 @@ def test_labels_from_probs_is_the_argmax_of_bilinear_probabilities() -> None:
 def test_labels_from_probs_keeps_a_thin_structure_that_nearest_labels_turn_into_blocks() -> None:
     """A diagonal line of crop one model pixel wide: bilinear probabilities give a line of about
     the same width at 4x, nearest-neighbour labels give a staircase of 4x4 blocks."""
-    from cropweed_ros.imageops import labels_from_probs, resize_nearest
+    from cropweed_ros.imageops import labels_from_probs
     probs = np.zeros((3, 16, 16), np.float32)
     probs[0] = 1.0
     for i in range(16):
         probs[:, i, i] = (0.0, 1.0, 0.0)
-    near = resize_nearest(probs.argmax(0).astype(np.uint8), 64, 64)
+    near = cv2.resize(probs.argmax(0).astype(np.uint8), (64, 64), interpolation=cv2.INTER_NEAREST)
     smooth = labels_from_probs(probs, 64, 64)
     assert (near == 1).sum() == 16 * 16
     assert 0.5 * 16 * 16 < (smooth == 1).sum() < 16 * 16
