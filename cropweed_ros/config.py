@@ -12,7 +12,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["from_dict", "load_yaml", "read_yaml_mapping", "to_dict", "check_value"]
+__all__ = ["from_dict", "load_yaml", "read_yaml_mapping", "parse_size", "to_dict", "check_value"]
 
 T = TypeVar("T")
 
@@ -135,3 +135,14 @@ def check_value(name: str, value: Any, default: Any, spec: Any) -> str | None:
     if name.endswith("_topic") and not value:
         return f"{name}: empty topic name"
     return None
+
+
+def parse_size(text: str, what: str = "size") -> tuple[int, int]:
+    """``"512x384"`` -> (512, 384); ConfigError naming ``what`` otherwise."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise ConfigError(f"{what}: expected WxH (e.g. 512x384), got {text!r}") from err
+    if w <= 0 or h <= 0:
+        raise ConfigError(f"{what}: expected a positive size, got {text!r}")
+    return w, h

@@ -420,16 +420,6 @@ def _bag_has_labels(path: Path) -> bool:
         return False
 
 
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise ConfigError(f"--score-size: expected WxH (e.g. 512x384), got {text!r}") from err
-    if w <= 0 or h <= 0:
-        raise ConfigError(f"--score-size: expected a positive size, got {text!r}")
-    return w, h
-
-
 def run(args: argparse.Namespace) -> int:
     from ..model.inference import configure_threads
     configure_threads(args.threads)
@@ -446,7 +436,8 @@ def run(args: argparse.Namespace) -> int:
     length = args.seq_len or max(_MIN_EVAL_LEN, runner.seq_len)
     score_size = None
     if getattr(args, "score_size", None):
-        score_size = _parse_size(args.score_size)
+        from ..config import parse_size
+        score_size = parse_size(args.score_size, "--score-size")
     ev = evaluate(runner, spec, seq_len=length, pad=args.pad, max_sequences=args.max_sequences,
                   progress=not getattr(args, "no_progress", False), score_size=score_size)
     name = args.name or Path(args.model).stem

@@ -28,6 +28,7 @@ from typing import Any
 import torch
 
 from .. import __version__
+from ..config import parse_size
 from ..errors import ConfigError
 from .commands_bench import add_arguments  # the options live there, torch-free
 from .fused import fuse_network
@@ -58,15 +59,6 @@ ONEDNN_DILATED = {"eager-fp32-dilated"}
 TOLERANCE = {"max_abs_prob": 0.05, "label_agreement": 0.995}
 #: the looser bound the opt-in bf16 path is tested against (labels must still agree >= 99.5 %)
 BF16_MAX_ABS_PROB = 0.35
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """``"512x384"`` -> (512, 384)."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise ConfigError(f"size must look like 512x384, got {text!r}") from err
-    return w, h
 
 
 def median_ms(fn: Callable[[], object], repeats: int) -> float:
