@@ -353,7 +353,6 @@ class SegmenterNode(Node):
         # most models is after the model ran: the odometry after the stamp arrives meanwhile
         result = self.pipeline.process(frame, now, before_pose=lambda: self._feed_odometry(job.stamp))
         self._publish(job, result)
-        self._frame_status(job.frame.stamp_ns, job.frame.topic, "", "", result)
         for w in result.warnings:
             self._fail(w.kind.value, w.message, error=False)
         done_wall = time.monotonic()
@@ -362,6 +361,8 @@ class SegmenterNode(Node):
         self.stats.on_processed(result.model_ms, result.total_ms, done_wall - job.received, stamp_latency,
                                 result.history_fill / need, started - job.received)
         self._pipe_counters = self.pipeline.counters.as_dict()
+        # last: anything above that raises gets the failure verdict in _work instead, never two
+        self._frame_status(job.frame.stamp_ns, job.frame.topic, "", "", result)
         return result
 
     def _publish(self, job: _Job, result: FrameResult) -> None:
