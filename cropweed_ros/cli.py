@@ -1,4 +1,5 @@
-"""The ``cropweed`` command line. Each subcommand lives in the module that owns its concept.
+"""The ``cropweed`` command line. Each subcommand is a module of :mod:`cropweed_ros.commands`
+(``replay``, the rclpy player, lives in :mod:`cropweed_ros.ros.replay`).
 
 A subcommand module defines ``add_arguments(parser)`` and ``run(args) -> int``; it is imported
 only when its subcommand runs, so ``cropweed --help`` stays fast and ROS-free.
@@ -24,22 +25,22 @@ DESCRIPTION = (
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("cropweed_ros.demo", "run the shipped model on shipped samples and report (README's main command)"),
-    "info": ("cropweed_ros.model.commands_info", "print a model artifact's metadata"),
-    "export": ("cropweed_ros.model.commands_export", "export a (random or checkpointed) network to a TorchScript artifact"),
-    "bench": ("cropweed_ros.model.commands_bench", "benchmark naive vs cached inference latency"),
-    "simulate": ("cropweed_ros.sim.commands", "generate a synthetic field drive (dataset or bag)"),
-    "train": ("cropweed_ros.train.commands", "train a model from a YAML config"),
-    "evaluate": ("cropweed_ros.eval.commands", "object-wise evaluation of a model on a dataset"),
-    "adapt": ("cropweed_ros.train.adapt",
+    "demo": ("cropweed_ros.commands.demo", "run the shipped model on shipped samples and report (README's main command)"),
+    "info": ("cropweed_ros.commands.info", "print a model artifact's metadata"),
+    "export": ("cropweed_ros.commands.export", "export a (random or checkpointed) network to a TorchScript artifact"),
+    "bench": ("cropweed_ros.commands.bench", "benchmark naive vs cached inference latency"),
+    "simulate": ("cropweed_ros.commands.simulate", "generate a synthetic field drive (dataset or bag)"),
+    "train": ("cropweed_ros.commands.train", "train a model from a YAML config"),
+    "evaluate": ("cropweed_ros.commands.evaluate", "object-wise evaluation of a model on a dataset"),
+    "adapt": ("cropweed_ros.commands.adapt",
               "adapt a model to a new field from unlabelled drives (NDVI + row pseudo-labels, weak truth)"),
-    "experiment": ("cropweed_ros.train.experiments", "rerun one of the paper's experiments on simulated data"),
-    "segment": ("cropweed_ros.segment",
+    "experiment": ("cropweed_ros.commands.experiment", "rerun one of the paper's experiments on simulated data"),
+    "segment": ("cropweed_ros.commands.segment",
                 "label a folder of images, a bag or sample:bonirob: masks, overlays, targets CSV, summary"),
-    "process": ("cropweed_ros.bags.process", "run the node's pipeline offline over bags"),
-    "bag": ("cropweed_ros.bags.commands", "bag utilities: a BoniRob chunk as a ROS 2 bag, a bag's topics and counts"),
+    "process": ("cropweed_ros.commands.process", "run the node's pipeline offline over bags"),
+    "bag": ("cropweed_ros.commands.bag", "bag utilities: a BoniRob chunk as a ROS 2 bag, a bag's topics and counts"),
     "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),
-    "fieldtest": ("cropweed_ros.actuator.commands",
+    "fieldtest": ("cropweed_ros.commands.fieldtest",
                   "drive the simulator, stamp the weeds the model finds, score against the true field"),
 }
 

@@ -63,7 +63,7 @@ def run_jobs(out: Path, steps: dict[str, int], *, smoke: bool, device: str, val:
         path.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
         env = {**os.environ, "OMP_NUM_THREADS": "2", "OMP_WAIT_POLICY": "PASSIVE"}
         log = (out / name / "train.log").open("w")
-        procs[name] = (subprocess.Popen([sys.executable, "-m", "cropweed_ros.train.commands", "--config", str(path),
+        procs[name] = (subprocess.Popen([sys.executable, "-m", "cropweed_ros.commands.train", "--config", str(path),
                                          "--out", str(out / name), "--no-progress"], stdout=log,
                                         stderr=subprocess.STDOUT, env=env), log)
     walls = {}

@@ -95,7 +95,7 @@ def test_bag_actions_have_descriptions() -> None:
 
 
 def test_parent_models_named_by_hash_not_path(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from cropweed_ros.model.commands_info import model_label, training_summary
+    from cropweed_ros.commands.info import model_label, training_summary
     from cropweed_ros.model.metadata import file_sha256, model_ref
     f = tmp_path / "m.pt"
     f.write_bytes(b"abc")

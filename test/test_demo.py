@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from cropweed_ros.bags.process import ProcessOptions, TargetTally, count_line, process_bag
-from cropweed_ros.demo import _simulate, _via_offline
+from cropweed_ros.commands.demo import _simulate, _via_offline
 from cropweed_ros.model import default_model_path
 
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from cropweed_ros.cli import main
+from cropweed_ros.commands.segment import CSV_HEADER, open_input, segment
 from cropweed_ros.data.dataset import write_labelled_dataset
 from cropweed_ros.errors import ConfigError, CropweedError, DatasetError
-from cropweed_ros.segment import CSV_HEADER, open_input, segment
 from cropweed_ros.types import Frame, Pose2D
 
 N_FRAMES = 8
@@ -112,7 +112,7 @@ def test_segment_bag_through_the_feeder(drive: tuple[list[Frame], list[Pose2D]],
 
 def test_segment_a_fuzz_bag_counts_every_rejected_message(tiny_runner, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     from cropweed_ros.bags.fuzz import BAD_CASES, write_fuzz_bag
-    from cropweed_ros.segment import write_segment_report
+    from cropweed_ros.commands.segment import write_segment_report
     from cropweed_ros.sim.config import preset
     from cropweed_ros.sim.simulator import Simulator
     n = 2 * len(BAD_CASES) + 2

@@ -35,7 +35,7 @@ from ..types import CameraMount, ClassId, Frame, Pose2D
 
 __all__ = ["resolution_bound", "WeakTruthConfig", "WeakPlant", "WeakFrame", "WeakTruthResult", "WeakTruthMetric", "PlantMap",
            "ndvi", "vegetation_mask", "plant_map", "weak_frame", "find_rows", "drive_rows", "lattice_spacing",
-           "lattice_classes", "WEAK_TRUTH", "row_side"]
+           "lattice_classes", "lateral_offset", "WEAK_TRUTH", "row_side"]
 
 #: the label every weak-truth figure carries
 WEAK_TRUTH = "weak truth"
@@ -207,7 +207,7 @@ def drive_rows(points: np.ndarray, weights: np.ndarray, poses: Sequence[Pose2D],
         return np.zeros(0), 0.0, 0.0
     heading = _mean_heading(poses)
     rows = find_rows(points, weights, heading, cfg)
-    path = float(_lateral(np.array([(p.x, p.y) for p in poses]), heading).mean())
+    path = float(lateral_offset(np.array([(p.x, p.y) for p in poses]), heading).mean())
     return rows, heading, path
 
 
@@ -251,7 +251,7 @@ def find_rows(points: np.ndarray, weights: np.ndarray, heading: float, cfg: Weak
     w = np.asarray(weights, dtype=np.float64).reshape(-1)
     if len(pts) == 0:
         return np.zeros(0)
-    lat = _lateral(pts, heading)
+    lat = lateral_offset(pts, heading)
     lo, hi = lat.min() - 3 * cfg.row_smooth_m, lat.max() + 3 * cfg.row_smooth_m
     nb = max(1, int(math.ceil((hi - lo) / cfg.row_bin_m)))
     hist, edges = np.histogram(lat, bins=nb, range=(lo, lo + nb * cfg.row_bin_m), weights=w)
@@ -325,7 +325,7 @@ def lattice_classes(along: np.ndarray, weights: np.ndarray, cfg: WeakTruthConfig
     return out, d
 
 
-def _lateral(points: np.ndarray, heading: float) -> np.ndarray:
+def lateral_offset(points: np.ndarray, heading: float) -> np.ndarray:
     """Signed distance of points (N, 2) to the line through the origin along ``heading`` (left +)."""
     return -math.sin(heading) * points[:, 0] + math.cos(heading) * points[:, 1]
 
@@ -427,7 +427,7 @@ class WeakTruthMetric:
         placed = [p for f in fr if f.placed for p in f.plants]
         pts = np.array([(p.x, p.y) for p in placed]).reshape(-1, 2)
         rows, heading, path = drive_rows(pts, np.array([p.area_m2 for p in placed]), self.poses, self.cfg)
-        lat = _lateral(pts, heading)
+        lat = lateral_offset(pts, heading)
         on_row = [bool(len(rows)) and float(np.min(np.abs(rows - v))) <= self.cfg.row_band_m for v in lat]
         rows = rows - path  # reported relative to the robot's mean path (base_link), left positive
         row = [p for p, r in zip(placed, on_row, strict=True) if r]

@@ -22,7 +22,6 @@ import importlib
 import json
 import os
 import struct
-import sys
 import tempfile
 import threading
 import time
@@ -425,8 +424,3 @@ def run(args: argparse.Namespace) -> int:
     finally:
         rclpy.try_shutdown()
 
-
-if __name__ == "__main__":
-    from ..cli import main as _cli_main
-
-    sys.exit(_cli_main(["replay", *sys.argv[1:]]))

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cropweed_ros.actuator import commands
 from cropweed_ros.actuator.fieldscore import (
     SIZE_BINS_CM2,
     drive_for,
@@ -21,6 +20,7 @@ from cropweed_ros.actuator.fieldscore import (
     score_drive,
 )
 from cropweed_ros.actuator.scheduler import Scheduler, SchedulerConfig, Trigger
+from cropweed_ros.commands import fieldtest as commands
 from cropweed_ros.errors import ConfigError, ModelLoadError
 from cropweed_ros.sim.config import preset
 from cropweed_ros.sim.simulator import Simulator

@@ -184,7 +184,7 @@ def test_find_bags_errors(tmp_path: Path) -> None:
 def test_pipeline_config_from_yaml_and_flags(tmp_path: Path) -> None:
     import argparse
 
-    from cropweed_ros.bags.process import _pipeline_config, add_arguments
+    from cropweed_ros.commands.process import _pipeline_config, add_arguments
     from cropweed_ros.errors import ConfigError
     (tmp_path / "p.yaml").write_text("mount: {height: 0.5, x: 0.2}\nsafety_distance_m: 0.05\n")
     parser = argparse.ArgumentParser()
@@ -215,7 +215,7 @@ def test_bonirob_sample_to_bag_then_process(tmp_path: Path, model: Path, capsys:
 
 
 def test_bag_info_reads_the_mcap_summary_and_agrees_with_a_full_read(tmp_path: Path) -> None:
-    from cropweed_ros.bags.commands import _info, _mcap_rows
+    from cropweed_ros.commands.bag import _info, _mcap_rows
     bag = tmp_path / "sample"
     assert main(["bag", "from-bonirob", "--sample", "--out", str(bag), "--no-progress"]) == 0
     fast = _mcap_rows(bag)

@@ -16,9 +16,10 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
 from cropweed_ros import codec
-from cropweed_ros.bags.process import ProcessOptions, _device, find_bags, process_bag
+from cropweed_ros.bags.process import ProcessOptions, find_bags, process_bag
 from cropweed_ros.bags.rosbag_io import TYPESTORE, BagTopics, read_frames, write_bag
 from cropweed_ros.cli import main
+from cropweed_ros.commands.process import _device
 from cropweed_ros.errors import BagError, ConfigError
 from cropweed_ros.pipeline import Pipeline
 from cropweed_ros.sim import Simulator, preset

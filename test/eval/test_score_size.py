@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from cropweed_ros.commands.evaluate import evaluate
 from cropweed_ros.errors import ConfigError
-from cropweed_ros.eval.commands import evaluate
 from cropweed_ros.model.artifact import ModelMetadata, export_model
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
@@ -37,6 +37,6 @@ def test_scores_at_the_render_size_with_the_model_at_its_own(runner: ModelRunner
 
 
 def test_score_size_is_for_simulated_drives_only(runner: ModelRunner, tmp_path: Path) -> None:
-    from cropweed_ros.eval.commands import DataSpec
+    from cropweed_ros.commands.evaluate import DataSpec
     with pytest.raises(ConfigError, match="applies to simulated drives"):
         evaluate(runner, DataSpec("dataset", path=str(tmp_path)), score_size=(128, 96))

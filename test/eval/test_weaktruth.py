@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
+from cropweed_ros.commands.evaluate import DataSpec, parse_data_spec
 from cropweed_ros.errors import ConfigError, InputError
-from cropweed_ros.eval.commands import DataSpec, parse_data_spec
 from cropweed_ros.eval.weaktruth import (
     WeakTruthConfig,
     WeakTruthMetric,
@@ -197,7 +197,7 @@ def test_evaluate_weak_on_an_unlabelled_bag(tmp_path: Path, capsys: pytest.Captu
     """A bag's ground-truth topic is not read: weak truth only, frames fed as in `cropweed process`,
     and the command points to `cropweed process` for the labels it has."""
     from cropweed_ros.cli import main
-    from cropweed_ros.eval.commands import evaluate_weak
+    from cropweed_ros.commands.evaluate import evaluate_weak
     from cropweed_ros.model import default_model_path
     from cropweed_ros.model.inference import ModelRunner
     bag = tmp_path / "drive"

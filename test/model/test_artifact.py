@@ -156,13 +156,14 @@ def test_inference_paths_agree_with_fp32(artifact: tuple[Path, SequentialFCN], o
 def test_bf16_path_on_the_shipped_model_within_its_bound() -> None:
     """bf16 autocast is offered (not default): on simulator frames labels agree >= 99.5 % and
     probabilities move by at most BF16_MAX_ABS_PROB (measured 0.10-0.29, see `cropweed bench --paths`)."""
+    from cropweed_ros.commands.bench import sim_frames
     from cropweed_ros.model import default_model_path
-    from cropweed_ros.model.bench import BF16_MAX_ABS_PROB, _frames
+    from cropweed_ros.model.bench import BF16_MAX_ABS_PROB
     path = default_model_path()
     ref = ModelRunner.from_artifact(path)
     run = ModelRunner.from_artifact(path, options=InferenceOptions(backend="eager", precision="bf16",
                                                                    channels_last=True))
-    for img in _frames(ref.meta.input_width, ref.meta.input_height, 3):
+    for img in sim_frames(ref.meta.input_width, ref.meta.input_height, 3):
         a, b = ref.step(img, []).probs, run.step(img, []).probs
         assert np.abs(a - b).max() <= BF16_MAX_ABS_PROB
         assert (a.argmax(0) == b.argmax(0)).mean() >= 0.995

@@ -74,8 +74,8 @@ def test_bench_arch_model_times_the_artifacts_network(tmp_path: Path, capsys) ->
 def test_thread_counts_are_parsed_and_capped() -> None:
     import pytest
 
+    from cropweed_ros.commands.bench import parse_threads
     from cropweed_ros.errors import ConfigError
-    from cropweed_ros.model.bench import parse_threads
     assert parse_threads("1") == [1]
     assert parse_threads("1,1") == [1]
     assert parse_threads(f"1,{(os.cpu_count() or 1) + 1}") == [1]

@@ -118,8 +118,9 @@ def test_fused_default_on_the_shipped_model_within_tolerance() -> None:
     tolerance `cropweed bench --paths` applies (it is in fact ~1e-6)."""
     import numpy as np
 
+    from cropweed_ros.commands.bench import sim_frames
     from cropweed_ros.model import default_model_path
-    from cropweed_ros.model.bench import TOLERANCE, _frames
+    from cropweed_ros.model.bench import TOLERANCE
     from cropweed_ros.model.inference import InferenceOptions, ModelRunner
     path = default_model_path()
     ref = ModelRunner.from_artifact(path, options=InferenceOptions(backend="eager"))
@@ -127,7 +128,7 @@ def test_fused_default_on_the_shipped_model_within_tolerance() -> None:
     assert run.options.backend == "fused"
     codes_a: list[torch.Tensor] = []
     codes_b: list[torch.Tensor] = []
-    for img in _frames(ref.meta.input_width, ref.meta.input_height, 4):
+    for img in sim_frames(ref.meta.input_width, ref.meta.input_height, 4):
         a, b = ref.step(img, codes_a), run.step(img, codes_b)
         assert np.abs(a.probs - b.probs).max() <= min(TOLERANCE["max_abs_prob"], 1e-4)
         assert (a.labels == b.labels).mean() >= TOLERANCE["label_agreement"]

@@ -56,7 +56,7 @@ def test_the_segment_report_of_the_shipped_sample_loads_cleanly(tmp_path: Path) 
 def test_the_evaluate_pages_load_cleanly(tmp_path: Path) -> None:
     """Labelled (write_report), weak truth (write_weak_report, as `cropweed evaluate --report` on the
     shipped sample writes it) and adapt (before / after with the adapted model's samples)."""
-    from cropweed_ros.eval.commands import evaluate_weak
+    from cropweed_ros.commands.evaluate import evaluate_weak
     from cropweed_ros.eval.metric import ObjectMetric
     from cropweed_ros.eval.report import write_adapt_page, write_report, write_weak_report
     from cropweed_ros.model import default_model_path

@@ -183,7 +183,7 @@ def test_fieldtest_via_node_gets_every_pose(tiny_model: Path, tmp_path: Path, mo
     Every odometry message reaches the stamper, the segmenter has a pose for its frames (else the
     run fails: without the shipped DDS profile in the replaying process, frames lost their pose and
     the drive scored no stamps at all), and the node logs outlive the temporary bag folder."""
-    from cropweed_ros.actuator.commands import field_test
+    from cropweed_ros.commands.fieldtest import field_test
 
     for var in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
         monkeypatch.setenv(var, os.environ.get(var, ""))  # run_nodes_on_bag sets them; restored after

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from cropweed_ros.cli import main
-from cropweed_ros.sim import commands
+from cropweed_ros.commands import simulate as commands
 from cropweed_ros.sim.dataset import LAYOUT
 from cropweed_ros.sim.simulator import SIM_EXTRAS_KEY, Simulator
 from cropweed_ros.types import CLASS_COLOURS

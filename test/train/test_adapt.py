@@ -9,10 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
+from cropweed_ros.commands.adapt import adapt
 from cropweed_ros.errors import ConfigError, DatasetError
 from cropweed_ros.model.artifact import read_metadata
 from cropweed_ros.model.inference import ModelRunner
-from cropweed_ros.train.adapt import IGNORE, AdaptConfig, adapt, pseudo_label_drive
+from cropweed_ros.train.adapt import IGNORE, AdaptConfig, pseudo_label_drive
 from cropweed_ros.train.config import TrainConfig
 from cropweed_ros.train.loop import train
 from cropweed_ros.types import CameraModel, CameraMount, ClassId, Frame, Pose2D

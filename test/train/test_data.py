@@ -127,7 +127,7 @@ def test_arrangement_layout_is_drawn_per_field() -> None:
 
 
 def test_position_noise_is_drawn_per_field_without_moving_the_other_draws() -> None:
-    from cropweed_ros.eval.commands import parse_data_spec
+    from cropweed_ros.commands.evaluate import parse_data_spec
     from cropweed_ros.train.data import ARRANGEMENT_TEST_SETS, ARRANGEMENT_VARIATION
     tight = ARRANGEMENT_TEST_SETS["arrangement-tight"]
     for k in range(5):

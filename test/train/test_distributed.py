@@ -20,7 +20,7 @@ def test_two_process_gloo_training(tmp_path: Path, tiny_config) -> None:  # type
     out = tmp_path / "run"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MASTER_ADDR": "127.0.0.1"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr", "127.0.0.1",
-           "--master-port", str(29500 + os.getpid() % 1000), "-m", "cropweed_ros.train.commands",
+           "--master-port", str(29500 + os.getpid() % 1000), "-m", "cropweed_ros.commands.train",
            "--config", str(cfg_path), "--out", str(out), "--no-progress"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

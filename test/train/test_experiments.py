@@ -68,7 +68,7 @@ def test_tight_arrangement_recipe_differs_only_in_the_position_noise() -> None:
 
 
 def test_fine_tune_each_variant_from_its_own_weights(tmp_path: Path) -> None:
-    from cropweed_ros.train.experiments import split_init_from
+    from cropweed_ros.commands.experiment import split_init_from
     assert split_init_from(None) == (None, {})
     assert split_init_from("a.pt") == ("a.pt", {})
     assert split_init_from("sequential=a.pt, baseline=b.pt") == (

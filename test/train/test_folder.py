@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 import yaml
 
+from cropweed_ros.commands import evaluate as eval_commands
+from cropweed_ros.commands import train as train_commands
 from cropweed_ros.data import bonirob as br
 from cropweed_ros.data.dataset import LabelledDataset, write_annotation, write_labelled_dataset
 from cropweed_ros.errors import ConfigError, DatasetError, InputError
-from cropweed_ros.eval import commands as eval_commands
 from cropweed_ros.eval.metric import ObjectMetric
 from cropweed_ros.model.artifact import ModelMetadata, channels_for, export_model, read_metadata
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.model.network import NetworkConfig, SequentialFCN
-from cropweed_ros.train import commands as train_commands
 from cropweed_ros.train.config import DataConfig, OptimConfig, TrainConfig, config_with_overrides
 from cropweed_ros.train.data import TrainStream, dataset_drive
 from cropweed_ros.train.loop import TrainResult, train

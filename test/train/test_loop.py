@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from cropweed_ros.commands import evaluate as eval_commands
 from cropweed_ros.errors import ConfigError
-from cropweed_ros.eval import commands as eval_commands
 from cropweed_ros.model.artifact import read_metadata
 from cropweed_ros.model.inference import ModelRunner
 from cropweed_ros.train.config import TrainConfig
@@ -54,7 +54,7 @@ def test_artifact_matches_the_checkpoint(trained: Path) -> None:
 
 
 def test_checkpoint_exports_with_cropweed_export(trained: Path, tmp_path: Path) -> None:
-    from cropweed_ros.model import commands_export
+    from cropweed_ros.commands import export as commands_export
     ns = argparse.Namespace(out=str(tmp_path / "m.pt"), checkpoint=str(trained / "last.ckpt"), network=None,
                             baseline=False, width=None, height=None, mm_per_px=None)
     assert commands_export.run(ns) == 0
@@ -240,7 +240,7 @@ def test_select_is_validated_and_recorded(tiny_config: Callable[..., TrainConfig
     t = read_metadata(tmp_path / "model.pt").training
     assert t["select"] == "avg_f1_intra" and t["best_val_avg_f1"] == t["final_val"]["avg_f1"]
     # the command's closing line names the score it printed, with both parts
-    from cropweed_ros.train.commands import best_summary
+    from cropweed_ros.commands.train import best_summary
     assert res.select == "avg_f1_intra" and res.best_val_avg_f1 == t["best_val_avg_f1"]
     line = best_summary(res)
     assert line.startswith("best val score ") and "mean of avg F1" in line and "intra-row weed recall" in line

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 import pytest
 
+from cropweed_ros.commands import evaluate as eval_commands
 from cropweed_ros.errors import ConfigError, DatasetError
-from cropweed_ros.eval import commands as eval_commands
 from cropweed_ros.model.network import NetworkConfig
 from cropweed_ros.train.config import AugmentConfig, DataConfig, InputConfig, OptimConfig, TrainConfig
 from cropweed_ros.train.data import SeqSample, augment, inverse_frequency_weights, pixel_shares

@@ -33,13 +33,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import BagError, ConfigError, CropweedError, DatasetError, InputError
-from .types import CameraMount, ClassId, Frame, Pose2D
+from ..errors import BagError, ConfigError, CropweedError, DatasetError, InputError
+from ..types import CameraMount, ClassId, Frame, Pose2D
 
 if TYPE_CHECKING:  # torch stays out of `cropweed segment --help`
-    from .model.inference import ModelRunner
-    from .pipeline import FrameResult, Pipeline
-    from .report import Report
+    from ..model.inference import ModelRunner
+    from ..pipeline import FrameResult, Pipeline
+    from ..report import Report
 
 __all__ = ["SegmentInput", "SegmentSummary", "open_input", "segment", "write_segment_report",
            "add_arguments", "run", "CSV_HEADER"]
@@ -92,16 +92,16 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
 
     A folder without a calibration file is taken at ``mm_per_px`` (default: the model's own ground
     resolution, ``model_m_per_px``, which is said in the notes)."""
-    from .data.dataset import LabelledDataset, calibration_file
+    from ..data.dataset import LabelledDataset, calibration_file
     if text.startswith("sample:"):
         if text != _SAMPLE:
             raise ConfigError(f"{text!r}: unknown sample; known: {_SAMPLE}")
-        from .data.samples import bonirob_sample_dir
+        from ..data.samples import bonirob_sample_dir
         path, kind = bonirob_sample_dir(), "sample"
     else:
         path, kind = Path(text), "folder"
         if (path / "metadata.yaml").is_file() or path.suffix in _BAG_SUFFIXES and path.is_file():
-            from .bags.process import find_bags
+            from ..bags.process import find_bags
             return _open_bag(find_bags([path])[0], camera_height)
         if not path.exists():
             raise DatasetError(f"{text}: no such folder or bag (or use {_SAMPLE})")
@@ -115,7 +115,7 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
         notes.append(f"no calibration file: images taken at the model's ground resolution "
                      f"({1000 * res_m:.2f} mm/px); give --mm-per-px if they are not")
     try:
-        from .data.bonirob import DEFAULT_CAMERA_HEIGHT
+        from ..data.bonirob import DEFAULT_CAMERA_HEIGHT
         ds = LabelledDataset(path, ground_resolution_m=res_m, require_labels=False, read_labels=False,
                              camera_height=DEFAULT_CAMERA_HEIGHT if camera_height is None else camera_height)
     except InputError as err:
@@ -136,9 +136,9 @@ def open_input(text: str, channels: int, *, model_m_per_px: float, mm_per_px: fl
 
 
 def _open_bag(bag: Path, camera_height: float | None) -> SegmentInput:
-    from .bags.process import count_images
-    from .bags.rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
-    from .pipeline.feeder import Rejected
+    from ..bags.process import count_images
+    from ..bags.rosbag_io import BagFrame, BagTopics, read_events, read_odometry_checked
+    from ..pipeline.feeder import Rejected
     topics = BagTopics()
     odometry, odo_bad = read_odometry_checked(bag, topics)
     mount = CameraMount() if camera_height is None else CameraMount(height=camera_height)
@@ -284,7 +284,7 @@ def _crop_positions(labels: np.ndarray, frame: Frame, mount: CameraMount, pose: 
 
 
 def _results(src: SegmentInput, pipe: Pipeline) -> Iterator[tuple[str, Frame, FrameResult]]:
-    from .pipeline.lockstep import lockstep
+    from ..pipeline.lockstep import lockstep
     if src.single_images:
         for fid, frame in src.frames:  # each image on its own: no history, its own base_link
             if pipe.counters.frames:
@@ -306,9 +306,9 @@ def segment(src: SegmentInput, runner: ModelRunner, out: Path, *, model_label: s
     import cv2
     from tqdm import tqdm
 
-    from .atomic import staged_output
-    from .pipeline import Pipeline, PipelineConfig
-    from .pipeline.overlay import overlay_with_legend
+    from ..atomic import staged_output
+    from ..pipeline import Pipeline, PipelineConfig
+    from ..pipeline.overlay import overlay_with_legend
 
     cfg = PipelineConfig(mount=src.mount)
     pipe = Pipeline(runner, cfg)
@@ -391,7 +391,7 @@ def _write_png(path: Path, img: np.ndarray) -> None:
 def write_segment_report(out_dir: str | Path, summary: SegmentSummary, data: _ReportData) -> Path:
     """The HTML report of a ``segment`` run: overlays, the map of the targets, the summary table and
     the diagnostics over time; returns the page's path."""
-    from .report import MapTarget, Report, Table, diagnostics_figure, target_map
+    from ..report import MapTarget, Report, Table, diagnostics_figure, target_map
     page: Report = Report(f"cropweed segment: {summary.input}",
                           f"model {summary.model}; {summary.frames} frames; outputs in {summary.out}")
     page.strip("Overlays", data.thumbs,
@@ -444,15 +444,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .model.inference import ModelRunner, configure_threads
+    from ..model.inference import ModelRunner, configure_threads
     if args.mm_per_px is not None and not (math.isfinite(args.mm_per_px) and args.mm_per_px > 0):
         raise ConfigError(f"--mm-per-px must be > 0, got {args.mm_per_px}")
     configure_threads(args.threads)
     if args.model is None:
-        from .model import default_model_path
+        from ..model import default_model_path
         args.model = default_model_path()
     runner = ModelRunner.from_artifact(args.model, args.device)
-    from .model.artifact import blob_model_note
+    from ..model.artifact import blob_model_note
     note = blob_model_note(runner.meta)
     if note:
         print(f"cropweed segment: warning: {note}", file=sys.stderr)

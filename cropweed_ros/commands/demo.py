@@ -23,15 +23,15 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from . import strictjson
-from .bags.process import TargetTally
-from .bags.rosbag_io import read_frames, write_bag
-from .errors import CropweedError
-from .eval.metric import MetricResult, ObjectMetric, format_table
-from .model import default_model_path
-from .sim.config import preset
-from .sim.simulator import Simulator, sim_info
-from .types import CameraMount, ClassId, Frame, colour_mask
+from .. import strictjson
+from ..bags.process import TargetTally
+from ..bags.rosbag_io import read_frames, write_bag
+from ..errors import CropweedError
+from ..eval.metric import MetricResult, ObjectMetric, format_table
+from ..model import default_model_path
+from ..sim.config import preset
+from ..sim.simulator import Simulator, sim_info
+from ..types import CameraMount, ClassId, Frame, colour_mask
 
 __all__ = ["add_arguments", "run", "DriveResult"]
 
@@ -49,7 +49,7 @@ class DriveResult:
 
 
 if TYPE_CHECKING:  # torch stays out of `cropweed demo --help`
-    from .model.inference import ModelRunner
+    from ..model.inference import ModelRunner
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,9 +81,9 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import PointCloud2
 
-    from . import codec
-    from .ros.launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
-    from .ros.replay import BagReplayer, spin_for
+    from .. import codec
+    from ..ros.launcher import NodeProcess, loopback_env, resolve_executable, use_shipped_dds_profile
+    from ..ros.replay import BagReplayer, spin_for
 
     env = loopback_env()
     use_shipped_dds_profile()  # this process replays the camera images
@@ -144,10 +144,10 @@ def _via_node(bag: Path, model: Path, out: Path, timeout: float) -> DriveResult:
 
 
 def _via_offline(bag: Path, model: Path, out: Path) -> DriveResult:
-    from .bags.rosbag_io import read_odometry
-    from .model.inference import ModelRunner
-    from .pipeline import Pipeline, PipelineConfig
-    from .pipeline.lockstep import lockstep
+    from ..bags.rosbag_io import read_odometry
+    from ..model.inference import ModelRunner
+    from ..pipeline import Pipeline, PipelineConfig
+    from ..pipeline.lockstep import lockstep
     pipe = Pipeline(ModelRunner.from_artifact(model), PipelineConfig())
     masks: dict[int, np.ndarray] = {}
     targets: dict[int, tuple[float, float]] = {}
@@ -200,8 +200,8 @@ def _save_rgb(path: Path, rgb: np.ndarray) -> None:
 
 
 def _sim_picture(frames: list[Frame], result: DriveResult, path: Path) -> None:
-    from .pipeline import make_overlay
-    from .pipeline.overlay import legend_strip
+    from ..pipeline import make_overlay
+    from ..pipeline.overlay import legend_strip
     picks = [frames[i] for i in np.linspace(len(frames) // 4, len(frames) - 1, 3).astype(int)]
     rows = []
     for f in picks:
@@ -219,11 +219,11 @@ def _sim_picture(frames: list[Frame], result: DriveResult, path: Path) -> None:
 
 
 def _bonirob(runner: ModelRunner, out: Path) -> dict[str, Any]:
-    from .data.bonirob import read_bonirob_chunk
-    from .data.samples import bonirob_sample_dir
-    from .eval.weaktruth import WeakTruthMetric
-    from .pipeline import Pipeline, PipelineConfig, make_overlay
-    from .pipeline.overlay import legend_strip
+    from ..data.bonirob import read_bonirob_chunk
+    from ..data.samples import bonirob_sample_dir
+    from ..eval.weaktruth import WeakTruthMetric
+    from ..pipeline import Pipeline, PipelineConfig, make_overlay
+    from ..pipeline.overlay import legend_strip
 
     chunk = read_bonirob_chunk(bonirob_sample_dir())
     pipe = Pipeline(runner, PipelineConfig(mount=chunk.mount))
@@ -267,8 +267,8 @@ def _ros_available() -> bool:
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    from .model.artifact import read_metadata
-    from .model.inference import ModelRunner, configure_threads
+    from ..model.artifact import read_metadata
+    from ..model.inference import ModelRunner, configure_threads
     threads = configure_threads(1)  # as process, evaluate and the node: 1 thread is fastest here
     model = args.model or default_model_path()
     meta = read_metadata(model)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from ..config import from_dict, load_yaml
 from ..errors import ConfigError, ModelLoadError
-from .netconfig import NetworkConfig
-from .retired import drop_retired
+from ..model.netconfig import NetworkConfig
+from ..model.retired import drop_retired
 
 __all__ = ["add_arguments", "run"]
 
@@ -30,8 +30,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from .artifact import ModelMetadata, export_model
-    from .network import SequentialFCN, count_parameters
+    from ..model.artifact import ModelMetadata, export_model
+    from ..model.network import SequentialFCN, count_parameters
     if getattr(args, "artifact", None):  # callers may build the Namespace without it
         if args.checkpoint or args.network or args.baseline or args.width or args.height or args.mm_per_px:
             raise ConfigError("--artifact takes the network, size and metadata from the artifact; "
@@ -73,8 +73,8 @@ def _reexport(src: Path, out: Path) -> int:
     import datetime
 
     from .. import __version__
-    from .artifact import export_model
-    from .inference import InferenceOptions, ModelRunner
+    from ..model.artifact import export_model
+    from ..model.inference import InferenceOptions, ModelRunner
     runner = ModelRunner.from_artifact(src, options=InferenceOptions(backend="eager"))
     net = runner.module.net
     meta = runner.meta

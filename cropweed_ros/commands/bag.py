@@ -12,8 +12,8 @@ from typing import Literal
 
 from tqdm import tqdm
 
+from ..bags.rosbag_io import TYPESTORE, write_bag
 from ..errors import BagError, ConfigError
-from .rosbag_io import TYPESTORE, write_bag
 
 __all__ = ["add_arguments", "run", "bonirob_to_bag"]
 

@@ -35,10 +35,10 @@ import numpy as np
 
 from .. import strictjson
 from ..errors import ConfigError, CropweedError, DatasetError
+from ..eval.metric import MetricResult, ObjectMetric, format_size_table, format_table
+from ..eval.weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
 from ..imageops import labels_from_probs
 from ..types import CameraMount, Frame, Pose2D
-from .metric import MetricResult, ObjectMetric, format_size_table, format_table
-from .weaktruth import WeakTruthConfig, WeakTruthMetric, WeakTruthResult, vegetation_mask
 
 if TYPE_CHECKING:  # torch stays out of `cropweed evaluate --help`
     import torch
@@ -459,7 +459,7 @@ def run(args: argparse.Namespace) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(strictjson.dumps(out, indent=2) + "\n")
     if args.report:
-        from .report import write_report
+        from ..eval.report import write_report
         write_report(args.report, {name: ev.result}, samples=ev.samples)
         print(f"wrote {path} and the report in {args.report}")
     else:
@@ -512,7 +512,7 @@ def _run_weak(args: argparse.Namespace, spec: DataSpec, runner: ModelRunner) -> 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(strictjson.dumps(out, indent=2) + "\n")
     if args.report:
-        from .report import write_weak_report
+        from ..eval.report import write_weak_report
         write_weak_report(args.report, name, result, samples)
         print(f"wrote {path} and the report in {args.report}")
     else:

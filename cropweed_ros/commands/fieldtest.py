@@ -20,9 +20,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from ..errors import ConfigError, CropweedError, ModelLoadError
-from ..sim.config import PRESETS, preset
-from .fieldscore import (
+from ..actuator.fieldscore import (
     DriveData,
     FieldScore,
     Stamp,
@@ -34,7 +32,9 @@ from .fieldscore import (
     run_schedule,
     score_drive,
 )
-from .scheduler import Scheduler, SchedulerConfig, Trigger
+from ..actuator.scheduler import Scheduler, SchedulerConfig, Trigger
+from ..errors import ConfigError, CropweedError, ModelLoadError
+from ..sim.config import PRESETS, preset
 
 __all__ = ["add_arguments", "run", "scheduler_config_from_args", "field_test"]
 

@@ -3,7 +3,7 @@
     cropweed train --config config/train_bonn2016.yaml --out runs/bonn2016
     cropweed train --config config/train_bonn2016_baseline.yaml --data my_images/ --mm-per-px 1.0 \
         --in-channels 3 --out runs/mine
-    torchrun --nproc-per-node 4 -m cropweed_ros.train.commands --config CFG.yaml --out RUN
+    torchrun --nproc-per-node 4 -m cropweed_ros.commands.train --config CFG.yaml --out RUN
 
 ``--data``, ``--mm-per-px``, ``--val-fraction``, ``--in-channels`` and ``--classes`` override
 ``data.source`` (``dataset``) / ``data.path``, ``data.mm_per_px``, ``data.val_fraction``,
@@ -17,10 +17,10 @@ import argparse
 import sys
 from typing import TYPE_CHECKING
 
-from .config import add_tuning_arguments, cli_overrides, config_with_overrides, load_train_config
+from ..train.config import add_tuning_arguments, cli_overrides, config_with_overrides, load_train_config
 
 if TYPE_CHECKING:
-    from .loop import TrainResult
+    from ..train.loop import TrainResult
 
 __all__ = ["add_arguments", "data_overrides", "run", "main"]
 
@@ -63,7 +63,7 @@ def data_overrides(args: argparse.Namespace) -> dict[str, object]:
 
 def best_summary(res: TrainResult) -> str:
     """'best val avg F1 X %', or under ``select: avg_f1_intra`` the score with its two parts."""
-    from .loop import pct
+    from ..train.loop import pct
     if res.select == "avg_f1_intra":
         return (f"best val score {pct(res.best_val_f1)} (mean of avg F1 {pct(res.best_val_avg_f1)} and "
                 f"intra-row weed recall {pct(res.best_val_intra_recall)})")
@@ -71,7 +71,7 @@ def best_summary(res: TrainResult) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .loop import train
+    from ..train.loop import train
     cfg = load_train_config(args.config)
     overrides = {**cli_overrides(args), **data_overrides(args)}
     if overrides:
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point for ``python -m cropweed_ros.train.commands`` (e.g. under torchrun)."""
+    """Entry point for ``python -m cropweed_ros.commands.train`` (e.g. under torchrun)."""
     from ..errors import CropweedError
     parser = argparse.ArgumentParser(prog="cropweed train")
     add_arguments(parser)

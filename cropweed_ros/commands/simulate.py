@@ -9,9 +9,9 @@ from tqdm import tqdm
 
 from ..config import to_dict
 from ..errors import ConfigError
-from .config import PRESETS, SimConfig, load_sim_config, preset
-from .dataset import write_dataset
-from .simulator import Simulator
+from ..sim.config import PRESETS, SimConfig, load_sim_config, preset
+from ..sim.dataset import write_dataset
+from ..sim.simulator import Simulator
 
 __all__ = ["add_arguments", "run", "config_from_args"]
 

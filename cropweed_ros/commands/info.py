@@ -1,7 +1,8 @@
 """``cropweed info MODEL``: print an artifact's metadata (read from the archive without torch).
 
-Models are named by their file name and short sha256 (:func:`~.metadata.file_sha256`), never by
-a path: ``models/X.pt`` may later hold another model, and a run folder is not shipped.
+Models are named by their file name and short sha256
+(:func:`~cropweed_ros.model.metadata.file_sha256`), never by a path: ``models/X.pt`` may later hold
+another model, and a run folder is not shipped.
 """
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from . import default_model_path
+from ..model import default_model_path
 
 __all__ = ["add_arguments", "run"]
 
@@ -20,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .metadata import blob_model_note, file_sha256, read_metadata
+    from ..model.metadata import blob_model_note, file_sha256, read_metadata
     path = args.model or default_model_path()
     meta = read_metadata(path)
     if args.json:
@@ -94,8 +95,8 @@ def training_summary(t: dict[str, Any]) -> list[str]:
 
 def _shipped_hashes() -> dict[str, str]:
     """Short sha256 -> name of the models shipped with the package (empty when none is found)."""
-    from . import DEFAULT_MODEL_NAME
-    from .metadata import file_sha256
+    from ..model import DEFAULT_MODEL_NAME
+    from ..model.metadata import file_sha256
     try:
         folder = default_model_path(DEFAULT_MODEL_NAME).parent
     except Exception:  # no shipped models: the labels go without "shipped"
