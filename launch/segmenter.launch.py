@@ -44,13 +44,17 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("params_file", default_value=os.path.join(share, "config", "segmenter.yaml"),
                               description="ROS parameters file of the segmenter node"),
         DeclareLaunchArgument("use_fastdds_profile", default_value="true",
-                              description="use config/fastdds_shm.xml (large SHM segment)"),
+                              description="use config/fastdds_shm.xml (large SHM segment, readers that "
+                                          "free each sample once taken)"),
         *[DeclareLaunchArgument(name, default_value="",
                                 description=f"{PARAM_SPECS[name].description} (empty: the params file's "
                                             f"value; default {getattr(defaults, name)!r})")
           for name in PARAMETERS],
         SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
                                os.path.join(share, "config", "fastdds_shm.xml"),
+                               condition=IfCondition(LaunchConfiguration("use_fastdds_profile"))),
+        # without it rmw_fastrtps ignores the profile's reader memory policy
+        SetEnvironmentVariable("RMW_FASTRTPS_USE_QOS_FROM_XML", "1",
                                condition=IfCondition(LaunchConfiguration("use_fastdds_profile"))),
         OpaqueFunction(function=_segmenter),
     ])

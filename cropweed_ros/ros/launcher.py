@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..resources import find_resource
 
-__all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "use_shipped_dds_profile", "PROFILE_VARS",
+__all__ = ["Executable", "resolve_executable", "NodeProcess", "loopback_env", "use_shipped_dds_profile", "PROFILE_VARS", "USE_QOS_FROM_XML",
            "AMENT", "PATH", "MODULE"]
 
 PACKAGE = "cropweed_ros"
@@ -73,10 +73,17 @@ def resolve_executable(executable: str = "segmenter", package: str = PACKAGE) ->
 PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
+#: makes rmw_fastrtps take the history memory policy and publish mode from the XML profile
+USE_QOS_FROM_XML = "RMW_FASTRTPS_USE_QOS_FROM_XML"
+
+
 def use_shipped_dds_profile(env: MutableMapping[str, str] | None = None) -> str | None:
     """Point Fast DDS at the shipped profile (``config/fastdds_shm.xml``: a 64 MiB shared-memory
-    segment) in ``env`` (default: this process's environment, before ``rclpy.init``) unless a profile
-    is set already; returns the profile in effect.
+    segment; readers that free each sample once taken) in ``env`` (default: this process's
+    environment, before ``rclpy.init``) unless a profile is set already; returns the profile in
+    effect. With the shipped profile, ``RMW_FASTRTPS_USE_QOS_FROM_XML=1`` too (unless set), without
+    which rmw_fastrtps ignores the profile's reader memory policy: one rejected 6000x4000 image then
+    left the segmenter about 90 MB larger for good instead of within 30 MB of where it was.
 
     Needed by every process that publishes camera-sized messages: with the default 512 KiB segment
     a 512x384 RGB+NIR image does not fit, and the participant's other writers stall behind it. In a
@@ -91,6 +98,7 @@ def use_shipped_dds_profile(env: MutableMapping[str, str] | None = None) -> str 
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(find_resource("config", "fastdds_shm.xml"))
     except Exception:  # not installed with its config: Fast DDS's defaults
         return None
+    env.setdefault(USE_QOS_FROM_XML, "1")
     return env["FASTRTPS_DEFAULT_PROFILES_FILE"]
 
 

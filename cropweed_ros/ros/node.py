@@ -84,10 +84,11 @@ def load_runner(params: SegmenterParams) -> ModelRunner:
 
 
 def _trim_heap() -> None:
-    """Give freed heap pages back to the OS (glibc ``malloc_trim``; a no-op elsewhere). The DDS and
-    rmw buffers of one oversized image grow the heap by a few times its size, and glibc keeps freed
-    pages below the top of the heap: one 6000x4000 rgba8 image over DDS left the node 400 MB larger
-    for good, 200 MB with the trim (the rest: Fast DDS keeps the reader's payload buffers for reuse)."""
+    """Give freed heap pages back to the OS (glibc ``malloc_trim``; a no-op elsewhere). The rmw
+    buffer and the Python bytes of one oversized image grow the heap by twice its size, and glibc
+    keeps freed pages below the top of the heap: measured over DDS with one 6000x4000 rgba8 image,
+    the node stayed 210 MB larger untrimmed, 118 MB trimmed in the callback and at the next image,
+    and +27 MB with the shipped Fast DDS profile too (whose readers free each payload once taken)."""
     try:
         import ctypes
         ctypes.CDLL("libc.so.6").malloc_trim(0)
@@ -119,6 +120,7 @@ class SegmenterNode(Node):
         self.stats = NodeStats()
         self.stats.window_s = p.diagnostics_window
         self._last_seq: dict[str, int] = {}  # per input topic: the last DDS publication sequence number
+        self._trim_pending = False  # an oversized image came: trim the heap once its buffer is freed
         self._loggers: dict[str, Any] = {}
         self._lockstep = p.policy == "lockstep"
         self._mailbox: Mailbox[_Job] = QueueMailbox() if self._lockstep else LatestMailbox()
@@ -252,13 +254,17 @@ class SegmenterNode(Node):
         self._on_image(raw, info, self.params.nir_topic, self.feeder.on_nir)
 
     def _on_image(self, raw: bytes, info: Any, topic: str, feed: Callable[[Any], Sequence[Event]]) -> None:
+        if self._trim_pending:  # the oversized message of an earlier call is freed by now
+            self._trim_pending = False
+            _trim_heap()
         self._count_lost(topic, info)
         msg = self._read(cdr.read_image, raw, topic)
         if msg is not None:
             self._take(feed(msg))
         if len(raw) > 4 * self.params.max_image_pixels + 4096:  # larger than any frame admitted
             del msg
-            _trim_heap()
+            _trim_heap()  # rmw's serialised buffer
+            self._trim_pending = True  # and ``raw`` itself, which rclpy frees after this call
 
     def _count_lost(self, topic: str, info: Any) -> None:
         """Frames the middleware dropped before the callback (a full subscription queue at a fast

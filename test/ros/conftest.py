@@ -21,7 +21,7 @@ def ros_env() -> dict[str, str]:
     """Environment for child processes that start rclpy."""
     env = dict(os.environ)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN_ID),
-               FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds_shm.xml"),
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds_shm.xml"), RMW_FASTRTPS_USE_QOS_FROM_XML="1",
                OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     return env
 
