@@ -1,5 +1,4 @@
-"""The ``cropweed`` command line. Each subcommand is a module of :mod:`cropweed_ros.commands`
-(``replay``, the rclpy player, lives in :mod:`cropweed_ros.ros.replay`).
+"""The ``cropweed`` command line. Each subcommand is a module of :mod:`cropweed_ros.commands`.
 
 A subcommand module defines ``add_arguments(parser)`` and ``run(args) -> int``; it is imported
 only when its subcommand runs, so ``cropweed --help`` stays fast and ROS-free.
@@ -39,7 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                 "label a folder of images, a bag or sample:bonirob: masks, overlays, targets CSV, summary"),
     "process": ("cropweed_ros.commands.process", "run the node's pipeline offline over bags"),
     "bag": ("cropweed_ros.commands.bag", "bag utilities: a BoniRob chunk as a ROS 2 bag, a bag's topics and counts"),
-    "replay": ("cropweed_ros.ros.replay", "publish a bag's messages through rclpy"),
+    "replay": ("cropweed_ros.commands.replay", "publish a bag's messages through rclpy"),
     "fieldtest": ("cropweed_ros.commands.fieldtest",
                   "drive the simulator, stamp the weeds the model finds, score against the true field"),
 }

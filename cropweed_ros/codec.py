@@ -42,6 +42,8 @@ RGB_TOPIC = "/camera/jai/rgb/image"
 NIR_TOPIC = "/camera/jai/nir/image"
 RGB_CAMERA_INFO_TOPIC = "/camera/jai/rgb/camera_info"
 ODOM_TOPIC = "/odom"
+#: the segmenter node's label mask (node ``segmenter``, output ``label_mask``), which a lockstep replay waits for
+MASK_TOPIC = "/segmenter/label_mask"
 
 #: the ROS 2 Jazzy message definitions
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

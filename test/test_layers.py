@@ -37,11 +37,6 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("cli",),                         # the `cropweed` dispatcher
 )
 
-#: subcommands whose module is not in commands/: name -> (package, why)
-REGISTERED_ELSEWHERE = {
-    "replay": ("ros", "the rclpy bag player and its command line are one module of the node adapter"),
-}
-
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 
 
@@ -196,11 +191,10 @@ def registry() -> dict[str, str]:
 def test_the_commands_live_in_their_layer() -> None:
     wrong = []
     for name, module in registry().items():
-        want = REGISTERED_ELSEWHERE.get(name, ("commands", ""))[0]
         if not is_module(module):
             wrong.append(f"cropweed {name}: there is no module {module}")
-        elif package_of(module) != want:
-            wrong.append(f"cropweed {name}: {module} is not in {PACKAGE}/{want}/")
+        elif package_of(module) != "commands":
+            wrong.append(f"cropweed {name}: {module} is not in {PACKAGE}/commands/")
     assert not wrong, "\n".join(wrong)
     strays = sorted(set(module_name(rel) for rel in sources() if rel.startswith(f"{PACKAGE}/commands/")
                         and not rel.endswith("__init__.py")) - set(registry().values()))

@@ -17,7 +17,6 @@ targets.
 """
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 import os
@@ -33,7 +32,7 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -44,10 +43,10 @@ from tqdm import tqdm
 from .. import codec
 from ..errors import BagError
 
-__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for", "add_arguments",
-           "run", "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
+__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for",
+           "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
 
-DEFAULT_MASK_TOPIC = "/segmenter/label_mask"
+DEFAULT_MASK_TOPIC = codec.MASK_TOPIC
 #: the image topic that paces lockstep: the first of these present in the bag
 DEFAULT_TRIGGER_TOPICS = (codec.IMAGE_TOPIC, codec.RGB_TOPIC)
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -174,6 +173,7 @@ class BagReplayer:
         self._rejected: dict[int, str] = {}   # stamp ns -> reason
         self._rejected_unknown = 0           # rejections of images whose stamp the node could not read
         self._no_targets: dict[str, int] = {}  # reason -> masks without targets
+        self._verdicts = 0                    # ~/frame_status messages read (one per image)
         self._warned = False
         self._status_sub = node.create_subscription(String, self.status_topic, self._on_status, self._qos) \
             if lockstep else None
@@ -192,6 +192,9 @@ class BagReplayer:
             stamp, accepted, reason = doc.get("stamp_ns"), bool(doc["accepted"]), str(doc.get("reason", ""))
         except (ValueError, KeyError, TypeError, AttributeError):
             return  # not a verdict this replay knows how to read
+        with self._cond:
+            self._verdicts += 1
+            self._cond.notify_all()
         if accepted and reason in ("stale", "no_pose") and not doc.get("targets"):
             self._no_targets[reason] = self._no_targets.get(reason, 0) + 1
             if not self._warned:
@@ -332,6 +335,8 @@ class BagReplayer:
                     if pending is not None:
                         ok = self._await_mask(pending, unknown_mark)
                         masks, timeouts = masks + (ok is True), timeouts + (ok is False)
+                    if self.lockstep and self._verdicts:  # the node's verdict follows its mask: wait for the last
+                        self._wait(lambda: self._verdicts >= images, min(self.timeout, 2.0))
                     bar.close()
                     for pub in pubs.values():
                         pub.wait_for_all_acked(rclpy.duration.Duration(seconds=min(self.timeout, 5.0)))
@@ -376,51 +381,4 @@ def spin_for(node: Node, context: Any, seconds: float) -> None:
     finally:
         executor.shutdown()
 
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", type=Path, help="ROS 2 bag directory (mcap/sqlite3) or ROS 1 .bag file")
-    mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
-    mode.add_argument("--lockstep", action="store_true",
-                      help="wait for the segmenter's label mask after each image (run the node with "
-                           "policy:=lockstep)")
-    parser.add_argument("--mask-topic", default=DEFAULT_MASK_TOPIC, help="mask topic that lockstep waits for")
-    parser.add_argument("--trigger-topic", default=None,
-                        help="image topic that paces lockstep (default: the 4-channel or rgb topic)")
-    parser.add_argument("--topics", nargs="+", default=None, help="replay only these topics")
-    parser.add_argument("--timeout", type=float, default=10.0, help="lockstep: seconds to wait per mask")
-    parser.add_argument("--wait-subscribers", type=float, default=30.0,
-                        help="seconds to wait for subscribers before publishing")
-    parser.add_argument("--settle", type=float, default=1.0,
-                        help="seconds the matched subscribers must hold still before the first message, so "
-                             "that a node discovered a moment later (a stamper beside the segmenter) gets the "
-                             "whole bag (default 1.0)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--no-clock", action="store_true",
-                        help="do not publish the bag time on /clock (by default it is, so that a node run with "
-                             "use_sim_time:=true ages frames on the bag's clock)")
-
-
-def run(args: argparse.Namespace) -> int:
-    if not args.bag.exists():
-        raise BagError(f"{args.bag}: no such bag")
-    from .launcher import use_shipped_dds_profile
-
-    use_shipped_dds_profile()  # camera-sized messages need the larger shared-memory segment
-    rclpy.init()
-    try:
-        node = rclpy.create_node("cropweed_replay")
-        replayer = BagReplayer(node, args.bag, rate=args.rate, lockstep=args.lockstep,
-                               mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
-                               topics=args.topics, timeout=args.timeout,
-                               wait_subscribers=args.wait_subscribers, clock=not args.no_clock,
-                               progress=not args.no_progress, settle=args.settle)
-        stats = replayer.run()
-        print(f"cropweed replay: {stats.summary()}")
-        node.destroy_node()
-        return 1 if stats.timeouts else 0
-    except ExternalShutdownException:
-        return 130
-    finally:
-        rclpy.try_shutdown()
 

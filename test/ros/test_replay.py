@@ -180,7 +180,7 @@ def test_rate_replay_delivers_with_keep_all_subscriber(tmp_path: Path, rclpy_con
 
 def test_cli_registered() -> None:
     from cropweed_ros.cli import COMMANDS
-    assert COMMANDS["replay"][0] == "cropweed_ros.ros.replay"
+    assert COMMANDS["replay"][0] == "cropweed_ros.commands.replay"
 
 
 class VerdictSegmenter(EchoSegmenter):
