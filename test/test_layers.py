@@ -174,6 +174,24 @@ def test_every_import_runs_down_the_layers() -> None:
                        "test/test_layers.py):\n" + "\n".join(wrong))
 
 
+#: third-party modules only one package may import: the ROS-free core stays installable without them
+OWNED = {"rclpy": "ros"}
+
+
+def test_rclpy_is_imported_only_by_the_node_adapter() -> None:
+    wrong = []
+    for rel, text in sources().items():
+        owner = package_of(module_name(rel))
+        for node in ast.walk(ast.parse(text, filename=rel)):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            for name in names:
+                top = name.split(".")[0]
+                if top in OWNED and OWNED[top] != owner:
+                    wrong.append(f"{rel}:{node.lineno}: imports {name}; only {PACKAGE}/{OWNED[top]}/ may")
+    assert not wrong, "\n".join(wrong)
+
+
 def test_no_package_imports_another_packages_private_names() -> None:
     wrong = private_violations(sources())
     assert not wrong, "a package's _private names are its own:\n" + "\n".join(wrong)

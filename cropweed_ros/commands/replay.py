@@ -37,26 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.bag.exists():
         raise BagError(f"{args.bag}: no such bag")
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from ..ros.replay import replay_bag
 
-    from ..ros.launcher import use_shipped_dds_profile
-    from ..ros.replay import BagReplayer
-
-    use_shipped_dds_profile()  # camera-sized messages need the larger shared-memory segment
-    rclpy.init()
-    try:
-        node = rclpy.create_node("cropweed_replay")
-        replayer = BagReplayer(node, args.bag, rate=args.rate, lockstep=args.lockstep,
-                               mask_topic=args.mask_topic, trigger_topic=args.trigger_topic,
-                               topics=args.topics, timeout=args.timeout,
-                               wait_subscribers=args.wait_subscribers, clock=not args.no_clock,
-                               progress=not args.no_progress, settle=args.settle)
-        stats = replayer.run()
-        print(f"cropweed replay: {stats.summary()}")
-        node.destroy_node()
-        return 1 if stats.timeouts else 0
-    except ExternalShutdownException:
-        return 130
-    finally:
-        rclpy.try_shutdown()
+    stats = replay_bag(args.bag, rate=args.rate, lockstep=args.lockstep, mask_topic=args.mask_topic,
+                       trigger_topic=args.trigger_topic, topics=args.topics, timeout=args.timeout,
+                       wait_subscribers=args.wait_subscribers, clock=not args.no_clock,
+                       progress=not args.no_progress, settle=args.settle)
+    if stats is None:
+        return 130  # interrupted
+    print(f"cropweed replay: {stats.summary()}")
+    return 1 if stats.timeouts else 0

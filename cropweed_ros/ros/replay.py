@@ -32,7 +32,7 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -43,7 +43,7 @@ from tqdm import tqdm
 from .. import codec
 from ..errors import BagError
 
-__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for",
+__all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for", "replay_bag",
            "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
 
 DEFAULT_MASK_TOPIC = codec.MASK_TOPIC
@@ -368,6 +368,25 @@ class BagReplayer:
             self.node.get_logger().warning(f"no {self.mask_topic} for the image at {stamp_ns * 1e-9:.9f} s "
                                            f"within {self.timeout} s; going on")
         return ok
+
+
+def replay_bag(bag: str | Path, **options: Any) -> ReplayStats | None:
+    """Replay ``bag`` from a node of its own in a fresh rclpy context (``options``: those of
+    :class:`BagReplayer`), with the shipped Fast DDS profile unless one is set; None when the
+    replay was interrupted (Ctrl-C)."""
+    from .launcher import use_shipped_dds_profile
+
+    use_shipped_dds_profile()  # camera-sized messages need the larger shared-memory segment
+    rclpy.init()
+    try:
+        node = rclpy.create_node("cropweed_replay")
+        stats = BagReplayer(node, bag, **options).run()
+        node.destroy_node()
+        return stats
+    except ExternalShutdownException:
+        return None
+    finally:
+        rclpy.try_shutdown()
 
 
 def spin_for(node: Node, context: Any, seconds: float) -> None:

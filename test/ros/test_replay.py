@@ -227,3 +227,20 @@ def test_lockstep_goes_on_at_once_after_a_rejection_and_warns_of_masks_without_t
     assert (stats.images, stats.masks, stats.rejected, stats.timeouts) == (5, 3, 2, 0)
     assert stats.without_targets == 3 and "3 masks without targets" in stats.summary()
     assert seconds < 8.0  # two rejected images waited 10 s each before the verdict
+
+
+def test_the_replay_command_plays_a_bag_to_a_subscriber(tmp_path: Path, ros_env, rclpy_context: object) -> None:
+    """`cropweed replay BAG` in its own process: the lockstep replay gets a mask for every image from
+    an echoing segmenter here and prints its summary."""
+    import subprocess
+    bag = _bag(tmp_path)
+    echo = EchoSegmenter(rclpy_context)
+    try:
+        out = subprocess.run([sys.executable, "-m", "cropweed_ros.cli", "replay", str(bag), "--lockstep",
+                              "--no-progress", "--settle", "0.2"], env=ros_env, capture_output=True, text=True,
+                             timeout=120)
+    finally:
+        echo.close()
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "cropweed replay: " in out.stdout and "5 images" in out.stdout, out.stdout
+    assert len(echo.seen) == 5
