@@ -4,11 +4,12 @@
 and the packages of lower layers, never a package of its own layer or of a higher one; that holds
 for function-local and ``TYPE_CHECKING`` imports too, so the table is the import graph's order
 (it cannot have cycles). No module imports another package's private (``_name``) names. The
-source is read with :mod:`ast`; nothing is imported, so the test takes well under a second.
+source is read with :mod:`ast`; nothing is imported, each file parsed once per run.
 """
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -69,6 +70,7 @@ def package_of(module: str) -> str:
     return parts[1] if len(parts) > 1 else "__init__"
 
 
+@functools.cache
 def is_module(dotted: str) -> bool:
     rel = ROOT.parent.joinpath(*dotted.split("."))
     return rel.with_suffix(".py").is_file() or (rel / "__init__.py").is_file()
@@ -76,7 +78,12 @@ def is_module(dotted: str) -> bool:
 
 def sources() -> dict[str, str]:
     """Every module of the package: repository-relative path -> source text."""
-    return {str(p.relative_to(ROOT.parent)): p.read_text() for p in sorted(ROOT.rglob("*.py"))}
+    return dict(_sources())
+
+
+@functools.lru_cache(maxsize=1)
+def _sources() -> tuple[tuple[str, str], ...]:
+    return tuple((str(p.relative_to(ROOT.parent)), p.read_text()) for p in sorted(ROOT.rglob("*.py")))
 
 
 def _is_import_module(node: ast.Call) -> bool:
@@ -89,9 +96,35 @@ def _is_import_module(node: ast.Call) -> bool:
 def imports(rel: str, text: str) -> Iterator[Import]:
     """Every import of a cropweed_ros module in one source file, wherever it stands (module level,
     in a function, under ``if TYPE_CHECKING``), and ``importlib.import_module`` of a literal name."""
+    return iter(_imports(rel, text))
+
+
+@functools.cache
+def _imports(rel: str, text: str) -> tuple[Import, ...]:
+    return tuple(_find_imports(rel, text))
+
+
+def _source_lines(text: str, node: ast.stmt) -> str:
+    """The statement's text, on one line (ast.get_source_segment re-splits the file on every call)."""
+    lines = _lines(text)[node.lineno - 1:(node.end_lineno or node.lineno)]
+    return " ".join(line.strip() for line in lines)
+
+
+@functools.cache
+def tree(rel: str, text: str) -> ast.Module:
+    """The parsed module (parsed once per test session)."""
+    return ast.parse(text, filename=rel)
+
+
+@functools.cache
+def _lines(text: str) -> tuple[str, ...]:
+    return tuple(text.splitlines())
+
+
+def _find_imports(rel: str, text: str) -> Iterator[Import]:
     here = module_name(rel).split(".")
     package = here if rel.endswith("__init__.py") else here[:-1]
-    nodes = [n for n in ast.walk(ast.parse(text, filename=rel)) if isinstance(n, ast.ImportFrom | ast.Import | ast.Call)]
+    nodes = [n for n in ast.walk(tree(rel, text)) if isinstance(n, ast.ImportFrom | ast.Import | ast.Call)]
     for node in sorted(nodes, key=lambda n: (n.lineno, n.col_offset)):
         if isinstance(node, ast.ImportFrom):
             if node.level:
@@ -102,7 +135,7 @@ def imports(rel: str, text: str) -> Iterator[Import]:
                 module = node.module or ""
             if module != PACKAGE and not module.startswith(PACKAGE + "."):
                 continue
-            segment = ast.get_source_segment(text, node) or f"from {module} import ..."
+            segment = _source_lines(text, node)
             for alias in node.names:
                 sub = f"{module}.{alias.name}"
                 if is_module(sub):  # `from .. import strictjson` takes a module: the import goes there
@@ -152,7 +185,7 @@ def private_violations(files: dict[str, str]) -> list[str]:
                 wrong.append(f"{imp.where}: `{imp.text}` takes {', '.join(taken)} from {dst}")
             if imp.bound:
                 theirs[imp.bound] = dst
-        for node in ast.walk(ast.parse(text, filename=rel)):  # `from ..eval import weaktruth` ... `weaktruth._x`
+        for node in ast.walk(tree(rel, text)):  # `from ..eval import weaktruth` ... `weaktruth._x`
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in theirs
                     and private(node.attr)):
                 wrong.append(f"{rel}:{node.lineno}: `{node.value.id}.{node.attr}` is private to {theirs[node.value.id]}")
@@ -182,7 +215,7 @@ def test_rclpy_is_imported_only_by_the_node_adapter() -> None:
     wrong = []
     for rel, text in sources().items():
         owner = package_of(module_name(rel))
-        for node in ast.walk(ast.parse(text, filename=rel)):
+        for node in ast.walk(tree(rel, text)):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
             for name in names:
