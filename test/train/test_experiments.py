@@ -1,6 +1,8 @@
 """``cropweed experiment --quick``: the three models trained, evaluated, tabulated beside the paper."""
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -11,8 +13,18 @@ from cropweed_ros.errors import ConfigError
 from cropweed_ros.train.experiments import PAPER, markdown_table, recipe
 
 
-def test_quick_arrangement_experiment(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["experiment", "arrangement", "--out", str(tmp_path), "--quick"]) == 0
+@pytest.fixture(scope="module")
+def quick_arrangement(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """One quick arrangement experiment for the tests of this module: its folder and what it printed."""
+    out = tmp_path_factory.mktemp("arrangement")
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["experiment", "arrangement", "--out", str(out), "--quick"]) == 0
+    return out, printed.getvalue()
+
+
+def test_quick_arrangement_experiment(quick_arrangement: tuple[Path, str]) -> None:
+    tmp_path, printed = quick_arrangement
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["synthetic"] and res["quick"]
     assert set(res["results"]["arrangement"]) == {"sequential", "baseline", "paper-baseline"}
@@ -24,7 +36,7 @@ def test_quick_arrangement_experiment(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "SYNTHETIC" in md and "93.6" in md and "47.3" in md and "84.2" in md
     # the paper's baseline row stands beside the variant that is the paper's baseline
     assert "| arrangement | paper-baseline | paper Table VI (simulated) | 47.3 |" in md
-    assert "R intra-weed" in capsys.readouterr().out
+    assert "R intra-weed" in printed
 
 
 @pytest.mark.slow
@@ -67,7 +79,7 @@ def test_tight_arrangement_recipe_differs_only_in_the_position_noise() -> None:
     assert "| arrangement-tight | sequential | SYNTHETIC (this run) |" in table and "84.2" in table
 
 
-def test_fine_tune_each_variant_from_its_own_weights(tmp_path: Path) -> None:
+def test_fine_tune_each_variant_from_its_own_weights(tmp_path: Path, quick_arrangement: tuple[Path, str]) -> None:
     from cropweed_ros.commands.experiment import split_init_from
     assert split_init_from(None) == (None, {})
     assert split_init_from("a.pt") == ("a.pt", {})
@@ -76,8 +88,7 @@ def test_fine_tune_each_variant_from_its_own_weights(tmp_path: Path) -> None:
     for bad in ("sequential=", "other=a.pt", "sequential=a.pt,b.pt"):
         with pytest.raises(ConfigError, match="--init-from"):
             split_init_from(bad)
-    first = tmp_path / "first"
-    assert main(["experiment", "arrangement", "--out", str(first), "--quick"]) == 0
+    first = quick_arrangement[0]
     again = tmp_path / "again"
     assert main(["experiment", "arrangement", "--out", str(again), "--quick", "--data-seed", "5", "--init-from",
                  f"sequential={first / 'sequential' / 'model.pt'},baseline={first / 'baseline' / 'model.pt'}"]) == 0
