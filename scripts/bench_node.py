@@ -152,7 +152,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
 
     from cropweed_ros import codec
     from cropweed_ros.ros.launcher import NodeProcess, resolve_executable
-    from cropweed_ros.ros.replay import DEFAULT_MASK_TOPIC, BagReplayer, header_stamp_ns, spin_for
+    from cropweed_ros.ros.replay import BagReplayer, header_stamp_ns, spin_for
 
     exe = resolve_executable("segmenter")
     print(f"starting the node: {exe.describe()}; DDS on loopback, domain {env['ROS_DOMAIN_ID']}")
@@ -188,7 +188,7 @@ def _via_node(args: argparse.Namespace, bag: Path, model: Path, work: Path, env:
                     with lock:
                         diags.append((now, dict(rep.values)))
 
-        node.create_subscription(Image, DEFAULT_MASK_TOPIC, on_mask, keep_all, raw=True)
+        node.create_subscription(Image, codec.MASK_TOPIC, on_mask, keep_all, raw=True)
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, keep_all)
 
         def progress() -> int:

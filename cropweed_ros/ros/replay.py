@@ -44,9 +44,8 @@ from .. import codec
 from ..errors import BagError
 
 __all__ = ["ReplayStats", "BagReplayer", "message_class", "header_stamp_ns", "ros2_bag", "spin_for", "replay_bag",
-           "DEFAULT_MASK_TOPIC", "DEFAULT_TRIGGER_TOPICS"]
+           "DEFAULT_TRIGGER_TOPICS"]
 
-DEFAULT_MASK_TOPIC = codec.MASK_TOPIC
 #: the image topic that paces lockstep: the first of these present in the bag
 DEFAULT_TRIGGER_TOPICS = (codec.IMAGE_TOPIC, codec.RGB_TOPIC)
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -138,7 +137,7 @@ class BagReplayer:
     """
 
     def __init__(self, node: Node, bag: str | Path, *, rate: float = 1.0, lockstep: bool = False,
-                 mask_topic: str = DEFAULT_MASK_TOPIC, trigger_topic: str | None = None,
+                 mask_topic: str = codec.MASK_TOPIC, trigger_topic: str | None = None,
                  topics: Sequence[str] | None = None, timeout: float = 10.0, wait_subscribers: float = 30.0,
                  keep_masks: bool = False, clock: bool = True, progress: bool = False,
                  expect_subscribers: Mapping[str, int] | None = None, settle: float = 0.0) -> None:
