@@ -14,6 +14,7 @@ editing a config.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import TYPE_CHECKING
 
@@ -64,6 +65,8 @@ def data_overrides(args: argparse.Namespace) -> dict[str, object]:
 def best_summary(res: TrainResult) -> str:
     """'best val avg F1 X %', or under ``select: avg_f1_intra`` the score with its two parts."""
     from ..train.loop import pct
+    if not math.isfinite(res.best_val_f1):
+        return "no validation score: the last weights exported"
     if res.select == "avg_f1_intra":
         return (f"best val score {pct(res.best_val_f1)} (mean of avg F1 {pct(res.best_val_avg_f1)} and "
                 f"intra-row weed recall {pct(res.best_val_intra_recall)})")

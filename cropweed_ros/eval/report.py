@@ -78,7 +78,8 @@ def plot_learning_curves(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: 
         ax.set_ylabel("val avg F1 / intra-row weed recall" if any_intra else "val avg F1")
         ax.set_ylim(0.0, 1.0)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
     return _save(fig, path)
 

@@ -2,7 +2,8 @@
 
 ``out_dir`` receives ``config.yaml`` (the resolved config), ``log.csv`` (one row per epoch),
 ``last.ckpt`` / ``best.ckpt`` (checkpoints, best by ``TrainConfig.select``), ``model.pt`` (the
-artifact, with the run's provenance in its metadata), ``result.json`` and ``learning_curve.png``.
+artifact, with the run's provenance in its metadata), ``result.json`` and ``learning_curve.png`` (when
+validated).
 TensorBoard event files are written to ``out_dir/tb`` only when ``torch.utils.tensorboard`` is
 importable.
 
@@ -493,8 +494,9 @@ class RunLog:
         rate = (rec.step - self.step0) / max(1e-9, time.perf_counter() - self.t0)
         eta = (self.total_steps - rec.step) / rate if rate > 0 else math.nan
         intra = "" if math.isnan(rec.val_intra_recall) else f", intra-row weed recall {pct(rec.val_intra_recall)}"
-        line = (f"epoch {rec.epoch}/{self.cfg.epochs} step {rec.step}: loss {rec.loss:.4f}, val avg F1 "
-                f"{pct(rec.val_avg_f1)}{intra}, {rate:.2f} steps/s, ETA {_duration(eta)} (wall {_duration(rec.wall_s)})")
+        val = "" if self.cfg.data.val_sequences == 0 else f", val avg F1 {pct(rec.val_avg_f1)}{intra}"
+        line = (f"epoch {rec.epoch}/{self.cfg.epochs} step {rec.step}: loss {rec.loss:.4f}{val}, {rate:.2f} steps/s, "
+                f"ETA {_duration(eta)} (wall {_duration(rec.wall_s)})")
         if self.cfg.progress:
             self.bar.write(line)
         else:  # also without the bar (--no-progress, a log file): one line per epoch
@@ -556,14 +558,19 @@ def expectations(cfg: TrainConfig, run: Setup, n_val: int, notes: Sequence[str],
     ds = src.dataset
     n_train = len(run.stream.train_index)
     native = ds.camera.ground_resolution(ds.mount.height) * 1000.0
-    lines = [f"data: {ds.root}: {len(ds)} images ({', '.join(ds.channels)}), {n_train} for training, {n_val} "
-             f"for validation (seeded random, data.val_seed {cfg.data.val_seed})"]
+    held = (f"{n_val} for validation (seeded random, data.val_seed {cfg.data.val_seed})" if n_val else
+            "none for validation (data.val_sequences 0): the last weights are exported")
+    lines = [f"data: {ds.root}: {len(ds)} images ({', '.join(ds.channels)}), {n_train} for training, {held}"]
     if run.shares is not None:
         names = CLASS_NAMES if cfg.network.num_classes == len(CLASS_NAMES) else tuple(
             str(i) for i in range(cfg.network.num_classes))
         tr, va = run.shares
-        lines.append("classes (pixel share, training / validation): " + ", ".join(
-            f"{n} {100 * a:.1f} / {100 * b:.1f} %" for n, a, b in zip(names, tr, va, strict=True)))
+        if n_val:
+            lines.append("classes (pixel share, training / validation): " + ", ".join(
+                f"{n} {100 * a:.1f} / {100 * b:.1f} %" for n, a, b in zip(names, tr, va, strict=True)))
+        else:
+            lines.append("classes (pixel share): " + ", ".join(
+                f"{n} {100 * a:.1f} %" for n, a in zip(names, tr, strict=True)))
     how = "data.mm_per_px" if cfg.data.mm_per_px is not None else "calibration"
     if ds.scale_assumed:
         lines.append(f"warning: {ds.root} has no calibration and no data.mm_per_px: ASSUMED "
@@ -581,7 +588,7 @@ def expectations(cfg: TrainConfig, run: Setup, n_val: int, notes: Sequence[str],
     eta = run.total_steps * step_s
     lines.append(f"plan: {cfg.epochs} epochs x {run.stream.steps_per_epoch} steps = {run.total_steps} steps of "
                  f"{cfg.batch_size}; ~{step_s:.2f} s/step ({1 / max(step_s, 1e-9):.2f} steps/s), ETA "
-                 f"{_duration(eta)} for the steps, plus validation each epoch")
+                 f"{_duration(eta)} for the steps" + (", plus validation each epoch" if n_val else ""))
     return lines
 
 
@@ -714,8 +721,11 @@ def _duration(s: float) -> str:
 
 
 def _learning_curve(history: Sequence[EpochRecord], path: Path, name: str) -> None:
-    """Validation avg F1 against steps and against wall time (PNG); skipped without matplotlib."""
+    """Validation avg F1 against steps and against wall time (PNG); skipped without matplotlib and
+    without a validation score (``data.val_sequences: 0``: ``log.csv`` holds the training loss)."""
     from ..eval.report import plot_learning_curves
+    if not any(math.isfinite(r.val_avg_f1) for r in history):
+        return
     try:
         plot_learning_curves({name: [r.to_dict() for r in history]}, path, f"{name}: validation (object-wise)")
     except InputError:  # matplotlib not installed: the CSV and checkpoint still hold the curve

@@ -86,6 +86,23 @@ def test_expectations_are_printed_before_training(run: tuple[Path, list[np.ndarr
     assert res.model_path is not None and res.model_path.is_file()
 
 
+def test_every_image_for_training_without_validation(run: tuple[Path, list[np.ndarray], TrainResult, str],
+                                                     tmp_path: Path) -> None:
+    import dataclasses
+    folder = run[0]
+    cfg = own_config(folder)
+    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, val_sequences=0))
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        res = train(cfg, tmp_path / "run")
+    out = buf.getvalue()
+    assert f"{N} for training, none for validation (data.val_sequences 0): the last weights are exported" in out
+    assert re.search(r"classes \(pixel share\): soil [\d.]+ %, crop [\d.]+ %, weed [\d.]+ %", out), out
+    epoch_line = next(line for line in out.splitlines() if line.startswith("epoch 1/1"))
+    assert "val avg F1" not in epoch_line and "plus validation" not in out
+    assert res.model_path is not None and res.model_path.is_file()
+
+
 def test_evaluate_a_folder_as_it_is(run: tuple[Path, list[np.ndarray], TrainResult, str], tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     folder, _, res, _ = run
