@@ -69,6 +69,14 @@ DIAG_KEYS = {"model": "model latency (ms)", "pipeline": "pipeline latency (ms)",
              "e2e": "end-to-end latency (ms)", "queue": "queue wait (ms)", "rate": "rate (Hz)"}
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 512x384, got {text!r}") from err
+    return w, h
+
+
 def _args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=2000, help="frames replayed (default %(default)s)")
@@ -76,6 +84,9 @@ def _args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--height", type=int, default=384, help="camera image height (default %(default)s)")
     p.add_argument("--model", type=Path, help="model artifact (default: the shipped model; a random "
                                               "untrained artifact when none is shipped yet)")
+    p.add_argument("--random-size", type=_size, metavar="WxH",
+                   help="time an untrained network of this input size instead of a model (e.g. 512x384: four "
+                        "encoder levels, the paper's); speed does not depend on the weights")
     p.add_argument("--json", type=Path, help="write the figures to this JSON file")
     p.add_argument("--distinct", type=int, default=200,
                    help="distinct rendered frames, cycled (0 = render every frame; default %(default)s)")
@@ -98,15 +109,25 @@ def _args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--keep", action="store_true", help="keep the work folder (bag, log)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
+    if args.model is not None and args.random_size is not None:
+        p.error("give --model or --random-size, not both")
     if args.frames < 2 or args.warmup >= args.frames:
         p.error(f"need --frames >= 2 and --warmup < --frames, got {args.frames} and {args.warmup}")
     return args
 
 
-def _random_model(path: Path) -> Path:
-    cfg = NetworkConfig()
+def _random_model(path: Path, width: int = 128, height: int = 96) -> Path:
+    """An untrained artifact of the shipped network at ``width`` x ``height`` for the 0.51 m footprint,
+    with as many encoder levels as keep the paper's 32x24 code (two at 128x96, four at 512x384)."""
+    levels = int(round(math.log2(width / 32)))
+    if levels < 1 or 32 * 2 ** levels != width or 24 * 2 ** levels != height:
+        raise SystemExit(f"bench_node: --random-size must be 32x24 times a power of two (64x48, 128x96, "
+                         f"256x192, 512x384), got {width}x{height}")
+    base = NetworkConfig()
+    cfg = NetworkConfig(encoder_layers=(base.encoder_layers[0],) * levels,
+                        decoder_layers=(base.decoder_layers[0],) * levels)
     torch.manual_seed(0)
-    meta = ModelMetadata(network=cfg, input_width=128, input_height=96, ground_resolution_m=0.004,
+    meta = ModelMetadata(network=cfg, input_width=width, input_height=height, ground_resolution_m=0.512 / width,
                          training={"data": "none: random weights (bench_node placeholder)"})
     return export_model(SequentialFCN(cfg), meta, path)
 
@@ -114,6 +135,9 @@ def _random_model(path: Path) -> Path:
 def _model(args: argparse.Namespace, work: Path) -> tuple[Path, str]:
     if args.model is not None:
         return args.model, "given"
+    if args.random_size is not None:
+        w, h = args.random_size
+        return _random_model(work / f"random_{w}x{h}.pt", w, h), f"random (untrained) {w}x{h}"
     try:
         return default_model_path(), "shipped"
     except ModelLoadError as err:
