@@ -9,21 +9,34 @@
 ``data.source`` (``dataset``) / ``data.path``, ``data.mm_per_px``, ``data.val_fraction``,
 ``network.in_channels`` and ``data.classes`` of the config: a labelled folder of one's own (single RGB images without a
 calibration included, see :class:`~cropweed_ros.data.dataset.LabelledDataset`) trains without
-editing a config.
+editing a config. ``--folds K`` cross-validates the recipe on such a folder (:func:`cross_validate`).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from ..train.config import add_tuning_arguments, cli_overrides, config_with_overrides, load_train_config
+import numpy as np
+
+from .. import strictjson
+from ..errors import ConfigError
+from ..train.config import (
+    TrainConfig,
+    add_tuning_arguments,
+    cli_overrides,
+    config_with_overrides,
+    load_train_config,
+)
 
 if TYPE_CHECKING:
     from ..train.loop import TrainResult
 
-__all__ = ["add_arguments", "data_overrides", "run", "main"]
+__all__ = ["add_arguments", "data_overrides", "run", "main", "FoldScore", "cross_validate", "cross_validation_summary"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,6 +56,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--classes", metavar="MAP",
                    help="what the masks' values mean (data.classes): class indices in any order, e.g. "
                         "0:soil,1:weed,2:crop, or colours, e.g. #000000:soil,#00ff00:crop,#ff0000:weed")
+    p.add_argument("--folds", type=int, metavar="K",
+                   help="k-fold cross-validation of the recipe on a dataset folder: train K models, each "
+                        "validated on another seeded random K-th of the images (OUT/fold_1 ... fold_K), and "
+                        "print their validation scores with mean and spread (OUT/cross_validation.json)")
     p.add_argument("--in-channels", type=int, choices=(1, 3, 4),
                    help="network input channels: 4 R,G,B,NIR; 3 RGB only (a folder without NIR images)")
 
@@ -73,12 +90,70 @@ def best_summary(res: TrainResult) -> str:
     return f"best val avg F1 {pct(res.best_val_f1)}"
 
 
+@dataclass(frozen=True)
+class FoldScore:
+    """One fold's validation avg F1: of the exported (best) epoch, chosen on this same fold, and of
+    the last epoch, which no choice has seen (the fairer estimate of the recipe)."""
+
+    fold: int
+    images: int
+    best: float
+    last: float
+
+
+def cross_validate(cfg: TrainConfig, out: Path, folds: int, resume: bool = False) -> list[FoldScore]:
+    """Train ``cfg`` once per fold into ``out/fold_I``; each run's validation is its fold."""
+    from ..train.loop import train
+    if cfg.data.source != "dataset":
+        raise ConfigError("--folds cross-validates a labelled dataset folder (--data PATH or data.source: dataset)")
+    scores = []
+    for k in range(folds):
+        print(f"== fold {k + 1} of {folds}", flush=True)
+        fold_cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, folds=folds, fold=k))
+        res = train(fold_cfg, out / f"fold_{k + 1}", resume=resume)
+        last = res.final_val.get("avg_f1")
+        n_val = int(res.final_val.get("n_images") or 0)
+        scores.append(FoldScore(k + 1, n_val, res.best_val_f1,
+                                math.nan if last is None else float(last)))
+    return scores
+
+
+def cross_validation_summary(scores: list[FoldScore]) -> tuple[list[str], dict[str, Any]]:
+    """Printed lines and the JSON of the fold scores: each fold, their mean and standard deviation."""
+    from ..train.loop import pct
+
+    def stats(vals: list[float]) -> tuple[float, float]:
+        v = np.array([x for x in vals if math.isfinite(x)], dtype=np.float64)
+        if v.size == 0:
+            return math.nan, math.nan
+        return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+
+    lines = ["cross-validation, validation avg F1 per fold (best: the exported epoch, chosen on that fold; "
+             "last: the last epoch)"]
+    lines += [f"  fold {s.fold}: {s.images} images, best {pct(s.best)}, last {pct(s.last)}" for s in scores]
+    out: dict[str, Any] = {"folds": [dataclasses.asdict(s) for s in scores]}
+    for key in ("best", "last"):
+        mean, sd = stats([getattr(s, key) for s in scores])
+        out[key] = {"mean": mean, "sd": sd}
+        sd_txt = "n/a" if not math.isfinite(sd) else f"{100 * sd:.1f}"
+        lines.append(f"  {key}: mean {pct(mean)}, standard deviation {sd_txt} points over {len(scores)} folds")
+    return lines, out
+
+
 def run(args: argparse.Namespace) -> int:
     from ..train.loop import train
     cfg = load_train_config(args.config)
     overrides = {**cli_overrides(args), **data_overrides(args)}
     if overrides:
         cfg = config_with_overrides(cfg, overrides)
+    if getattr(args, "folds", None) is not None:
+        out = Path(args.out)
+        lines, summary = cross_validation_summary(cross_validate(cfg, out, args.folds, resume=args.resume))
+        print("\n".join(lines))
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "cross_validation.json").write_text(strictjson.dumps(summary, indent=2) + "\n")
+        print(f"wrote {out / 'cross_validation.json'}")
+        return 0
     res = train(cfg, args.out, resume=args.resume)
     if res.world_size > 1:
         print(f"rank {res.rank}/{res.world_size}: {res.steps} steps done", file=sys.stderr)

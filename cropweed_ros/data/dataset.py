@@ -70,6 +70,7 @@ __all__ = [
     "camera_from_ground_resolution",
     "colour_from_labels",
     "holdout_split",
+    "fold_split",
     "labels_from_colour",
     "read_annotation",
     "write_annotation",
@@ -205,11 +206,33 @@ def holdout_split(sequences: Sequence[tuple[int, ...]], n_val: int, seed: int, *
         return list(sequences), []
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x5EED])
     picked = {int(i) for i in rng.choice(n, size=n_val, replace=False)}
+    return _split(sequences, picked, source)
+
+
+def fold_split(sequences: Sequence[tuple[int, ...]], folds: int, fold: int, seed: int, *, source: str = "dataset"
+               ) -> tuple[list[tuple[int, ...]], list[tuple[int, ...]]]:
+    """Fold ``fold`` (0-based) of ``folds`` for validation, the rest for training: the sequences in a
+    seeded random order cut into ``folds`` parts of near-equal size, so that the folds of one seed
+    hold every sequence for validation exactly once (k-fold cross-validation). The same leak rule as
+    :func:`holdout_split`."""
+    n = len(sequences)
+    if not 2 <= folds <= n:
+        raise DatasetError(f"{source}: {folds} folds need at least {folds} sequences and 2 folds, the dataset has {n}")
+    if not 0 <= fold < folds:
+        raise DatasetError(f"{source}: fold {fold} is not one of 0..{folds - 1}")
+    order = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0xF01D]).permutation(n)
+    picked = {int(i) for i in np.array_split(order, folds)[fold]}
+    return _split(sequences, picked, source)
+
+
+def _split(sequences: Sequence[tuple[int, ...]], picked: set[int], source: str
+           ) -> tuple[list[tuple[int, ...]], list[tuple[int, ...]]]:
+    n_val = len(picked)
     val = [s for i, s in enumerate(sequences) if i in picked]
     held = {s[-1] for s in val}
     train = [s for i, s in enumerate(sequences) if i not in picked and held.isdisjoint(s)]
     if not train:
-        raise DatasetError(f"{source}: no training sequences left after holding out {n_val} of {n} for "
+        raise DatasetError(f"{source}: no training sequences left after holding out {n_val} of {len(sequences)} for "
                            "validation (each training sequence contains a validation frame); hold out fewer")
     return train, val
 

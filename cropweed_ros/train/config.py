@@ -114,7 +114,9 @@ class DataConfig:
     ``#000000:soil,#00ff00:crop,#ff0000:weed`` (:mod:`~cropweed_ros.data.classmap`; default ours).
     Validation holds out a seeded random draw (``val_seed``) of ``val_sequences`` of its
     sequences, or ``val_fraction`` of them when set (at least one, always one left for training);
-    ``val_sequences: 0`` turns validation off.
+    ``val_sequences: 0`` turns validation off. ``folds`` (k-fold cross-validation, dataset only):
+    validate on fold ``fold`` (0-based) of ``folds`` seeded random parts instead (``cropweed train
+    --folds K`` trains every fold).
     """
 
     source: Literal["sim", "dataset"] = "sim"
@@ -132,8 +134,16 @@ class DataConfig:
     mm_per_px: float | None = None
     val_fraction: float | None = None
     classes: str | None = None
+    folds: int | None = None
+    fold: int = 0
 
     def __post_init__(self) -> None:
+        if self.folds is not None:
+            if self.source != "dataset":
+                raise ConfigError("data.folds applies to data.source 'dataset' only")
+            if self.folds < 2 or not 0 <= self.fold < self.folds:
+                raise ConfigError(f"data.folds must be >= 2 and data.fold in 0..folds-1, got {self.folds} and "
+                                  f"{self.fold}")
         if self.classes is not None:
             from ..data.classmap import parse_class_map
             from ..errors import InputError

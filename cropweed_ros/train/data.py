@@ -473,7 +473,7 @@ class TrainStream:
         self.source: DatasetSource | None = None
         self.train_index: list[tuple[int, ...]] = []
         if d.source == "dataset":
-            from ..data.dataset import holdout_split
+            from ..data.dataset import fold_split, holdout_split
             assert d.path is not None
             src = open_dataset(d.path, cfg.seq_len, w, h, mm_per_px=d.mm_per_px, channels=cfg.network.in_channels,
                                classes=d.classes)
@@ -482,7 +482,10 @@ class TrainStream:
             n_val = d.val_sequences
             if d.val_fraction is not None and n_val > 0:
                 n_val = max(1, round(d.val_fraction * len(seqs)))
-            train, self.val_index = holdout_split(seqs, n_val, d.val_seed, source=d.path)
+            if d.folds is not None:
+                train, self.val_index = fold_split(seqs, d.folds, d.fold, d.val_seed, source=d.path)
+            else:
+                train, self.val_index = holdout_split(seqs, n_val, d.val_seed, source=d.path)
             self.train_index = train
             self._dataset = (train[rank::world] or train, load)
             self.sequences_per_epoch = len(train)

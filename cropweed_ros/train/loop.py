@@ -494,7 +494,7 @@ class RunLog:
         rate = (rec.step - self.step0) / max(1e-9, time.perf_counter() - self.t0)
         eta = (self.total_steps - rec.step) / rate if rate > 0 else math.nan
         intra = "" if math.isnan(rec.val_intra_recall) else f", intra-row weed recall {pct(rec.val_intra_recall)}"
-        val = "" if self.cfg.data.val_sequences == 0 else f", val avg F1 {pct(rec.val_avg_f1)}{intra}"
+        val = "" if self.cfg.data.val_sequences == 0 and self.cfg.data.folds is None else f", val avg F1 {pct(rec.val_avg_f1)}{intra}"
         line = (f"epoch {rec.epoch}/{self.cfg.epochs} step {rec.step}: loss {rec.loss:.4f}{val}, {rate:.2f} steps/s, "
                 f"ETA {_duration(eta)} (wall {_duration(rec.wall_s)})")
         if self.cfg.progress:
@@ -558,7 +558,8 @@ def expectations(cfg: TrainConfig, run: Setup, n_val: int, notes: Sequence[str],
     ds = src.dataset
     n_train = len(run.stream.train_index)
     native = ds.camera.ground_resolution(ds.mount.height) * 1000.0
-    held = (f"{n_val} for validation (seeded random, data.val_seed {cfg.data.val_seed})" if n_val else
+    fold = "" if cfg.data.folds is None else f"fold {cfg.data.fold + 1} of {cfg.data.folds}, "
+    held = (f"{n_val} for validation ({fold}seeded random, data.val_seed {cfg.data.val_seed})" if n_val else
             "none for validation (data.val_sequences 0): the last weights are exported")
     lines = [f"data: {ds.root}: {len(ds)} images ({', '.join(ds.channels)}), {n_train} for training, {held}"]
     if run.shares is not None:

@@ -12,6 +12,7 @@ from cropweed_ros.data import bonirob as br
 from cropweed_ros.data.dataset import (
     LabelledDataset,
     camera_from_ground_resolution,
+    fold_split,
     holdout_split,
     write_annotation,
 )
@@ -189,3 +190,19 @@ def test_holdout_split_is_seeded_random_and_does_not_leak() -> None:
     assert len(val) == 4 and all(targets.isdisjoint(s) for s in train) and train
     with pytest.raises(DatasetError, match=r"my_folder: no training sequences left after holding out 2 of 3"):
         holdout_split([(0, 1), (1, 2), (2, 3)], 2, seed=0, source="my_folder")
+
+
+def test_fold_split_holds_every_image_out_once() -> None:
+    singles = [(i,) for i in range(29)]
+    held: list[tuple[int, ...]] = []
+    for k in range(4):
+        train, val = fold_split(singles, 4, k, seed=7)
+        assert set(train).isdisjoint(val) and len(train) + len(val) == 29 and len(val) in (7, 8)
+        assert (train, val) == fold_split(singles, 4, k, seed=7)
+        held += val
+    assert sorted(held) == singles
+    assert fold_split(singles, 4, 0, seed=8)[1] != fold_split(singles, 4, 0, seed=7)[1]
+    with pytest.raises(DatasetError, match=r"mine: 5 folds need at least 5 sequences and 2 folds, the dataset has 3"):
+        fold_split(singles[:3], 5, 0, seed=7, source="mine")
+    with pytest.raises(DatasetError, match=r"fold 4 is not one of 0..3"):
+        fold_split(singles, 4, 4, seed=7)

@@ -103,6 +103,28 @@ def test_every_image_for_training_without_validation(run: tuple[Path, list[np.nd
     assert res.model_path is not None and res.model_path.is_file()
 
 
+def test_cross_validation_trains_every_fold(run: tuple[Path, list[np.ndarray], TrainResult, str],
+                                            tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cropweed_ros.commands import train as train_commands
+    folder = run[0]
+    cfg_path = tmp_path / "own.yaml"
+    cfg_path.write_text(f"data: {{source: dataset, path: {folder}, classes: '{THEIRS}', prefetch: 0}}\n"
+                        f"input: {{width: {W}, height: {H}}}\nnetwork: {{in_channels: 3, sequential: false, "
+                        "encoder_layers: [2, 2], decoder_layers: [2, 2], code_layers: 2, growth: 4, first_filters: 8, "
+                        "seq_filters: 8}\nepochs: 2\nsteps_per_epoch: 1\n")
+    p = argparse.ArgumentParser()
+    train_commands.add_arguments(p)
+    args = p.parse_args(["--config", str(cfg_path), "--out", str(tmp_path / "cv"), "--folds", "3", "--no-progress"])
+    assert train_commands.run(args) == 0
+    out = capsys.readouterr().out
+    assert out.count("for validation (fold ") == 3 and "fold 3 of 3, seeded random" in out
+    summary = json.loads((tmp_path / "cv" / "cross_validation.json").read_text())
+    assert [f["fold"] for f in summary["folds"]] == [1, 2, 3]
+    assert sum(f["images"] for f in summary["folds"]) == N  # every image validated once
+    assert all((tmp_path / "cv" / f"fold_{k}" / "model.pt").is_file() for k in (1, 2, 3))
+    assert set(summary["last"]) == {"mean", "sd"} and "last: mean " in out
+
+
 def test_evaluate_a_folder_as_it_is(run: tuple[Path, list[np.ndarray], TrainResult, str], tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     folder, _, res, _ = run
