@@ -494,7 +494,8 @@ class RunLog:
         rate = (rec.step - self.step0) / max(1e-9, time.perf_counter() - self.t0)
         eta = (self.total_steps - rec.step) / rate if rate > 0 else math.nan
         intra = "" if math.isnan(rec.val_intra_recall) else f", intra-row weed recall {pct(rec.val_intra_recall)}"
-        val = "" if self.cfg.data.val_sequences == 0 and self.cfg.data.folds is None else f", val avg F1 {pct(rec.val_avg_f1)}{intra}"
+        validated = self.cfg.data.val_sequences > 0 or self.cfg.data.folds is not None
+        val = f", val avg F1 {pct(rec.val_avg_f1)}{intra}" if validated else ""
         line = (f"epoch {rec.epoch}/{self.cfg.epochs} step {rec.step}: loss {rec.loss:.4f}{val}, {rate:.2f} steps/s, "
                 f"ETA {_duration(eta)} (wall {_duration(rec.wall_s)})")
         if self.cfg.progress:
