@@ -34,7 +34,8 @@ import torch
 from tqdm import tqdm
 
 from cropweed_ros.bags.rosbag_io import write_bag
-from cropweed_ros.errors import CropweedError, ModelLoadError
+from cropweed_ros.config import parse_size
+from cropweed_ros.errors import ConfigError, CropweedError, ModelLoadError
 from cropweed_ros.imageops import resize_area
 from cropweed_ros.model import default_model_path
 from cropweed_ros.model.artifact import ModelMetadata, export_model, read_metadata
@@ -71,10 +72,9 @@ DIAG_KEYS = {"model": "model latency (ms)", "pipeline": "pipeline latency (ms)",
 
 def _size(text: str) -> tuple[int, int]:
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 512x384, got {text!r}") from err
-    return w, h
+        return parse_size(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
 
 
 def _args(argv: list[str] | None) -> argparse.Namespace:
